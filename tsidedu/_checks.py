@@ -1,0 +1,93 @@
+"""Input validation shared by every public function of tsidedu.
+
+Each helper raises :class:`ValueError` with a message that names the argument,
+says what was received and what was expected (SPEC section 4).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["as_vector", "as_matrix", "as_positive", "as_gain", "as_finite_scalar"]
+
+
+def as_vector(x, name, size=None):
+    """Return ``x`` as a finite 1-D float array, optionally of length ``size``.
+
+    >>> as_vector([1, 2], "q", 2)
+    array([1., 2.])
+    """
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric vector, got {type(x).__name__}") from exc
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D vector, got an array of shape {a.shape}")
+    if size is not None and a.shape[0] != size:
+        raise ValueError(f"{name} must have {size} entries, got {a.shape[0]}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a}")
+    return a
+
+
+def as_matrix(x, name, shape=None):
+    """Return ``x`` as a finite 2-D float array, optionally of ``shape``."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric matrix, got {type(x).__name__}") from exc
+    if a.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}")
+    if shape is not None and a.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+def as_finite_scalar(x, name):
+    """Return ``x`` as a finite float."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real number, got {x!r}") from exc
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def as_positive(x, name, strict=True):
+    """Return ``x`` as a float that is > 0 (``strict``) or >= 0."""
+    v = as_finite_scalar(x, name)
+    if (strict and v <= 0.0) or (not strict and v < 0.0):
+        bound = "> 0" if strict else ">= 0"
+        raise ValueError(f"{name} must be {bound}, got {v}")
+    return v
+
+
+def as_gain(K, name, n):
+    """Return a symmetric positive-definite n x n gain matrix.
+
+    A scalar means ``K * I``, a vector a diagonal matrix.
+
+    >>> as_gain([1.0, 4.0], "Kp", 2)
+    array([[1., 0.],
+           [0., 4.]])
+    """
+    a = np.asarray(K, dtype=float) if not isinstance(K, str) else None
+    if a is None:
+        raise ValueError(f"{name} must be a number, vector or matrix, got a string")
+    if a.ndim == 0:
+        a = a * np.eye(n)
+    elif a.ndim == 1:
+        a = np.diag(as_vector(a, name, n))
+    else:
+        a = as_matrix(a, name, (n, n))
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    if not np.allclose(a, a.T, atol=1e-12 * max(1.0, np.abs(a).max())):
+        raise ValueError(f"{name} must be symmetric")
+    if np.linalg.eigvalsh(a).min() <= 0.0:
+        raise ValueError(f"{name} must be positive definite, got eigenvalues {np.linalg.eigvalsh(a)}")
+    return a
