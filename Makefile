@@ -1,0 +1,40 @@
+# tsidedu: every target creates .venv on first use and reuses it afterwards
+# (reinstalling only when environment.txt or pyproject.toml changed).
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+DEMO   ?= 2r-computed-torque
+
+.PHONY: demo test lab release grade validate bench clean
+
+$(STAMP): environment.txt pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q pip==26.3
+	$(PY) -m pip install -q -r environment.txt
+	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	touch $@
+
+demo: $(STAMP)          ## run a lecture demo (headless-safe); DEMO=name picks another
+	$(PY) -m tsidedu demo $(DEMO)
+
+test: $(STAMP)          ## the whole test suite (the command CI runs)
+	$(PY) -m pytest
+
+lab: $(STAMP)           ## JupyterLab on 127.0.0.1 in the repository
+	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --no-browser --ServerApp.root_dir=$(CURDIR)
+
+release: $(STAMP)       ## generate lectures/ (student release) from solutions/
+	$(PY) -m tsidedu release
+
+grade: $(STAMP)         ## autograde course/submitted, feedback HTML, grades.csv, score table
+	$(PY) -m tsidedu grade
+
+validate: $(STAMP)      ## solutions pass every test, the release fails every graded test
+	$(PY) -m tsidedu validate
+
+bench: $(STAMP)         ## benchmark ratios (control step vs bare pinocchio, QP vs quadprog)
+	$(PY) benchmarks/run.py
+
+clean:
+	rm -rf build course/autograded course/feedback course/gradebook.db course/grades.csv

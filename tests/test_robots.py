@@ -1,0 +1,146 @@
+"""Planar2R closed form vs pinocchio, structural properties, kinematics vs finite differences."""
+import numpy as np
+import pytest
+
+from tsidedu.robots import Planar2R, PinRobot
+
+EPS = 1e-6
+
+
+def random_states(rng, n=20, dim=2):
+    return [(rng.uniform(-np.pi, np.pi, dim), rng.normal(0, 2, dim), rng.normal(0, 5, dim))
+            for _ in range(n)]
+
+
+@pytest.mark.parametrize("payload", [0.0, 2.5])
+def test_closed_form_matches_pinocchio(rng, payload):
+    arm, pin2r = Planar2R(payload=payload), PinRobot.planar2r(payload=payload)
+    for q, v, a in random_states(rng):
+        np.testing.assert_allclose(arm.M(q), pin2r.M(q), atol=1e-10)
+        np.testing.assert_allclose(arm.C(q, v) @ v, pin2r.C(q, v) @ v, atol=1e-10)
+        np.testing.assert_allclose(arm.C(q, v), pin2r.C(q, v), atol=1e-10)
+        np.testing.assert_allclose(arm.g(q), pin2r.g(q), atol=1e-10)
+        np.testing.assert_allclose(arm.h(q, v), pin2r.h(q, v), atol=1e-10)
+        tau = arm.inverse_dynamics(q, v, a)
+        np.testing.assert_allclose(tau, pin2r.inverse_dynamics(q, v, a), atol=1e-10)
+        np.testing.assert_allclose(arm.forward_dynamics(q, v, tau), a, atol=1e-10)
+        np.testing.assert_allclose(pin2r.forward_dynamics(q, v, tau), a, atol=1e-10)
+        np.testing.assert_allclose(arm.fk(q), pin2r.fk(q)[:2], atol=1e-12)
+        np.testing.assert_allclose(arm.jacobian(q), pin2r.jacobian(q)[:2], atol=1e-12)
+        np.testing.assert_allclose(arm.dJv(q, v), pin2r.dJv(q, v)[:2], atol=1e-10)
+        assert arm.energy(q, v) - pin2r.energy(q, v) == pytest.approx(
+            arm.energy(np.zeros(2), np.zeros(2)) - pin2r.energy(np.zeros(2), np.zeros(2)), abs=1e-9)
+
+
+def test_non_default_parameters_match(rng):
+    params = dict(l1=0.7, l2=0.4, r1=0.3, r2=0.25, m1=3.0, m2=1.5, I1=0.1, I2=0.05, payload=0.8, g=3.7)
+    arm, pin2r = Planar2R(**params), PinRobot.planar2r(**params)
+    for q, v, a in random_states(rng, 5):
+        np.testing.assert_allclose(arm.inverse_dynamics(q, v, a), pin2r.inverse_dynamics(q, v, a), atol=1e-10)
+
+
+def test_mass_matrix_spd_and_skew_symmetry(rng, arm2r):
+    for q, v, _ in random_states(rng):
+        M = arm2r.M(q)
+        np.testing.assert_allclose(M, M.T)
+        assert np.linalg.eigvalsh(M).min() > 0
+        Mdot = (arm2r.M(q + EPS * v) - arm2r.M(q - EPS * v)) / (2 * EPS)
+        N = Mdot - 2 * arm2r.C(q, v)
+        np.testing.assert_allclose(N, -N.T, atol=1e-6)
+
+
+def test_ur5_skew_symmetry_and_spd(rng, ur5):
+    for q, v, _ in random_states(rng, 5, 6):
+        M = ur5.M(q)
+        assert np.linalg.eigvalsh(M).min() > 0
+        Mdot = (ur5.M(q + EPS * v) - ur5.M(q - EPS * v)) / (2 * EPS)
+        N = Mdot - 2 * ur5.C(q, v)
+        np.testing.assert_allclose(N, -N.T, atol=1e-6)
+
+
+def test_gravity_is_gradient_of_potential(rng, arm2r):
+    for q, _, _ in random_states(rng, 5):
+        zero = np.zeros(2)
+        grad = [(arm2r.energy(q + EPS * e, zero) - arm2r.energy(q - EPS * e, zero)) / (2 * EPS)
+                for e in np.eye(2)]
+        np.testing.assert_allclose(grad, arm2r.g(q), rtol=1e-7, atol=1e-6)
+
+
+@pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
+def test_kinematics_vs_finite_differences(rng, robot_name, request):
+    robot = request.getfixturevalue(robot_name)
+    for q, v, _ in random_states(rng, 5, robot.nq):
+        J = robot.position_jacobian(q)
+        J_fd = np.column_stack([(robot.fk(q + EPS * e) - robot.fk(q - EPS * e)) / (2 * EPS)
+                                for e in np.eye(robot.nq)])
+        np.testing.assert_allclose(J, J_fd, atol=1e-7)
+        Jdot = (robot.position_jacobian(q + EPS * v) - robot.position_jacobian(q - EPS * v)) / (2 * EPS)
+        np.testing.assert_allclose(robot.position_dJv(q, v), Jdot @ v, atol=1e-6)
+
+
+def test_ur5_angular_jacobian_and_pose(rng, ur5):
+    q = rng.uniform(-np.pi, np.pi, 6)
+    v = rng.normal(size=6)
+    R0 = ur5.pose(q)[:3, :3]
+    R1 = ur5.pose(q + EPS * v)[:3, :3]
+    W = (R1 - R0) / EPS @ R0.T                   # skew(omega) to first order
+    omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    np.testing.assert_allclose(ur5.jacobian(q)[3:] @ v, omega, atol=1e-5)
+    np.testing.assert_allclose(ur5.fk(q), ur5.pose(q)[:3, 3])
+
+
+def test_ur5_limits_from_urdf(ur5):
+    assert ur5.nq == ur5.nv == 6
+    np.testing.assert_allclose(ur5.tau_max, [150, 150, 150, 28, 28, 28])
+    assert np.all(ur5.v_max > 3.0) and np.all(ur5.q_min < ur5.q_max)
+
+
+@pytest.mark.parametrize("elbow_up", [True, False])
+def test_ik_inverts_fk(rng, arm2r, elbow_up):
+    for _ in range(50):
+        q = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(0.05, np.pi - 0.05)])
+        q = q if not elbow_up else np.array([q[0], -q[1]])
+        q_ik = arm2r.ik(arm2r.fk(q), elbow_up=elbow_up)
+        np.testing.assert_allclose(np.angle(np.exp(1j * (q_ik - q))), 0, atol=1e-9)
+
+
+def test_ik_both_solutions_reach_the_point(arm2r):
+    p = np.array([0.0, 1.45])
+    up, down = arm2r.ik(p, elbow_up=True), arm2r.ik(p, elbow_up=False)
+    np.testing.assert_allclose(arm2r.fk(up), p, atol=1e-12)
+    np.testing.assert_allclose(arm2r.fk(down), p, atol=1e-12)
+    assert up[1] < 0 < down[1]
+
+
+@pytest.mark.parametrize("p", [[2.5, 0.0], [0.0, 0.0], [1.5, 1.5]])
+def test_ik_outside_workspace(p):
+    with pytest.raises(ValueError, match="outside the workspace"):
+        Planar2R(l1=1.0, l2=0.8).ik(p)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(m1=-1.0), "m1"), (dict(l2=0.0), "l2"), (dict(payload=-0.1), "payload"),
+    (dict(I1=float("nan")), "I1"), (dict(r2="x"), "r2")])
+def test_bad_parameters(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        Planar2R(**kwargs)
+    with pytest.raises(ValueError, match=name):
+        PinRobot.planar2r(**kwargs)
+
+
+@pytest.mark.parametrize("robot_name", ["arm2r", "pin2r"])
+def test_bad_states(robot_name, request):
+    robot = request.getfixturevalue(robot_name)
+    with pytest.raises(ValueError, match="q must have 2 entries"):
+        robot.M([0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="v must be finite"):
+        robot.h([0.1, 0.2], [np.nan, 0.0])
+    with pytest.raises(ValueError, match="tau"):
+        robot.forward_dynamics([0.1, 0.2], [0.0, 0.0], [[1.0, 2.0]])
+    with pytest.raises(ValueError, match="p must have 2 entries"):
+        Planar2R().ik([1.0])
+
+
+def test_unknown_frame(ur5):
+    with pytest.raises(ValueError, match="frame='nope'"):
+        PinRobot(ur5.model, "nope")

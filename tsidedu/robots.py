@@ -1,0 +1,347 @@
+"""Robot models: the closed-form planar 2R arm and any pinocchio model.
+
+Both classes share one interface, so that controllers (``tsidedu.control``) and
+the simulator (``tsidedu.sim``) work with either::
+
+    nq, nv, M(q), C(q, v), g(q), h(q, v), inverse_dynamics(q, v, a),
+    forward_dynamics(q, v, tau), fk(q), jacobian(q), dJv(q, v),
+    position_jacobian(q), position_dJv(q, v), tau_max, v_max, q_min, q_max
+
+The dynamics are those of seed 000 eq. (1), M(q) v' + h(q, v) = tau with
+h = C(q, v) v + g(q).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import as_positive, as_vector
+
+__all__ = ["Planar2R", "PinRobot"]
+
+
+class _RobotChecks:
+    """Argument checks shared by both robot classes."""
+
+    nq: int
+    nv: int
+
+    def _q(self, q):
+        return as_vector(q, "q", self.nq)
+
+    def _v(self, v, name="v"):
+        return as_vector(v, name, self.nv)
+
+
+class Planar2R(_RobotChecks):
+    """Planar two-link arm in the vertical plane, closed-form dynamics (seed 002, seed 003).
+
+    Joint angles are measured from the +x axis (q2 relative to link 1),
+    gravity acts along -y, ``payload`` is a point mass at the tip.
+    Link i has length ``li``, centre of mass at ``ri`` from its joint, mass
+    ``mi`` and inertia ``Ii`` about its centre of mass (z axis). The defaults are
+    the arm of the seed 003 simulation study (its payload is 2.5 kg).
+
+    From the Lagrangian (seed 002, "two-link planar robot"), with
+    s2 = sin q2, c2 = cos q2::
+
+        alpha = I1 + I2 + m1 r1^2 + (m2 + mp) l1^2 + m2 r2^2 + mp l2^2
+        beta  = (m2 r2 + mp l2) l1
+        delta = I2 + m2 r2^2 + mp l2^2
+        M = [[alpha + 2 beta c2, delta + beta c2], [delta + beta c2, delta]]
+        C = [[-beta s2 v2, -beta s2 (v1 + v2)], [beta s2 v1, 0]]
+
+    >>> arm = Planar2R()
+    >>> np.round(arm.M([0.0, 0.0]), 3)
+    array([[40.74 , 12.538],
+           [12.538,  5.276]])
+    >>> np.round(arm.g([0.0, 0.0]), 2)
+    array([287.89,  71.24])
+    """
+
+    nq = nv = 2
+
+    def __init__(self, l1=1.0, l2=1.0, r1=0.773, r2=0.583, m1=12.456, m2=12.456,
+                 I1=1.042, I2=1.042, payload=0.0, g=9.81):
+        self.l1, self.l2 = as_positive(l1, "l1"), as_positive(l2, "l2")
+        self.r1, self.r2 = as_positive(r1, "r1", strict=False), as_positive(r2, "r2", strict=False)
+        self.m1, self.m2 = as_positive(m1, "m1"), as_positive(m2, "m2")
+        self.I1, self.I2 = as_positive(I1, "I1", strict=False), as_positive(I2, "I2", strict=False)
+        self.payload = as_positive(payload, "payload", strict=False)
+        self.gravity = as_positive(g, "g", strict=False)
+        mp = self.payload
+        self.alpha = (self.I1 + self.I2 + self.m1 * r1**2 + (self.m2 + mp) * l1**2
+                      + self.m2 * r2**2 + mp * l2**2)
+        self.beta = (self.m2 * r2 + mp * l2) * l1
+        self.delta = self.I2 + self.m2 * r2**2 + mp * l2**2
+        # gravity torque coefficients: g1 = k1 cos q1 + k2 cos(q1+q2), g2 = k2 cos(q1+q2)
+        self._k1 = (self.m1 * r1 + (self.m2 + mp) * l1) * self.gravity
+        self._k2 = (self.m2 * r2 + mp * l2) * self.gravity
+        inf = np.full(2, np.inf)
+        self.tau_max, self.v_max, self.q_min, self.q_max = inf, inf.copy(), -inf, inf.copy()
+
+    def __repr__(self):
+        return (f"Planar2R(l1={self.l1}, l2={self.l2}, r1={self.r1}, r2={self.r2}, "
+                f"m1={self.m1}, m2={self.m2}, I1={self.I1}, I2={self.I2}, "
+                f"payload={self.payload}, g={self.gravity})")
+
+    # unchecked math on float arrays (used by the simulator's inner loop)
+    def _M(self, q):
+        c2 = np.cos(q[1])
+        m12 = self.delta + self.beta * c2
+        return np.array([[self.alpha + 2.0 * self.beta * c2, m12], [m12, self.delta]])
+
+    def _C(self, q, v):
+        bs2 = self.beta * np.sin(q[1])
+        return np.array([[-bs2 * v[1], -bs2 * (v[0] + v[1])], [bs2 * v[0], 0.0]])
+
+    def _g(self, q):
+        c12 = self._k2 * np.cos(q[0] + q[1])
+        return np.array([self._k1 * np.cos(q[0]) + c12, c12])
+
+    def _h(self, q, v):
+        return self._C(q, v) @ v + self._g(q)
+
+    def _rnea(self, q, v, a):
+        return self._M(q) @ a + self._h(q, v)
+
+    def _aba(self, q, v, tau):
+        return np.linalg.solve(self._M(q), tau - self._h(q, v))
+
+    def M(self, q):
+        """Joint-space inertia matrix M(q) (seed 002, 2R example)."""
+        return self._M(self._q(q))
+
+    def C(self, q, v):
+        """Coriolis/centrifugal matrix in Christoffel form, so that M' - 2C is skew (seed 002)."""
+        return self._C(self._q(q), self._v(v))
+
+    def g(self, q):
+        """Gravity torque g(q) = dU/dq for gravity along -y.
+
+        >>> np.round(Planar2R().g([np.pi / 2, 0.0]), 12) + 0.0
+        array([0., 0.])
+        """
+        return self._g(self._q(q))
+
+    def h(self, q, v):
+        """Nonlinear effects h(q, v) = C(q, v) v + g(q) (seed 000 eq. (1))."""
+        return self._h(self._q(q), self._v(v))
+
+    def inverse_dynamics(self, q, v, a):
+        """tau = M(q) a + h(q, v) (seed 000 eq. (1))."""
+        return self._rnea(self._q(q), self._v(v), self._v(a, "a"))
+
+    def forward_dynamics(self, q, v, tau):
+        """a = M(q)^-1 (tau - h(q, v)) (seed 000 eq. (1))."""
+        return self._aba(self._q(q), self._v(v), self._v(tau, "tau"))
+
+    def energy(self, q, v):
+        """Mechanical energy 1/2 v^T M v + U(q), U = k1 sin q1 + k2 sin(q1 + q2) (seed 003, Lyapunov).
+
+        >>> float(np.round(Planar2R().energy([0.0, 0.0], [1.0, 0.0]), 4))
+        20.3701
+        """
+        q, v = self._q(q), self._v(v)
+        return float(0.5 * v @ self._M(q) @ v + self._k1 * np.sin(q[0]) + self._k2 * np.sin(q[0] + q[1]))
+
+    def fk(self, q):
+        """Tip position (x, y).
+
+        >>> Planar2R().fk([0.0, np.pi / 2])
+        array([1., 1.])
+        """
+        q1, q2 = self._q(q)
+        return np.array([self.l1 * np.cos(q1) + self.l2 * np.cos(q1 + q2),
+                         self.l1 * np.sin(q1) + self.l2 * np.sin(q1 + q2)])
+
+    def jacobian(self, q):
+        """Tip Jacobian d fk / dq (2 x 2)."""
+        q1, q2 = self._q(q)
+        s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q1 + q2), np.cos(q1 + q2)
+        return np.array([[-self.l1 * s1 - self.l2 * s12, -self.l2 * s12],
+                         [self.l1 * c1 + self.l2 * c12, self.l2 * c12]])
+
+    position_jacobian = jacobian
+
+    def dJv(self, q, v):
+        """Tip acceleration bias J'(q, v) v, so that x'' = J a + J' v."""
+        q1, q2 = self._q(q)
+        v1, v2 = self._v(v)
+        w1, w12 = v1**2, (v1 + v2) ** 2
+        return np.array([-self.l1 * np.cos(q1) * w1 - self.l2 * np.cos(q1 + q2) * w12,
+                         -self.l1 * np.sin(q1) * w1 - self.l2 * np.sin(q1 + q2) * w12])
+
+    position_dJv = dJv
+
+    def ik(self, p, elbow_up=True):
+        """Joint angles reaching the tip position ``p`` (law of cosines).
+
+        ``elbow_up=True`` picks q2 <= 0 (elbow above the line base-tip for a tip
+        to the right of the base), ``False`` the mirror solution q2 >= 0.
+        Raises ``ValueError`` if ``p`` is outside the annulus |l1 - l2| <= |p| <= l1 + l2.
+
+        >>> np.round(Planar2R().ik([1.0, 1.0], elbow_up=False), 6)
+        array([0.      , 1.570796])
+        """
+        x, y = as_vector(p, "p", 2)
+        r2 = x * x + y * y
+        c2 = (r2 - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
+        if not -1.0 - 1e-12 <= c2 <= 1.0 + 1e-12:
+            raise ValueError(
+                f"p={np.array([x, y])} is outside the workspace: |p| = {np.sqrt(r2):.4g} m, "
+                f"expected {abs(self.l1 - self.l2):.4g} <= |p| <= {self.l1 + self.l2:.4g} m")
+        q2 = np.arccos(np.clip(c2, -1.0, 1.0))
+        if elbow_up:
+            q2 = -q2
+        q1 = np.arctan2(y, x) - np.arctan2(self.l2 * np.sin(q2), self.l1 + self.l2 * np.cos(q2))
+        return np.array([q1, q2])
+
+
+class PinRobot(_RobotChecks):
+    """Any fixed-base pinocchio model with a tip frame, behind the common robot interface.
+
+    Explicit ``model``/``data`` as in pinocchio's examples; each method runs one
+    algorithm. Jacobians are expressed in the world-aligned frame at the tip
+    (``pin.LOCAL_WORLD_ALIGNED``). Limits come from the model (URDF).
+
+    >>> import pinocchio as pin
+    >>> arm = PinRobot.planar2r()
+    >>> np.allclose(arm.M([0.3, -0.7]), Planar2R().M([0.3, -0.7]), atol=1e-10)
+    True
+    """
+
+    def __init__(self, model, frame, visual_model=None, collision_model=None, name=None):
+        import pinocchio as pin
+
+        self._pin = pin
+        self.model = model
+        self.data = model.createData()
+        if not model.existFrame(frame):
+            raise ValueError(f"frame={frame!r} is not a frame of the model; "
+                             f"expected one of {[f.name for f in model.frames]}")
+        if model.nq != model.nv:
+            raise ValueError(f"model must have nq == nv (revolute/prismatic joints), "
+                             f"got nq={model.nq}, nv={model.nv}")
+        self.frame = frame
+        self.frame_id = model.getFrameId(frame)
+        self.visual_model, self.collision_model = visual_model, collision_model
+        self.name = name or model.name
+        self.nq, self.nv = model.nq, model.nv
+        self.tau_max = np.array(model.effortLimit, dtype=float)
+        self.v_max = np.array(model.velocityLimit, dtype=float)
+        self.q_min = np.array(model.lowerPositionLimit, dtype=float)
+        self.q_max = np.array(model.upperPositionLimit, dtype=float)
+        self._zero = np.zeros(self.nv)
+        self._J = np.zeros((6, self.nv))
+
+    def __repr__(self):
+        return f"PinRobot({self.name!r}, nq={self.nq}, frame={self.frame!r})"
+
+    # -- constructors -------------------------------------------------------
+    @classmethod
+    def planar2r(cls, l1=1.0, l2=1.0, r1=0.773, r2=0.583, m1=12.456, m2=12.456,
+                 I1=1.042, I2=1.042, payload=0.0, g=9.81):
+        """The :class:`Planar2R` arm built as a pinocchio model (same parameters).
+
+        Two revolute z joints in the x-y plane, gravity along -y, the payload a
+        point mass on link 2 at the tip, and a ``"tip"`` frame there.
+        """
+        import pinocchio as pin
+
+        ref = Planar2R(l1, l2, r1, r2, m1, m2, I1, I2, payload, g)  # validates the numbers
+        model = pin.Model()
+        model.name = "planar2r"
+        parent = 0
+        for i, (offset, length, r, m, inertia) in enumerate(
+                [(0.0, ref.l1, ref.r1, ref.m1, ref.I1), (ref.l1, ref.l2, ref.r2, ref.m2, ref.I2)]):
+            placement = pin.SE3(np.eye(3), np.array([offset, 0.0, 0.0]))
+            parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}")
+            body = pin.Inertia(m, np.array([r, 0.0, 0.0]), np.diag([inertia, inertia, inertia]))
+            model.appendBodyToJoint(parent, body, pin.SE3.Identity())
+        tip = pin.SE3(np.eye(3), np.array([ref.l2, 0.0, 0.0]))
+        if ref.payload > 0.0:
+            model.appendBodyToJoint(parent, pin.Inertia(ref.payload, tip.translation, np.zeros((3, 3))),
+                                    pin.SE3.Identity())
+        model.addFrame(pin.Frame("tip", parent, tip, pin.FrameType.OP_FRAME))
+        model.gravity.linear = np.array([0.0, -ref.gravity, 0.0])
+        n = model.nv
+        model.effortLimit, model.velocityLimit = np.full(n, np.inf), np.full(n, np.inf)
+        model.lowerPositionLimit, model.upperPositionLimit = np.full(n, -np.inf), np.full(n, np.inf)
+        return cls(model, "tip", name="planar2r")
+
+    @classmethod
+    def ur5(cls, frame="tool0"):
+        """The UR5 arm from example-robot-data, with its URDF torque and velocity limits."""
+        import example_robot_data
+
+        robot = example_robot_data.load("ur5")
+        return cls(robot.model, frame, robot.visual_model, robot.collision_model, name="ur5")
+
+    # -- dynamics -------------------------------------------------------------
+    def M(self, q):
+        """Joint-space inertia matrix, pinocchio CRBA (upper triangle mirrored)."""
+        M = self._pin.crba(self.model, self.data, self._q(q))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def C(self, q, v):
+        """Coriolis matrix (Christoffel form), ``pin.computeCoriolisMatrix``."""
+        return self._pin.computeCoriolisMatrix(self.model, self.data, self._q(q), self._v(v)).copy()
+
+    def g(self, q):
+        """Generalized gravity g(q), ``pin.computeGeneralizedGravity``."""
+        return self._pin.computeGeneralizedGravity(self.model, self.data, self._q(q)).copy()
+
+    def h(self, q, v):
+        """Nonlinear effects C(q, v) v + g(q), ``pin.nonLinearEffects``."""
+        return self._pin.nonLinearEffects(self.model, self.data, self._q(q), self._v(v)).copy()
+
+    def _rnea(self, q, v, a):
+        return self._pin.rnea(self.model, self.data, q, v, a)
+
+    def _aba(self, q, v, tau):
+        return self._pin.aba(self.model, self.data, q, v, tau)
+
+    def inverse_dynamics(self, q, v, a):
+        """tau = M a + h, ``pin.rnea`` (seed 000 eq. (1))."""
+        return self._pin.rnea(self.model, self.data, self._q(q), self._v(v), self._v(a, "a")).copy()
+
+    def forward_dynamics(self, q, v, tau):
+        """a = M^-1 (tau - h), ``pin.aba`` (seed 000 eq. (1))."""
+        return self._pin.aba(self.model, self.data, self._q(q), self._v(v), self._v(tau, "tau")).copy()
+
+    def energy(self, q, v):
+        """Mechanical energy 1/2 v^T M v + U(q), ``pin.computeMechanicalEnergy``."""
+        return float(self._pin.computeMechanicalEnergy(self.model, self.data, self._q(q), self._v(v)))
+
+    # -- kinematics -----------------------------------------------------------
+    def pose(self, q):
+        """4 x 4 homogeneous transform of the tip frame in the world."""
+        pin = self._pin
+        pin.framesForwardKinematics(self.model, self.data, self._q(q))
+        return self.data.oMf[self.frame_id].homogeneous.copy()
+
+    def fk(self, q):
+        """Tip frame position in the world (3-vector)."""
+        return self.pose(q)[:3, 3]
+
+    def jacobian(self, q):
+        """6 x n tip Jacobian (linear; angular) in the world-aligned frame."""
+        pin = self._pin
+        return pin.computeFrameJacobian(self.model, self.data, self._q(q), self.frame_id,
+                                        pin.LOCAL_WORLD_ALIGNED).copy()
+
+    def position_jacobian(self, q):
+        """3 x n Jacobian of the tip position ``fk``."""
+        return self.jacobian(q)[:3]
+
+    def dJv(self, q, v):
+        """6-vector J'(q, v) v: the tip's classical acceleration when a = 0."""
+        pin = self._pin
+        pin.forwardKinematics(self.model, self.data, self._q(q), self._v(v), self._zero)
+        acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.frame_id,
+                                                pin.LOCAL_WORLD_ALIGNED)
+        return acc.vector.copy()
+
+    def position_dJv(self, q, v):
+        """3-vector J'v of the tip position, so that p'' = J a + J' v."""
+        return self.dJv(q, v)[:3]
