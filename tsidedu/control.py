@@ -23,7 +23,7 @@ def pd(q, v, q_ref, v_ref, Kp, Kd):
     """PD law tau = -Kp e - Kd e' (seed 000 eq. (5) without gravity; seed 003 "PD control").
 
     >>> pd([0.1, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], Kp=100.0, Kd=20.0)
-    array([-10.,  -0.])
+    array([-10.,   0.])
     """
     e, de = _errors(q, v, q_ref, v_ref)
     n = e.size
