@@ -12,7 +12,7 @@ import sys
 def _demo(args):
     from . import demos
 
-    return demos.run(args.name, **vars(args))
+    return demos.run(**vars(args))
 
 
 def _course(action):
