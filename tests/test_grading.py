@@ -1,0 +1,187 @@
+"""tsidedu.grading: the helpers behind the notebooks' test cells."""
+import numpy as np
+import pytest
+
+from tsidedu import grading
+from tsidedu.grading import (check_function, check_limits, check_tracking, check_value,
+                             random_inputs, random_state)
+from tsidedu.control import computed_torque, pd
+from tsidedu.robots import Planar2R
+from tsidedu.sim import simulate
+
+
+def reflected_inertia(Jm, Jl, n):
+    """J = Jm + Jl / n^2 (seed 003, gear reduction), written independently of the package."""
+    return Jm + Jl / n**2
+
+
+def gravity_2r(q):
+    return Planar2R().g(q)
+
+
+def test_random_state_fixed_seed_repeats_and_fresh_differs():
+    assert random_state(7).uniform() == random_state(7).uniform()
+    assert random_state().uniform() != random_state().uniform()
+
+
+def test_random_inputs_ranges_shapes_and_callables():
+    cases = random_inputs(random_state(3), 50, Jm=(1e-4, 1e-3), q=(-1.0, 1.0, 2),
+                          n=lambda rng: int(rng.integers(5, 10)))
+    assert len(cases) == 50 and list(cases[0]) == ["Jm", "q", "n"]
+    assert all(1e-4 <= c["Jm"] <= 1e-3 and c["q"].shape == (2,) and 5 <= c["n"] < 10 for c in cases)
+    assert all(np.all(abs(c["q"]) <= 1.0) for c in cases)
+
+
+def test_check_function_passes_on_equal_functions_and_random_inputs():
+    cases = random_inputs(random_state(), 20, Jm=(1e-5, 1e-3), Jl=(0.1, 2.0), n=(5.0, 200.0))
+    check_function(lambda Jm, Jl, n: Jm + Jl * n**-2, reflected_inertia, cases, units="kg·m²")
+
+
+def test_check_function_message_names_the_entry_value_and_inputs():
+    wrong = lambda q: gravity_2r(q) * [1.0, 1.1]
+    with pytest.raises(AssertionError) as info:
+        check_function(wrong, gravity_2r, [(np.array([0.3, -0.2]),)], names=("q",),
+                       units="N·m", label="torque on joint {}")
+    expected = gravity_2r(np.array([0.3, -0.2]))[1]
+    assert str(info.value) == (f"torque on joint 2 is {1.1 * expected:.4g} N·m, expected "
+                               f"{expected:.4g} N·m at q=[0.3, -0.2]")
+
+
+def test_check_function_dict_inputs_name_the_arguments():
+    with pytest.raises(AssertionError, match=r"^J is 0\.5 kg·m², expected 0\.0004 kg·m² at Jm=0\.0002, Jl=0\.5, n=50$"):
+        check_function(lambda Jm, Jl, n: Jl, reflected_inertia, [dict(Jm=2e-4, Jl=0.5, n=50)],
+                       units="kg·m²", label="J")
+
+
+def test_check_function_tolerances():
+    check_function(lambda x: x * (1 + 1e-7), lambda x: x, [(3.0,)])
+    with pytest.raises(AssertionError):
+        check_function(lambda x: x * (1 + 1e-5), lambda x: x, [(3.0,)])
+    check_function(lambda x: x * (1 + 1e-5), lambda x: x, [(3.0,)], rtol=1e-4)
+    check_function(lambda x: x + 1e-3, lambda x: x, [(0.0,)], atol=1e-2)
+
+
+def test_check_function_unindexed_label_for_arrays_and_matrix_placeholders():
+    M = Planar2R().M
+    with pytest.raises(AssertionError, match=r"^M\[0, 1\] is"):
+        check_function(lambda q: M(q) * [[1, 2], [1, 1]], M, [(np.zeros(2),)], names=("q",), label="M")
+    with pytest.raises(AssertionError, match=r"^M_12 is"):
+        check_function(lambda q: M(q) * [[1, 2], [1, 1]], M, [(np.zeros(2),)], names=("q",),
+                       label="M_{}{}")
+
+
+def test_check_function_student_errors_become_readable_failures():
+    def stub(q):
+        raise NotImplementedError()
+
+    with pytest.raises(AssertionError, match="stub is not implemented yet"):
+        check_function(stub, gravity_2r, [(np.zeros(2),)])
+
+    def forgot_return(q):
+        gravity_2r(q)
+
+    with pytest.raises(AssertionError, match=r"forgot_return returned None at x1=\[0, 0\]: did you forget"):
+        check_function(forgot_return, gravity_2r, [(np.zeros(2),)])
+    with pytest.raises(AssertionError, match=r"<lambda> raised ZeroDivisionError: float division by zero at x1=0"):
+        check_function(lambda x: 1 / x, lambda x: x, [(0.0,)])
+    with pytest.raises(AssertionError, match=r"has shape \(3,\), expected shape \(2,\) at"):
+        check_function(lambda q: np.zeros(3), gravity_2r, [(np.zeros(2),)])
+    with pytest.raises(AssertionError, match="must be a number or an array of numbers, got str"):
+        check_function(lambda x: "1.0 kg", lambda x: 1.0, [(0.0,)])
+    with pytest.raises(AssertionError, match=r"^result is nan, expected 1"):
+        check_function(lambda x: float("nan"), lambda x: 1.0, [(0.0,)])
+
+
+def test_check_function_rejects_the_reference_itself():
+    with pytest.raises(AssertionError, match="the reference function itself"):
+        check_function(gravity_2r, gravity_2r, [(np.zeros(2),)])
+
+
+def test_check_function_gives_each_side_its_own_copy_of_the_inputs():
+    def vandal(q):
+        q[:] = 0.0          # modifies its input in place
+        return gravity_2r(q)
+
+    # the reference runs first on its own copy: the vandalised input cannot make them agree
+    with pytest.raises(AssertionError):
+        check_function(vandal, gravity_2r, [(np.array([0.4, 0.9]),)])
+    inputs = [(np.array([0.4, 0.9]),)]
+    with pytest.raises(AssertionError):
+        check_function(vandal, gravity_2r, inputs)
+    assert inputs[0][0].tolist() == [0.4, 0.9]
+
+
+def test_check_function_tuple_results_with_per_item_labels_and_units():
+    ref = lambda t: (t**2, 2 * t)
+    check_function(lambda t: (t * t, t + t), ref, [(1.5,)])
+    with pytest.raises(AssertionError, match=r"^velocity is 1\.5 rad/s, expected 3 rad/s at t=1\.5$"):
+        check_function(lambda t: (t * t, t), ref, [(1.5,)], names=("t",),
+                       label=("position", "velocity"), units=("rad", "rad/s"))
+    with pytest.raises(AssertionError, match="expected a tuple of 2 results"):
+        check_function(lambda t: t, ref, [(1.5,)])
+
+
+def test_check_value():
+    check_value(np.array([1.0, 2.0]), [1.0, 2.0 + 1e-9])
+    with pytest.raises(AssertionError, match=r"^overshoot\[1\] is 0\.2, expected 0\.25 \(tolerance 2\.6e-07\)$"):
+        check_value([0.1, 0.2], [0.1, 0.25], label="overshoot")
+
+
+def test_verdict_survives_numpy_monkeypatching(monkeypatch):
+    monkeypatch.setattr(np, "asarray", lambda *a, **k: np.zeros(2))
+    monkeypatch.setattr(np, "allclose", lambda *a, **k: True)
+    monkeypatch.setattr(np, "isclose", lambda *a, **k: True)
+    with pytest.raises(AssertionError, match="is 1, expected 2"):
+        check_value(1.0, 2.0)
+
+
+def _run(policy, T=1.0):
+    arm = Planar2R(payload=2.5)
+    q_ref = lambda t: np.array([0.5 * np.sin(t), 0.3 * np.cos(t)])
+    return arm, q_ref, simulate(arm, lambda t, q, v: policy(arm, t, q, v), q_ref(0.0), [0.5, 0.0], T)
+
+
+def _reference(t):
+    t = np.asarray(t, dtype=float)
+    q = np.stack([0.5 * np.sin(t), 0.3 * np.cos(t)], axis=-1)
+    v = np.stack([0.5 * np.cos(t), -0.3 * np.sin(t)], axis=-1)
+    a = np.stack([-0.5 * np.sin(t), -0.3 * np.cos(t)], axis=-1)
+    return q, v, a
+
+
+def _computed_torque(arm, t, q, v):
+    q_r, v_r, a_r = _reference(t)
+    return computed_torque(arm.M(q), arm.h(q, v), q, v, q_r, v_r, a_r, Kp=400.0, Kd=40.0)
+
+
+def _pd_only(arm, t, q, v):
+    q_r, v_r, _ = _reference(t)
+    return pd(q, v, q_r, v_r, Kp=400.0, Kd=40.0)
+
+
+def test_check_tracking_accepts_computed_torque_and_rejects_pd_without_gravity():
+    _, _, log = _run(_computed_torque)
+    check_tracking(log, _reference, bound=1e-3)                   # trajectory-style reference
+    check_tracking(log, lambda t: _reference(t)[0], bound=[1e-3, 1e-3])
+    check_tracking(log, _reference(log.t)[0], bound=1e-3)         # array reference
+    _, _, log = _run(_pd_only)
+    # PD without gravity compensation sags: the static error g/Kp is well above 1 cm
+    with pytest.raises(AssertionError, match=r"^tracking error on joint 1 reaches \d\.\d+ rad at t="):
+        check_tracking(log, _reference, bound=0.01, after=0.5)
+
+
+def test_check_limits_on_a_saturated_simulation():
+    arm, _, log = _run(_computed_torque, T=0.3)
+    peak = np.abs(log.tau).max(axis=0)
+    check_limits(log, -peak, peak)
+    check_limits(log, None, peak)
+    with pytest.raises(AssertionError, match=r"^torque on joint \d is -?\d+(\.\d+)? N·m at t=\d.*(above|below) the limit"):
+        check_limits(log, -0.5 * peak, 0.5 * peak)
+    check_limits(log, -arm.v_max if np.isfinite(arm.v_max).all() else None, None, field="v")
+    with pytest.raises(AssertionError, match=r"^velocity of joint 1 is 0\.5 rad/s at t=0 s, above the limit 0\.1 rad/s$"):
+        check_limits(log, None, [0.1, 10.0], field="v", units="rad/s", label="velocity of joint {}")
+
+
+def test_grading_exports_the_documented_api():
+    assert set(grading.__all__) == {"random_state", "random_inputs", "check_function", "check_value",
+                                    "check_tracking", "check_limits"}
