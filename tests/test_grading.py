@@ -92,6 +92,16 @@ def test_check_function_student_errors_become_readable_failures():
         check_function(lambda x: float("nan"), lambda x: 1.0, [(0.0,)])
 
 
+def test_check_function_silences_warnings_of_a_correct_answer(recwarn):
+    def noisy(x):
+        import warnings
+        warnings.warn("ill-conditioned", RuntimeWarning)
+        return 2 * x
+
+    check_function(noisy, lambda x: 2 * x, [(1.0,)])
+    assert len(recwarn) == 0          # nbgrader scores a test cell that prints to stderr 0
+
+
 def test_check_function_rejects_the_reference_itself():
     with pytest.raises(AssertionError, match="the reference function itself"):
         check_function(gravity_2r, gravity_2r, [(np.zeros(2),)])

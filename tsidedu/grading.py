@@ -28,10 +28,16 @@ The API:
 Comparisons use ``|got - expected| <= atol + rtol |expected|`` (as :func:`numpy.isclose`)
 evaluated in plain Python floats, with the numpy functions this module needs bound when
 it is imported, so that an answer cell redefining numpy names does not change the verdict.
+
+Two nbgrader rules for test cells (nbgrader.utils.determine_grade): a test cell that
+writes to stderr scores 0, and one whose last line evaluates to a number is given that
+number as partial credit. The checks return None and silence Python warnings raised
+while the functions under test run, so a correct answer that warns still gets its points.
 """
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -110,8 +116,10 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
     for args in inputs:
         arg_names, values = _named_arguments(args, names)
         where = "at " + ", ".join(f"{k}={_fmt(v)}" for k, v in zip(arg_names, values))
-        expected = reference_fn(*_copied(values))
-        got = _call_student(student_fn, _copied(values), where)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            expected = reference_fn(*_copied(values))
+            got = _call_student(student_fn, _copied(values), where)
         _compare(got, expected, rtol, atol, units, label, where)
 
 
