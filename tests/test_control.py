@@ -433,8 +433,11 @@ def test_bad_input(arm2r):
     task = (I2, z2, I2, z2, z2, z2, z2, z2, z2, 1.0, 1.0)
     with pytest.raises(ValueError, match="J .* full row rank"):
         operational_space(I2, z2, [[1.0, 0.0], [2.0, 0.0]], *task[3:])
-    with pytest.raises(ValueError, match="M must be symmetric positive definite"):
-        operational_space(-I2, *task[1:])
+    for M in (-I2, [[1.0, 0.5], [0.0, 1.0]]):
+        with pytest.raises(ValueError, match="M must be symmetric positive definite"):
+            operational_space(M, *task[1:])
+    with pytest.raises(ValueError, match="Kb must be a real number"):
+        PID(1.0, 1.0, 1.0, n=2, tau_max=[1.0, 1.0], Kb="fast")
     with pytest.raises(ValueError, match="damping must be >= 0"):
         task_inverse_dynamics(*task, damping=-0.1)
     with pytest.raises(ValueError, match="q and v must be given with q_posture"):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._checks import as_gain, as_matrix, as_positive, as_vector
+from ._checks import as_finite_scalar, as_gain, as_matrix, as_positive, as_vector
 from .robots import PinRobot, Planar2R
 
 __all__ = ["pd", "pd_gravity", "computed_torque", "feedforward", "PID",
@@ -190,7 +190,7 @@ def _limits(tau_min, tau_max, n):
 
 
 def _nonnegative(x, name, n):
-    a = as_vector(np.full(n, x, dtype=float) if np.ndim(x) == 0 else x, name, n)
+    a = as_vector(np.full(n, as_finite_scalar(x, name)) if np.ndim(x) == 0 else x, name, n)
     if np.any(a < 0):
         raise ValueError(f"{name} must be >= 0, got {a}")
     return a
@@ -400,6 +400,8 @@ class _TaskSpace:
         self.h = as_vector(h, "h", self.n)
         self.dJv = as_vector(dJv, "dJv", self.m)
         try:
+            if not np.allclose(self.M, self.M.T, rtol=1e-10, atol=1e-12 * np.abs(self.M).max()):
+                raise LinAlgError("not symmetric")
             self._chol = cho_factor(self.M)
         except LinAlgError:
             raise ValueError("M must be symmetric positive definite (an inertia matrix)") from None
