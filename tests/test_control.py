@@ -70,7 +70,7 @@ def test_reference_policy_tracks_a_cubic(arm2r):
     log = simulate(arm2r, reference_policy(ctrl, traj), q0, np.zeros(2), T=1.5)
     a_max = 6 * np.abs(qf - q0).max() / tf**2
     err = np.abs(log.q - traj(log.t)[0]).max()
-    assert 0 < err <= 1e-3 * a_max * Kd / (2 * Kp)          # measured 6.2e-4 rad vs 7.2e-4
+    assert 0 < err <= 1e-3 * a_max * Kd / (2 * Kp)          # measured 2.5e-4 rad vs 2.7e-4
     assert ctrl.policy(traj)(0.3, q0, np.zeros(2)) == pytest.approx(reference_policy(ctrl, traj)(0.3, q0, np.zeros(2)))
 
 
@@ -189,7 +189,7 @@ def non_singular_ur5(rng):
 @pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
 def test_jacobian_transpose_converges_from_random_starts(robot_name, request, rng):
     """Eq. (8.110) from rest at 10 random non-singular starts to the tip position of another random
-    configuration: |x - x_ref| < 1 mm after 2.5 s (measured max 3e-8 m 2R, 6e-5 m UR5).
+    configuration: |x - x_ref| < 1 mm after 2.5 s (measured max 1.9e-4 m 2R, 5.8e-5 m UR5).
     The UR5 position task is redundant, so a joint damping 2 N m s/rad damps the null space."""
     robot = request.getfixturevalue(robot_name)
     if robot_name == "arm2r":
