@@ -118,7 +118,7 @@ def _nbgrader(args, cwd, timeout=SUBMISSION_TIMEOUT):
     if proc.returncode == 0:
         return True, ""
     why = _reason(out + err) or f"nbgrader {args[0]} exited with status {proc.returncode}"
-    return False, why if len(why) <= 160 else why[:157] + "..."
+    return False, why if len(why) <= 100 else why[:97] + "..."
 
 
 def _reason(log):
@@ -312,6 +312,7 @@ class Submission:
     score: float = 0.0
     points: float = 0.0
     lost: tuple = ()          # ((grade_id, points lost, why), ...) from the autograded notebook
+    errors: tuple = ()        # errors raised by the other cells (answers, examples)
     seconds: float = 0.0
 
     @property
@@ -377,6 +378,8 @@ def _autograde(w, student, assignment, i, n):
         result.score = sum(s for _, s, _, _ in scored)
         result.points = sum(p for _, _, p, _ in scored)
         result.lost = tuple((g, p - s, why) for g, s, p, why in scored if s < p)
+        result.errors = tuple(_first_error(cell) for cell in nb.cells
+                              if not _is_test(cell) and _first_error(cell))
     elif ok:
         result.why = "nbgrader wrote no autograded notebook"
     print(f"{result.score:g}/{result.points:g}" if result.graded else f"NOT GRADED: {result.why}",
@@ -424,7 +427,9 @@ def _print_table(c, results):
         print(f"{s:<{width}}  " + "  ".join(cells))
     notes = [f"  {r.student} / {r.assignment}: not graded: {r.why}" for r in results if not r.graded]
     notes += [f"  {r.student} / {r.assignment}: -{sum(x[1] for x in r.lost):g} in {len(r.lost)} "
-              f"test cell(s), first {r.lost[0][0]}: {r.lost[0][2][:160]}" for r in results if r.graded and r.lost]
+              f"test cell(s), first {r.lost[0][0]}: {r.lost[0][2][:120]}"
+              + (f"; {len(r.errors)} other cell(s) raised, first {r.errors[0][:80]}" if r.errors else "")
+              for r in results if r.graded and r.lost]
     if notes:
         print("\nwhy points were lost:")
         print("\n".join(notes))
@@ -442,8 +447,9 @@ def make_samples(course="course"):
 
     - ``perfect``: every answer cell holds the solution code;
     - ``two_wrong``: as perfect, but the last two answer cells that are tested have a sign
-      error (every ``return x`` becomes ``return -(x)``; a cell without ``return`` has its
-      last top-level assignment negated; a cell that cannot be parsed keeps the stub);
+      error (every ``return x`` becomes ``return -(x)``, each item of a returned tuple is
+      negated; a cell without ``return`` has its last top-level assignment negated; a cell
+      that cannot be parsed keeps the stub);
     - ``untouched``: the release as handed out;
     - ``import_error``: as perfect, with ``import tsidedu.nonexistent`` heading the first
       editable code cell and every answer cell;
@@ -499,14 +505,16 @@ def _tested_answers(nb):
 
 
 class _Negate(ast.NodeTransformer):
-    """``return x`` -> ``return -(x)``, counting the changes."""
+    """``return x`` -> ``return -(x)`` (``return a, b`` -> ``return -(a), -(b)``), counting changes."""
 
     changed = 0
 
     def visit_Return(self, node):
-        if node.value is not None:
+        if isinstance(node.value, ast.Tuple):
+            node.value.elts = [ast.UnaryOp(ast.USub(), e) for e in node.value.elts]
+        elif node.value is not None:
             node.value = ast.UnaryOp(ast.USub(), node.value)
-            self.changed += 1
+        self.changed += node.value is not None
         return node
 
 
@@ -516,6 +524,9 @@ def _sign_error(source):
     >>> print(_sign_error("def f(x):\\n    return 2 * x"))
     def f(x):
         return -(2 * x)
+    >>> print(_sign_error("def g(a):\\n    return a, 2 * a"))
+    def g(a):
+        return (-a, -(2 * a))
     >>> print(_sign_error("F = m * a"))
     F = -(m * a)
     """
