@@ -1,0 +1,17 @@
+"""Visualisation for the course: meshcat viewers, matplotlib plots, notebook sliders (SPEC section 6).
+
+* :func:`viewer` -- the 2R (links, joints, tip) or the UR5 (its meshes) in meshcat, on one
+  server per kernel bound to 127.0.0.1 (:mod:`tsidedu.viz.server`); a :class:`NullViewer`
+  that starts nothing when grading (``NBGRADER_EXECUTION``) or headless (``TSIDEDU_HEADLESS=1``).
+* ``plot_*`` -- tracking errors, torques against limits, step responses (:mod:`tsidedu.viz.plots`).
+* :func:`gain_sliders` -- ipywidgets sliders that re-simulate and replay (:mod:`tsidedu.viz.widgets`).
+"""
+from .meshcat_viewer import CAMERA_PRESETS, NullViewer, RecordingWindow, Viewer, viewer
+from .plots import (plot_cartesian_error, plot_step_response, plot_torques, plot_tracking,
+                    plot_tracking_error)
+from .server import close_servers, get_server, headless
+from .widgets import gain_sliders
+
+__all__ = ["viewer", "Viewer", "NullViewer", "RecordingWindow", "CAMERA_PRESETS", "headless",
+           "get_server", "close_servers", "plot_tracking_error", "plot_cartesian_error",
+           "plot_torques", "plot_tracking", "plot_step_response", "gain_sliders"]

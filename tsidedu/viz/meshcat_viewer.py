@@ -1,0 +1,507 @@
+"""meshcat views of the course arms: the 2R as simple geometry, the UR5 with its meshes (SPEC section 6).
+
+:func:`viewer` returns a :class:`Viewer` on the process's meshcat server
+(:mod:`tsidedu.viz.server`, 127.0.0.1) or, when grading or in headless tests, a
+:class:`NullViewer` with the same methods that starts nothing and only records.
+
+Scene layout (meshcat paths below ``/meshcat``)::
+
+    tsidedu                 robot coordinates -> meshcat's z-up world (the 2R's +y goes up)
+    tsidedu/robot/...       links (cylinders), joints (spheres) or pinocchio meshes
+    tsidedu/tip             tip marker
+    tsidedu/paths/NAME      lines (reference and actual tip paths)
+    tsidedu/targets/NAME    target frames
+    tsidedu/env/NAME        walls / planes of the force lectures
+
+A recording (``play``) is a meshcat animation, played by the browser at real speed
+and embedded by :meth:`Viewer.save_html` in a self-contained HTML file.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .._checks import as_positive, as_vector
+from ..robots import Planar2R, PinRobot
+from .server import _meshcat, get_server, headless
+
+__all__ = ["viewer", "Viewer", "NullViewer", "RecordingWindow", "CAMERA_PRESETS"]
+
+ROOT = "tsidedu"
+COLORS = {"link": 0x4C72B0, "joint": 0x333333, "tip": 0xD62728, "skeleton_fallback": 0xFF8C00,
+          "reference": 0x2CA02C, "actual": 0xD62728, "target": 0x9467BD, "wall": 0x8C8C8C}
+#: eye directions (world, z up) of the camera presets; the camera looks at the framed point
+CAMERA_PRESETS = {"front": (0.0, -1.0, 0.25), "iso": (1.0, -1.0, 0.75),
+                  "side": (1.0, 0.0, 0.25), "top": (0.0, -0.05, 1.0)}
+_FOV = np.deg2rad(75.0)                 # meshcat's default perspective camera
+
+
+class RecordingWindow:
+    """A meshcat window with no server: the scene is kept in this process.
+
+    It runs meshcat's own server-side scene logic (``ZMQWebSocketBridge.handle_zmq``)
+    on each command, so :meth:`get_scene` returns exactly the HTML that the server's
+    ``static_html()`` would. ``commands`` lists ``(type, path)`` of what was sent.
+    """
+
+    web_url = None
+
+    class _Reply:
+        data = b""
+
+        def send(self, data):
+            self.data = data
+
+    def __init__(self):
+        self.tree = _meshcat().servers.tree.SceneTree()
+        self.commands = []
+        self.zmq_socket = self._Reply()
+
+    def forward_to_websockets(self, frames):
+        """No browser is connected."""
+
+    def _handle(self, frames):
+        _meshcat().servers.zmqserver.ZMQWebSocketBridge.handle_zmq(self, frames)
+
+    def send(self, command):
+        import umsgpack
+
+        data = command.lower()
+        self.commands.append((data["type"], data["path"]))
+        self._handle([data["type"].encode(), data["path"].encode(), umsgpack.packb(data)])
+
+    def get_scene(self):
+        self._handle([b"get_scene"])
+        return self.zmq_socket.data.decode("utf-8")
+
+
+# ---------------------------------------------------------------- geometry helpers
+def _pad3(p):
+    p = np.asarray(p, dtype=float)
+    return np.concatenate([p, np.zeros(p.shape[:-1] + (3 - p.shape[-1],))], axis=-1)
+
+
+def _transform(R=np.eye(3), p=np.zeros(3)):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def _frame_from_axis(axis, column):
+    """A rotation whose ``column`` (0 = x, 1 = y) is the unit vector ``axis``."""
+    a = axis / np.linalg.norm(axis)
+    helper = np.eye(3)[np.argmin(np.abs(a))]
+    b = np.cross(a, helper)
+    b /= np.linalg.norm(b)
+    c = np.cross(a, b)
+    cols = [a, b, c] if column == 0 else [c, a, b]
+    return np.column_stack(cols)
+
+
+def _up_rotation(robot):
+    """Rotation from robot coordinates to meshcat's world, taking -gravity to +z.
+
+    >>> np.round(_up_rotation(Planar2R()) @ [0.0, 1.0, 0.0], 12) + 0.0   # the 2R's +y goes up
+    array([0., 0., 1.])
+    """
+    if isinstance(robot, Planar2R):
+        up = np.array([0.0, 1.0, 0.0])
+    else:
+        g = np.array(robot.model.gravity.linear, dtype=float)
+        up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+    z = np.array([0.0, 0.0, 1.0])
+    axis, c = np.cross(up, z), float(up @ z)
+    if np.linalg.norm(axis) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)          # Rodrigues: rotates up onto z
+
+
+def _chain(robot, q):
+    """Joint origins (universe first) and tip of the arm at ``q``, robot coordinates (k x 3)."""
+    if isinstance(robot, Planar2R):
+        elbow = robot.l1 * np.array([np.cos(q[0]), np.sin(q[0]), 0.0])
+        return np.array([np.zeros(3), np.zeros(3), elbow, _pad3(robot.fk(q))])
+    import pinocchio as pin
+
+    model, data = robot.model, robot.data
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacement(model, data, robot.frame_id)
+    return np.array([data.oMi[i].translation for i in range(model.njoints)]
+                    + [data.oMf[robot.frame_id].translation])
+
+
+def _chain_parents(robot):
+    if isinstance(robot, Planar2R):
+        return [-1, 0, 1, 2]
+    model = robot.model
+    return [-1] + list(model.parents)[1:] + [model.frames[robot.frame_id].parentJoint]
+
+
+class _Skeleton:
+    """Links as cylinders between joint origins, joints as spheres (any robot)."""
+
+    def __init__(self, robot, q, color):
+        self.robot, self.color = robot, color
+        points = _chain(robot, q)
+        parents = _chain_parents(robot)
+        self.segments = [(parents[i], i) for i in range(1, len(points))
+                         if np.linalg.norm(points[i] - points[parents[i]]) > 1e-9]
+        self.lengths = [float(np.linalg.norm(points[b] - points[a])) for a, b in self.segments]
+        self.joints = list(range(1, len(points) - 1))
+        self.reach = float(sum(self.lengths))
+
+    def load(self, vis):
+        import meshcat.geometry as mg
+
+        radius = 0.025 * self.reach
+        link = mg.MeshPhongMaterial(color=self.color)
+        joint = mg.MeshPhongMaterial(color=COLORS["joint"])
+        for k, length in enumerate(self.lengths):
+            vis[f"{ROOT}/robot/link{k}"].set_object(mg.Cylinder(length, radius), link)
+        for j in self.joints:
+            vis[f"{ROOT}/robot/joint{j}"].set_object(mg.Sphere(1.6 * radius), joint)
+
+    def poses(self, q, points):
+        out = {}
+        for k, (a, b) in enumerate(self.segments):
+            out[f"{ROOT}/robot/link{k}"] = _transform(_frame_from_axis(points[b] - points[a], 1),
+                                                      0.5 * (points[a] + points[b]))
+        for j in self.joints:
+            out[f"{ROOT}/robot/joint{j}"] = _transform(p=points[j])
+        return out
+
+
+class _Meshes:
+    """The robot's visual meshes through pinocchio's ``MeshcatVisualizer``."""
+
+    def __init__(self, robot):
+        from pinocchio.visualize import MeshcatVisualizer
+
+        self.robot = robot
+        self.viz = MeshcatVisualizer(robot.model, None, robot.visual_model)
+
+    def load(self, vis):
+        """Send every mesh; return the names of the geometry objects that failed to load."""
+        self.viz.initViewer(viewer=vis)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            self.viz.loadViewerModel(rootNodeName=f"{ROOT}/robot")
+        messages = [str(w.message) for w in caught]
+        return [g.name for g in self.robot.visual_model.geometryObjects
+                if any(g.name in m for m in messages)]
+
+    def poses(self, q, points):
+        import pinocchio as pin
+
+        viz = self.viz
+        pin.forwardKinematics(viz.model, viz.data, q)
+        pin.updateGeometryPlacements(viz.model, viz.data, viz.visual_model, viz.visual_data)
+        return {f"{ROOT}/robot/visuals/{g.name}":
+                viz.visual_data.oMg[i].homogeneous @ np.diag(np.append(g.meshScale, 1.0))
+                for i, g in enumerate(viz.visual_model.geometryObjects)}
+
+
+def _has_meshes(robot):
+    return isinstance(robot, PinRobot) and robot.visual_model is not None and robot.visual_model.ngeoms > 0
+
+
+# ---------------------------------------------------------------- viewers
+class Viewer:
+    """A robot in meshcat: ``display(q)``, ``play(log)``, paths, targets, walls, camera, HTML export.
+
+    Parameters
+    ----------
+    robot : Planar2R or PinRobot (e.g. ``PinRobot.planar2r()``, ``PinRobot.ur5()``).
+    window : None (the process's meshcat server on ``host``, started once and reused) or a
+        meshcat window such as :class:`RecordingWindow` (no server).
+    host : interface of the server, "127.0.0.1" unless asked otherwise explicitly.
+    geometry : "auto" (meshes when the model has them, else links and joints),
+        "meshes" or "skeleton". A mesh that does not load is reported and the arm is
+        completed with the (orange) skeleton.
+    q0 : configuration displayed first (default zeros, or the robot's neutral).
+
+    >>> from tsidedu.robots import Planar2R
+    >>> v = Viewer(Planar2R(), window=RecordingWindow())
+    >>> v.display([0.3, -0.6])
+    >>> sorted({path for kind, path in v.window.commands if kind == "set_object"})[:2]
+    ['/meshcat/tsidedu/robot/joint1', '/meshcat/tsidedu/robot/joint2']
+    """
+
+    live = True
+
+    def __init__(self, robot, window=None, host="127.0.0.1", geometry="auto", q0=None):
+        meshcat = _meshcat()
+        if not isinstance(robot, (Planar2R, PinRobot)):
+            raise ValueError(f"robot must be a Planar2R or a PinRobot, got {type(robot).__name__}")
+        if geometry not in ("auto", "meshes", "skeleton"):
+            raise ValueError(f"geometry must be 'auto', 'meshes' or 'skeleton', got {geometry!r}")
+        if geometry == "meshes" and not _has_meshes(robot):
+            raise ValueError("geometry='meshes' needs a PinRobot with a visual model (e.g. PinRobot.ur5())")
+        self.robot = robot
+        self.server = get_server(host) if window is None else None
+        self.vis = self.server.visualizer if window is None else meshcat.Visualizer(window=window)
+        self.window = self.vis.window
+        self.live = window is None
+        self._animation = None
+        self.q = self._q(np.zeros(robot.nq) if q0 is None else q0)
+        self.failed_meshes = []
+        self.vis[ROOT].delete()
+        self._skeleton = _Skeleton(robot, self.q, COLORS["link"])
+        use_meshes = geometry == "meshes" or (geometry == "auto" and _has_meshes(robot))
+        self.parts = []
+        if use_meshes:
+            self.parts.append(_Meshes(robot))
+            self.failed_meshes = self.parts[0].load(self.vis)
+        if self.failed_meshes:
+            warnings.warn(f"meshcat could not load the meshes {self.failed_meshes}: "
+                          "the arm is completed with its skeleton (orange links)", stacklevel=2)
+            self.parts.append(_Skeleton(robot, self.q, COLORS["skeleton_fallback"]))
+        elif not use_meshes:
+            self.parts.append(self._skeleton)
+        for part in self.parts:
+            if isinstance(part, _Skeleton):
+                part.load(self.vis)
+        self._load_tip()
+        self.set_camera()
+        self.display(self.q)
+
+    def __repr__(self):
+        where = self.url if self.live else "no server"
+        return f"{type(self).__name__}({self.robot!r}, {where})"
+
+    @property
+    def url(self):
+        """The page to open in a browser (None without a server)."""
+        return self.server.url if self.live else None
+
+    def _q(self, q):
+        return as_vector(q, "q", self.robot.nq)
+
+    def _load_tip(self):
+        import meshcat.geometry as mg
+
+        self.vis[f"{ROOT}/tip"].set_object(mg.Sphere(0.03 * self._skeleton.reach),
+                                            mg.MeshPhongMaterial(color=COLORS["tip"]))
+
+    def poses(self, q):
+        """Transform (4 x 4, relative to the ``tsidedu`` node) of every moving node at ``q``."""
+        q = self._q(q)
+        points = _chain(self.robot, q)
+        out = {f"{ROOT}/tip": _transform(p=points[-1])}
+        for part in self.parts:
+            out.update(part.poses(q, points))
+        return out
+
+    def display(self, q):
+        """Show the arm at configuration ``q`` (seed 002: the forward kinematics)."""
+        self.q = self._q(q)
+        for path, T in self.poses(self.q).items():
+            self.vis[path].set_transform(T)
+
+    def _frames(self, log, speed, fps):
+        t = np.asarray(log.t, dtype=float)
+        q = np.asarray(log.q, dtype=float)
+        if t.ndim != 1 or t.size < 1 or q.shape != (t.size, self.robot.nq):
+            raise ValueError(f"log must have t (N,) and q (N, {self.robot.nq}), got {t.shape} and {q.shape}")
+        speed, fps = as_positive(speed, "speed"), as_positive(fps, "fps")
+        n = int(np.floor((t[-1] - t[0]) / speed * fps + 1e-9)) + 1
+        idx = np.searchsorted(t, t[0] + np.arange(n) * speed / fps - 1e-12).clip(0, t.size - 1)
+        return q[idx]
+
+    def play(self, log, speed=1.0, fps=30, wait=None, path=True):
+        """Play a simulation log (``t``, ``q``) at real time times ``speed``.
+
+        The motion is sent as a meshcat animation (the browser plays it at real speed,
+        with play/pause/time controls), kept for :meth:`save_html`; ``path=True``
+        also draws the actual tip path. ``wait`` (default: when a server runs) blocks
+        for the duration of the motion, as a live demo does.
+        """
+        import meshcat.animation as ma
+
+        frames = self._frames(log, speed, fps)
+        anim = ma.Animation(default_framerate=int(round(fps)))
+        for k, q in enumerate(frames):
+            with anim.at_frame(self.vis, k) as frame:
+                for node, T in self.poses(q).items():
+                    frame[node].set_transform(T)
+        self._animation = anim
+        if path:
+            self.show_path([_chain(self.robot, q)[-1] for q in np.asarray(log.q)], "actual")
+        self.q = frames[-1]
+        self.vis.set_animation(anim, play=True, repetitions=1)
+        if self.live if wait is None else wait:
+            time.sleep((len(frames) - 1) / fps)
+
+    def show_path(self, points, name="reference", color=None):
+        """Draw a polyline through tip positions ``points`` (N x 2 or N x 3, robot coordinates)."""
+        import meshcat.geometry as mg
+
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2 or not np.isfinite(pts).all():
+            raise ValueError(f"points must be a finite N x 2 or N x 3 array with N >= 2, got shape {pts.shape}")
+        color = COLORS.get(name, COLORS["reference"]) if color is None else color
+        self.vis[f"{ROOT}/paths/{name}"].set_object(
+            mg.Line(mg.PointsGeometry(_pad3(pts).T.astype(np.float32)),
+                    mg.LineBasicMaterial(color=color, linewidth=3)))
+
+    def show_frame(self, pose, name="target", scale=None):
+        """Draw a target frame: ``pose`` is a 4 x 4 transform or a 2/3-vector position."""
+        import meshcat.geometry as mg
+
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape not in ((4, 4), (2,), (3,)) or not np.isfinite(pose).all():
+            raise ValueError(f"pose must be a finite 4 x 4 transform or a 2- or 3-vector, got shape {pose.shape}")
+        T = pose if pose.shape == (4, 4) else _transform(p=_pad3(pose))
+        scale = 0.1 * self._skeleton.reach if scale is None else as_positive(scale, "scale")
+        node = self.vis[f"{ROOT}/targets/{name}"]
+        node["axes"].set_object(mg.triad(scale))
+        node["ball"].set_object(mg.Sphere(0.15 * scale),
+                                mg.MeshPhongMaterial(color=COLORS["target"], opacity=0.6, transparent=True))
+        node.set_transform(T)
+
+    def show_wall(self, wall, name="wall", size=None):
+        """Draw a :class:`tsidedu.sim.SpringWall` (a line for the 2R, a plane for the 6R) as a thin slab."""
+        import meshcat.geometry as mg
+
+        size = 1.5 * self._skeleton.reach if size is None else as_positive(size, "size")
+        n, p = _pad3(wall.normal), _pad3(wall.point)
+        thickness = 0.01 * self._skeleton.reach
+        self.vis[f"{ROOT}/env/{name}"].set_object(
+            mg.Box([thickness, size, size]),
+            mg.MeshPhongMaterial(color=COLORS["wall"], opacity=0.5, transparent=True))
+        self.vis[f"{ROOT}/env/{name}"].set_transform(_transform(_frame_from_axis(n, 0), p - 0.5 * thickness * n))
+
+    def set_camera(self, preset=None, target=None, distance=None):
+        """Point the camera at the arm: ``preset`` "front" (default for the 2R), "iso" (default
+        for 3-D arms), "side" or "top"; ``target`` the framed point (robot coordinates);
+        ``distance`` of the eye. meshcat's orbit controls turn about the world origin,
+        so the robot, grid and axes are shifted to put ``target`` there.
+        """
+        planar = isinstance(self.robot, Planar2R) or self.robot.name == "planar2r"
+        preset = ("front" if planar else "iso") if preset is None else preset
+        if preset not in CAMERA_PRESETS:
+            raise ValueError(f"preset must be one of {sorted(CAMERA_PRESETS)}, got {preset!r}")
+        R = _up_rotation(self.robot)
+        reach = self._skeleton.reach        # a planar arm sweeps its whole disc, a 3-D arm stays nearer its base
+        height, spread = (0.4, 1.05) if planar else (0.3, 0.65)
+        centre = R.T @ [0.0, 0.0, height * reach] if target is None else _pad3(as_vector(target, "target"))
+        distance = spread * reach / np.tan(_FOV / 2) if distance is None else as_positive(distance, "distance")
+        shift = -R @ centre
+        self.vis[ROOT].set_transform(_transform(R, shift))
+        for helper in ("/Grid", "/Axes"):
+            self.vis[helper].set_transform(_transform(p=shift))
+        eye = distance * np.array(CAMERA_PRESETS[preset]) / np.linalg.norm(CAMERA_PRESETS[preset])
+        self.vis["/Cameras/default"].set_transform(np.eye(4))
+        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [eye[0], eye[2], -eye[1]])
+
+    def html(self, loop=True):
+        """The scene and the last recording as one self-contained HTML page (meshcat's static_html)."""
+        if self._animation is not None:
+            self.vis.set_animation(self._animation, play=True, repetitions=1_000_000 if loop else 1)
+        return self.vis.static_html()
+
+    def save_html(self, path, loop=True):
+        """Write :meth:`html` to ``path`` (folders created); it opens offline from file://."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.html(loop=loop), encoding="utf-8")
+        return path
+
+    def show(self, height=400):
+        """The live viewer as a notebook cell output (an iframe on the server's page)."""
+        from IPython.display import HTML
+
+        return HTML(self._repr_html_(height))
+
+    def _repr_html_(self, height=400):
+        return (f'<div style="height: {int(height)}px; width: 100%; resize: both; overflow: hidden">'
+                f'<iframe class="tsidedu-meshcat" src="{self.url}" '
+                'style="width: 100%; height: 100%; border: none"></iframe></div>')
+
+    def clear(self):
+        """Remove everything this viewer drew."""
+        self.vis[ROOT].delete()
+
+
+_RECORDED = ("display", "play", "show_path", "show_frame", "show_wall", "set_camera", "clear")
+
+
+class NullViewer:
+    """The viewer used when grading or in headless runs: no server, no process, no port.
+
+    It has the methods of :class:`Viewer`; each call is only recorded in ``calls``
+    (``(name, args, kwargs)``) and :meth:`save_html` replays them into a
+    server-less :class:`Viewer` on a :class:`RecordingWindow`, so recordings still export.
+
+    >>> from tsidedu.robots import Planar2R
+    >>> v = NullViewer(Planar2R())
+    >>> v.display([0.1, 0.2]); v.url is None, [c[0] for c in v.calls]
+    (True, ['display'])
+    """
+
+    live = False
+    url = None
+    server = None
+
+    def __init__(self, robot, **options):
+        self.robot = robot
+        self.options = options
+        self.calls = []
+
+    def __repr__(self):
+        return f"NullViewer({self.robot!r}, {len(self.calls)} calls recorded)"
+
+    def _replay(self):
+        v = Viewer(self.robot, window=RecordingWindow(), **self.options)
+        for name, args, kwargs in self.calls:
+            getattr(v, name)(*args, **kwargs)
+        return v
+
+    def html(self, loop=True):
+        return self._replay().html(loop=loop)
+
+    def save_html(self, path, loop=True):
+        return self._replay().save_html(path, loop=loop)
+
+    def show(self, height=400):
+        from IPython.display import HTML
+
+        return HTML(self._repr_html_())
+
+    def _repr_html_(self, height=None):
+        return "<p><em>meshcat viewer off (grading or headless run): nothing to show.</em></p>"
+
+
+def _recorder(name):
+    def record(self, *args, **kwargs):
+        if name == "play":
+            kwargs.setdefault("wait", False)
+        self.calls.append((name, args, kwargs))
+
+    record.__name__ = name
+    record.__doc__ = f"Record a call to :meth:`Viewer.{name}` (no server)."
+    return record
+
+
+for _name in _RECORDED:
+    setattr(NullViewer, _name, _recorder(_name))
+
+
+def viewer(robot, host="127.0.0.1", geometry="auto", q0=None):
+    """A meshcat viewer of ``robot``: :class:`Viewer` on the shared server, or a
+    :class:`NullViewer` when :func:`tsidedu.viz.headless` (grading, headless tests).
+
+    >>> import os
+    >>> from unittest import mock
+    >>> from tsidedu.robots import Planar2R
+    >>> with mock.patch.dict(os.environ, {"NBGRADER_EXECUTION": "autograde"}):
+    ...     type(viewer(Planar2R())).__name__
+    'NullViewer'
+    """
+    if headless():
+        return NullViewer(robot, geometry=geometry, q0=q0)
+    return Viewer(robot, host=host, geometry=geometry, q0=q0)

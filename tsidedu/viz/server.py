@@ -1,0 +1,164 @@
+"""One meshcat server per process (kernel), bound to 127.0.0.1, closed at exit (SPEC section 6).
+
+meshcat-python's ``ZMQWebSocketBridge`` (the ``meshcat-server`` command) binds its
+ZMQ socket to ``host`` (127.0.0.1) but starts its web/websocket server with
+``app.listen(port)``, which listens on *every* interface (0.0.0.0 and ::); its
+command line has no host option. The ``LocalBridge`` of :func:`main` passes ``address=host`` to
+``listen``, so both sockets are local unless the caller asks for another host.
+
+``python -m tsidedu.viz.server --host 127.0.0.1 --parent PID`` runs the bridge; it
+prints ``zmq_url=...`` and ``web_url=...`` and exits when its parent process has gone
+(a killed kernel does not leave a server behind). :func:`get_server` starts it once
+per process and reuses it; :func:`headless` says when no server may start at all.
+"""
+from __future__ import annotations
+
+import argparse
+import atexit
+import contextlib
+import functools
+import io
+import os
+import subprocess
+import sys
+import tempfile
+import warnings
+
+__all__ = ["headless", "get_server", "close_servers", "MeshcatServer"]
+
+_SERVERS = {}
+
+
+def _meshcat():
+    """The meshcat package (its import of pyzmq's deprecated ioloop silenced)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.servers.tree
+        import meshcat.servers.zmqserver
+    return meshcat
+
+
+def headless():
+    """True when viewers must not start a server: nbgrader runs (``NBGRADER_EXECUTION``
+    set) or headless tests (``TSIDEDU_HEADLESS`` = 1/true/yes).
+
+    >>> from unittest import mock
+    >>> with mock.patch.dict(os.environ, {"TSIDEDU_HEADLESS": "1"}):
+    ...     headless()
+    True
+    """
+    if os.environ.get("NBGRADER_EXECUTION"):
+        return True
+    return os.environ.get("TSIDEDU_HEADLESS", "").strip().lower() in ("1", "true", "yes")
+
+
+class MeshcatServer:
+    """A meshcat server subprocess on ``host`` and a ``meshcat.Visualizer`` connected to it.
+
+    ``url`` is the page to open (``http://127.0.0.1:7000/static/`` for the first one),
+    ``pid`` the server's process id, ``visualizer`` the client. ``close()`` stops it.
+    """
+
+    def __init__(self, host="127.0.0.1", timeout=30.0):
+        import zmq
+
+        self.host = host
+        self._log = tempfile.TemporaryFile()
+        self.process = subprocess.Popen(
+            [sys.executable, "-u", "-m", "tsidedu.viz.server", "--host", host, "--parent", str(os.getpid())],
+            stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL, start_new_session=True)
+        try:
+            urls = dict(self._read_line().split("=", 1) for _ in range(2))
+            self.zmq_url, self.url = urls["zmq_url"], urls["web_url"]
+        except Exception:
+            self.close()
+            raise
+        with contextlib.redirect_stdout(io.StringIO()):     # meshcat prints the URL itself
+            self.visualizer = _meshcat().Visualizer(zmq_url=self.zmq_url)
+        socket = self.visualizer.window.zmq_socket
+        socket.setsockopt(zmq.RCVTIMEO, int(timeout * 1000))   # a dead server raises, never hangs
+        socket.setsockopt(zmq.LINGER, 0)
+
+    @property
+    def pid(self):
+        return self.process.pid
+
+    def _read_line(self):
+        line = self.process.stdout.readline().decode().strip()
+        if not line:
+            self.process.wait(timeout=10)
+            self._log.seek(0)
+            raise RuntimeError(f"the meshcat server exited (code {self.process.returncode}):\n"
+                               + self._log.read().decode(errors="replace")[-2000:])
+        return line
+
+    def alive(self):
+        return self.process.poll() is None
+
+    def close(self):
+        """Stop the server process (idempotent)."""
+        if self.alive():
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self.process.stdout.close()
+        self._log.close()
+
+    def __repr__(self):
+        return f"MeshcatServer(url={self.url!r}, pid={self.pid}, alive={self.alive()})"
+
+
+def get_server(host="127.0.0.1"):
+    """The process's meshcat server on ``host``: started on first use, then reused.
+
+    Bound to 127.0.0.1 unless ``host`` says otherwise (e.g. "0.0.0.0" to serve a
+    classroom network, explicitly). Stopped by :func:`close_servers` at exit.
+    """
+    server = _SERVERS.get(host)
+    if server is None or not server.alive():
+        server = _SERVERS[host] = MeshcatServer(host)
+        print(f"meshcat viewer: {server.url}")
+    return server
+
+
+@atexit.register
+def close_servers():
+    """Stop every server this process started (registered with ``atexit``)."""
+    while _SERVERS:
+        _SERVERS.popitem()[1].close()
+
+
+def main(argv=None):
+    """Run a ``LocalBridge`` until killed or until the parent process exits."""
+    import tornado.ioloop
+    from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    class LocalBridge(ZMQWebSocketBridge):
+        """``ZMQWebSocketBridge`` whose web server listens on ``host`` only."""
+
+        def make_app(self):
+            app = super().make_app()
+            app.listen = functools.partial(app.listen, address=self.host)
+            return app
+
+    parser = argparse.ArgumentParser(description="meshcat server bound to one host")
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--parent", type=int, default=None, help="exit when this process is gone")
+    args = parser.parse_args(argv)
+    bridge = LocalBridge(host=args.host)
+    print(f"zmq_url={bridge.zmq_url}\nweb_url={bridge.web_url}", flush=True)
+    sys.stdout = sys.stderr                                 # nobody reads stdout any more
+    if args.parent is not None:
+        def watch():
+            if os.getppid() != args.parent:
+                tornado.ioloop.IOLoop.current().stop()
+        tornado.ioloop.PeriodicCallback(watch, 1000).start()
+    bridge.run()
+
+
+if __name__ == "__main__":
+    main()

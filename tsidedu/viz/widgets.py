@@ -1,0 +1,99 @@
+"""Notebook sliders for live demos: change a gain, re-simulate, replay (SPEC section 1, lecturers).
+
+>>> panel = gain_sliders(lambda wn, zeta: {"wn": wn, "zeta": zeta}, wn=(10.0, 1.0, 50.0), zeta=(1.0, 0.1, 2.0))
+>>> panel.sliders["wn"].value = 20.0          # what dragging the slider does
+>>> panel.log
+{'wn': 20.0, 'zeta': 1.0}
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["gain_sliders", "GainSliders", "DEFAULT_RANGES"]
+
+#: (value, min, max, step) of the default sliders
+DEFAULT_RANGES = {"wn": (20.0, 1.0, 100.0, 1.0), "zeta": (1.0, 0.1, 3.0, 0.05),
+                  "model_error": (0.0, -50.0, 50.0, 1.0), "tau_limit": (500.0, 10.0, 1000.0, 10.0)}
+LABELS = {"wn": "ω_n [rad/s]", "zeta": "ζ", "model_error": "model error [%]", "tau_limit": "τ max [N·m]",
+          "Kp": "Kp", "Kd": "Kd"}
+
+
+class GainSliders:
+    """Sliders bound to ``simulate_fn(**values) -> log``; each change re-simulates, then
+    ``viewer.play(log)`` and ``plot_fn(log)`` (a Figure shown below the sliders).
+
+    ``sliders`` maps names to ipywidgets ``FloatSlider``; ``log`` is the last result,
+    ``widget`` the ``VBox`` shown in the notebook (the object displays as it).
+    A failing simulation (unstable gains, bad value) shows its message instead of raising.
+    """
+
+    def __init__(self, simulate_fn, viewer=None, plot_fn=None, **ranges):
+        import ipywidgets as w
+
+        if not callable(simulate_fn):
+            raise ValueError(f"simulate_fn must be callable (**values) -> log, got {type(simulate_fn).__name__}")
+        ranges = {k: v for k, v in (ranges or DEFAULT_RANGES).items() if v is not None}
+        if not ranges:
+            raise ValueError("give at least one slider range, e.g. wn=(20, 1, 100)")
+        self.simulate_fn, self.viewer, self.plot_fn = simulate_fn, viewer, plot_fn
+        self.sliders = {name: self._slider(w, name, spec) for name, spec in ranges.items()}
+        self.status = w.HTML()
+        self.output = w.Output()
+        self.log = None
+        self.error = None
+        self.widget = w.VBox([*self.sliders.values(), self.status, self.output])
+        for slider in self.sliders.values():
+            slider.observe(lambda change: self.update(), names="value")
+        self.update()
+
+    @staticmethod
+    def _slider(w, name, spec):
+        spec = tuple(float(x) for x in spec)
+        if len(spec) not in (3, 4) or not np.isfinite(spec).all() or not spec[1] <= spec[0] <= spec[2]:
+            raise ValueError(f"{name} must be (value, min, max[, step]) with min <= value <= max, got {spec}")
+        value, lo, hi = spec[:3]
+        step = spec[3] if len(spec) == 4 else (hi - lo) / 100.0
+        return w.FloatSlider(value=value, min=lo, max=hi, step=step, description=LABELS.get(name, name),
+                             continuous_update=False, style={"description_width": "initial"})
+
+    @property
+    def values(self):
+        return {name: slider.value for name, slider in self.sliders.items()}
+
+    def update(self):
+        """Re-simulate with the current slider values, replay, redraw."""
+        try:
+            self.log = self.simulate_fn(**self.values)
+            self.error = None
+        except Exception as exc:  # shown to the lecturer, the panel stays usable
+            self.error = exc
+            self.status.value = f"<b style='color:#d62728'>simulation failed:</b> {exc}"
+            return
+        self.status.value = ", ".join(f"{LABELS.get(k, k)} = {v:.4g}" for k, v in self.values.items())
+        if self.viewer is not None:
+            self.viewer.play(self.log, wait=False)
+        if self.plot_fn is not None:
+            self._draw()
+
+    def _draw(self):
+        import matplotlib.pyplot as plt
+        from IPython.display import display
+
+        self.output.clear_output(wait=True)
+        with self.output:
+            fig = self.plot_fn(self.log)
+            display(fig)
+            plt.close(fig)
+
+    def _repr_mimebundle_(self, **kwargs):
+        return self.widget._repr_mimebundle_(**kwargs)
+
+
+def gain_sliders(simulate_fn, viewer=None, plot_fn=None, **ranges):
+    """Sliders for ω_n, ζ, model error and torque limit (or any keyword of ``simulate_fn``) that
+    re-simulate and replay on change (seed 003: gains from ω_n and ζ, Kp = ω_n², Kd = 2 ζ ω_n).
+
+    ``ranges`` maps each keyword of ``simulate_fn`` to ``(value, min, max[, step])``
+    (default :data:`DEFAULT_RANGES`); returns a :class:`GainSliders`, which displays as its widget.
+    """
+    return GainSliders(simulate_fn, viewer, plot_fn, **ranges)
