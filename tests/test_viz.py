@@ -1,0 +1,371 @@
+"""tsidedu.viz and tsidedu.demos without a browser: null viewer, scene content, plots, sliders, demos."""
+import re
+import time
+
+import numpy as np
+import psutil
+import pytest
+import umsgpack
+from PIL import Image
+
+import tsidedu.viz.server as server_mod
+from tsidedu import demos, viz
+from tsidedu.cli import main
+from tsidedu.response import step_response
+from tsidedu.robots import PinRobot, Planar2R
+from tsidedu.sim import SimLog, SpringWall, simulate
+from tsidedu.viz import NullViewer, RecordingWindow, Viewer
+
+find_node = server_mod._meshcat().servers.tree.find_node
+# URLs allowed in an exported page: XML namespace names inside three.js, never fetched
+NAMESPACES = {"http://www.w3.org/1999/xhtml"}
+
+
+def _log(robot, T=1.0, dt=1e-2, q0=None):
+    q0 = np.zeros(robot.nq) if q0 is None else np.asarray(q0, dtype=float)
+    return simulate(robot, lambda t, q, v: robot.g(q), q0, np.zeros(robot.nv), T, dt)
+
+
+def assert_self_contained(html):
+    """No script/link/img fetched from the network, only namespace names as http(s) strings."""
+    assert "<script" in html and "handle_command_bytearray" in html
+    assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", html, re.I)
+    assert not re.search(r"""(import|fetch)\s*\(\s*["']https?://""", html, re.I)
+    assert not re.search(r"""url\(\s*["']?https?://""", html, re.I)
+    assert set(re.findall(r"https?://[^\s\"'<>)]+", html)) <= NAMESPACES
+
+
+def _children():
+    return {p.pid for p in psutil.Process().children(recursive=True)}
+
+
+def _listening():
+    return {c.laddr for c in psutil.Process().net_connections("inet") if c.status == psutil.CONN_LISTEN}
+
+
+def _node(window, path):
+    return find_node(window.tree, [p for p in path.split("/") if p])
+
+
+def _matrix(node):
+    return np.array(umsgpack.unpackb(node.transform)["matrix"]).reshape(4, 4).T
+
+
+# ---------------------------------------------------------------- null viewer, headless mode
+@pytest.mark.parametrize("env", [{"NBGRADER_EXECUTION": "autograde"}, {"TSIDEDU_HEADLESS": "1"}])
+def test_null_viewer_starts_no_server(monkeypatch, tmp_path, env, arm2r):
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    monkeypatch.delenv("TSIDEDU_HEADLESS", raising=False)
+    for key, value in env.items():
+        monkeypatch.setenv(key, value)
+    before_children, before_ports = _children(), _listening()
+    v = viz.viewer(arm2r)
+    v.display([0.1, 0.2])
+    v.play(_log(arm2r))
+    assert isinstance(v, NullViewer) and v.url is None
+    assert [c[0] for c in v.calls] == ["display", "play"]
+    assert v.calls[1][2]["wait"] is False                    # never sleeps
+    assert server_mod._SERVERS == {}
+    html = v.save_html(tmp_path / "rec.html").read_text()    # the recording still exports
+    assert_self_contained(html)
+    assert _children() == before_children and _listening() == before_ports
+    assert "off" in v._repr_html_()
+
+
+def test_headless_flags(monkeypatch):
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    for value, expected in [("1", True), ("true", True), ("yes", True), ("0", False), ("", False)]:
+        monkeypatch.setenv("TSIDEDU_HEADLESS", value)
+        assert viz.headless() is expected
+    monkeypatch.setenv("NBGRADER_EXECUTION", "validate")
+    assert viz.headless()
+
+
+# ---------------------------------------------------------------- scene content
+def test_2r_scene_follows_closed_form_and_pinocchio(arm2r, pin2r):
+    q = np.array([0.7, -1.1])
+    closed = Viewer(arm2r, window=RecordingWindow())
+    pinned = Viewer(pin2r, window=RecordingWindow())
+    a, b = closed.poses(q), pinned.poses(q)
+    assert a.keys() == b.keys()
+    for path in a:
+        assert np.allclose(a[path], b[path], atol=1e-12), path
+    tip = a["tsidedu/tip"][:3, 3]
+    assert np.allclose(tip[:2], arm2r.fk(q)) and tip[2] == 0.0
+    elbow = arm2r.l1 * np.array([np.cos(q[0]), np.sin(q[0])])
+    link1 = a["tsidedu/robot/link1"]                         # the forearm cylinder (its axis is y)
+    assert np.allclose(link1[:2, 3], 0.5 * (elbow + arm2r.fk(q)))
+    assert np.allclose(link1[:2, 1], (arm2r.fk(q) - elbow) / arm2r.l2)
+
+
+def test_2r_up_is_meshcat_up_and_camera_target_at_origin(arm2r):
+    v = Viewer(arm2r, window=RecordingWindow())
+    v.set_camera("front", target=[0.0, 1.0])
+    root = _matrix(_node(v.window, "/meshcat/tsidedu"))
+    assert np.allclose(root[:3, :3] @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0])     # gravity -y points down
+    assert np.allclose(root @ [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0])   # target at the orbit centre
+    assert np.allclose(_matrix(_node(v.window, "/Grid"))[:3, 3], root[:3, 3])
+    with pytest.raises(ValueError, match="preset"):
+        v.set_camera("diagonal")
+
+
+def _in_view(v, points, aspect=4 / 3):
+    """True where ``points`` (robot coordinates) are inside the camera's view frustum
+    (meshcat's 75 deg vertical field of view, a 4:3 viewport)."""
+    root = _matrix(_node(v.window, "/meshcat/tsidedu"))
+    props = _node(v.window, "/Cameras/default/rotated/<object>").properties
+    x, y, z = umsgpack.unpackb(props[-1])["value"]
+    eye = np.array([x, -z, y])                                # three.js y-up -> meshcat z-up
+    forward = -eye / np.linalg.norm(eye)                      # it looks at the world origin
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rays = (root[:3, :3] @ np.asarray(points).T).T + root[:3, 3] - eye
+    depth = rays @ forward
+    tan_half = np.tan(np.deg2rad(37.5))
+    return (depth > 0) & (np.abs(rays @ up) < tan_half * depth) & (np.abs(rays @ right) < aspect * tan_half * depth)
+
+
+UR5_POSES = {"zero": np.zeros(6), "upright": [0, -np.pi / 2, 0, -np.pi / 2, 0, 0],
+             "ur5-circle start": [0, -1.2, 1.5, -1.9, -np.pi / 2, 0],
+             "ur5-torque-limits start": [0, -0.2, 0.2, -np.pi / 2, -np.pi / 2, 0],
+             "turned back": [np.pi, -0.3, 0.3, 0, 0, 0], "turned left": [np.pi / 2, -0.2, 0.0, 0, 0, 0]}
+
+
+def test_camera_preset_frames_the_arm(arm2r, ur5):
+    from tsidedu.viz.meshcat_viewer import _chain
+
+    v = Viewer(arm2r, window=RecordingWindow())
+    for x in (-1.2, 0.0, 1.2):                                 # the arm above its base, elbow either side
+        for y in (0.2, 1.0, 1.6):
+            for elbow_up in (True, False):
+                q = arm2r.ik([x, y], elbow_up=elbow_up)
+                assert _in_view(v, _chain(arm2r, q)).all(), (x, y)
+    u = Viewer(ur5, window=RecordingWindow())
+    for name, q in UR5_POSES.items():
+        assert _in_view(u, _chain(ur5, np.asarray(q, dtype=float))).all(), name
+    assert not _in_view(u, [[0.0, 0.0, 5.0]]).any()            # and the frustum test can fail
+
+
+def test_ur5_meshes_all_sent(ur5):
+    v = Viewer(ur5, window=RecordingWindow())
+    assert v.failed_meshes == []
+    sent = {p for kind, p in v.window.commands if kind == "set_object"}
+    for g in ur5.visual_model.geometryObjects:
+        assert f"/meshcat/tsidedu/robot/visuals/{g.name}" in sent
+    q = np.array([0.3, -1.0, 1.2, -0.5, 1.0, 0.2])
+    assert np.allclose(v.poses(q)["tsidedu/tip"][:3, 3], ur5.fk(q))
+
+
+def test_ur5_mesh_failure_is_reported_and_completed_by_skeleton(monkeypatch, ur5):
+    from pinocchio.visualize import MeshcatVisualizer
+
+    real = MeshcatVisualizer.loadMeshFromFile
+
+    def broken(self, obj):
+        if obj.name.startswith("forearm"):
+            raise RuntimeError("unreadable mesh")
+        return real(self, obj)
+
+    monkeypatch.setattr(MeshcatVisualizer, "loadMeshFromFile", broken)
+    with pytest.warns(UserWarning, match="forearm.*skeleton"):
+        v = Viewer(ur5, window=RecordingWindow())
+    assert v.failed_meshes == ["forearm_link_0"]
+    sent = {p for kind, p in v.window.commands if kind == "set_object"}
+    assert "/meshcat/tsidedu/robot/link0" in sent                # the fallback skeleton is drawn
+
+
+def test_play_records_an_animation_at_real_time(monkeypatch, arm2r):
+    slept = []
+    monkeypatch.setattr(time, "sleep", slept.append)
+    v = Viewer(arm2r, window=RecordingWindow())
+    v.live = True                                              # as with a server: play waits
+    log = _log(arm2r, T=2.0, q0=[0.3, 0.2])
+    v.play(log, fps=25)
+    anim = umsgpack.unpackb(_node(v.window, "/").animation)["animations"]
+    tip = next(a for a in anim if a["path"] == "/meshcat/tsidedu/tip")["clip"]
+    assert tip["fps"] == 25
+    keys = tip["tracks"][0]["keys"]
+    assert len(keys) == 51 and keys[-1]["time"] == 50            # 2 s at 25 frames per second
+    assert np.allclose(keys[-1]["value"], np.append(arm2r.fk(log.q[-1]), 0.0))
+    assert slept == [pytest.approx(2.0)]
+    v.play(log, speed=2.0, fps=25)
+    assert slept[-1] == pytest.approx(1.0)
+    assert "/meshcat/tsidedu/paths/actual" in {p for k, p in v.window.commands if k == "set_object"}
+
+
+def test_paths_frames_walls_and_bad_input(arm2r):
+    v = Viewer(arm2r, window=RecordingWindow())
+    v.show_path([[0.0, 0.5], [0.0, 1.5]], "reference")
+    v.show_frame([1.0, 1.0])
+    v.show_frame(np.eye(4), "pose")
+    v.show_wall(SpringWall(point=[1.2, 0.0], normal=[-1.0, 0.0], stiffness=1e4))
+    sent = {p for kind, p in v.window.commands if kind == "set_object"}
+    assert {"/meshcat/tsidedu/paths/reference", "/meshcat/tsidedu/targets/target/axes",
+            "/meshcat/tsidedu/targets/pose/axes", "/meshcat/tsidedu/env/wall"} <= sent
+    wall = _matrix(_node(v.window, "/meshcat/tsidedu/env/wall"))
+    assert np.allclose(wall[:3, 0], [-1.0, 0.0, 0.0])            # slab across the normal, behind the point
+    assert wall[0, 3] > 1.2
+    with pytest.raises(ValueError, match="points"):
+        v.show_path([[0.0, 1.0]])
+    with pytest.raises(ValueError, match="pose"):
+        v.show_frame([1.0, 2.0, 3.0, 4.0])
+    with pytest.raises(ValueError, match="q must have 2"):
+        v.display([0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="log"):
+        v.play(SimLog(np.zeros(3), np.zeros((3, 3)), np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 0))))
+    with pytest.raises(ValueError, match="robot"):
+        Viewer("ur5", window=RecordingWindow())
+    with pytest.raises(ValueError, match="meshes"):
+        Viewer(arm2r, window=RecordingWindow(), geometry="meshes")
+
+
+def test_html_export_is_self_contained(tmp_path, ur5):
+    v = Viewer(ur5, window=RecordingWindow())
+    v.play(_log(ur5, T=0.5, q0=[0, -1.2, 1.5, -1.9, -1.57, 0]))
+    html = v.save_html(tmp_path / "sub" / "ur5.html").read_text()
+    assert_self_contained(html)
+    assert len(re.findall(r"fetch\(\"data:", html)) >= ur5.visual_model.ngeoms + 1   # meshes + animation
+
+
+# ---------------------------------------------------------------- the live server
+def test_server_binds_localhost_only_and_is_reused_then_closed(arm2r):
+    v = Viewer(arm2r)
+    try:
+        server = v.server
+        assert v.url.startswith("http://127.0.0.1:")
+        sockets = [c for c in psutil.Process(server.pid).net_connections("inet")
+                   if c.status == psutil.CONN_LISTEN]
+        assert len(sockets) >= 2                                # zmq + web/websocket
+        assert {c.laddr.ip for c in sockets} == {"127.0.0.1"}   # stock meshcat-server: 0.0.0.0 and ::
+        assert Viewer(PinRobot.planar2r()).server is server     # one server per process
+        html = v.html()
+        assert_self_contained(html)
+    finally:
+        viz.close_servers()
+    assert not server.alive() and not psutil.pid_exists(server.pid) or \
+        psutil.Process(server.pid).status() == psutil.STATUS_ZOMBIE
+    assert server_mod._SERVERS == {}
+
+
+# ---------------------------------------------------------------- plots
+def test_torque_plot_shades_limits(arm2r):
+    log = _log(arm2r, T=0.2)
+    fig = viz.plot_torques({"hold": log, "again": log}, tau_max=[250.0, np.inf])
+    ax1, ax2 = fig.axes
+    shaded = [p for p in ax1.patches if p.get_gid() == "torque-limit"]
+    assert len(shaded) == 2 and not [p for p in ax2.patches if p.get_gid() == "torque-limit"]
+    spans = sorted(p.get_y() for p in shaded)
+    assert spans[1] == pytest.approx(250.0) and ax1.get_ylim()[1] > 250.0
+    peak = np.abs(log.tau[:, 0]).max()
+    assert f"max {peak:.3g} N m" in ax1.get_legend().get_texts()[0].get_text()
+    assert len(ax1.get_lines()) == 2 + 2                         # two logs + the two limit lines
+    with pytest.raises(ValueError, match="tau_max"):
+        viz.plot_torques(log, tau_max=[-1.0, 2.0])
+
+
+def test_tracking_error_plots_are_the_errors(arm2r):
+    log = _log(arm2r, T=0.5, q0=[0.3, 0.2])
+    q_ref = np.zeros_like(log.q)
+    fig = viz.plot_tracking_error(log, q_ref)
+    assert len(fig.axes) == 2
+    assert np.allclose(fig.axes[1].get_lines()[0].get_ydata(), log.q[:, 1])
+    p_ref = lambda t: (np.tile([2.0, 0.0], (len(t), 1)), None, None)    # noqa: E731
+    fig = viz.plot_cartesian_error({"hold": log}, p_ref, arm2r)
+    x_err = fig.axes[0].get_lines()[0].get_ydata()
+    assert x_err[0] == pytest.approx(arm2r.fk(log.q[0])[0] - 2.0)
+    with pytest.raises(ValueError, match="q_ref"):
+        viz.plot_tracking_error(log, np.zeros((3, 2)))
+
+
+def test_step_response_plot_annotates_control_step_info():
+    import control
+
+    t = np.linspace(0.0, 12.0, 12001)
+    y = step_response(0.5, 1.0, t)
+    fig = viz.plot_step_response(t, y, yfinal=1.0)
+    (ax,) = fig.axes
+    info = control.step_info(y, timepts=t, final_output=1.0)
+    text = next(x.get_text() for x in ax.texts if x.get_gid() == "step-metrics")
+    assert f"overshoot {info['Overshoot']:.1f} %" in text and "overshoot 16.3 %" in text   # e^(-pi/sqrt(3))
+    assert f"settling (2 %) {info['SettlingTime']:.3g} s" in text
+    assert f"rise time {info['RiseTime']:.3g} s" in text
+    peak = next(line for line in ax.get_lines() if line.get_gid() == "peak")
+    assert peak.get_xdata()[0] == pytest.approx(np.pi / np.sqrt(0.75), abs=2e-3)
+    assert [p for p in ax.patches if p.get_gid() == "settling-band"]
+
+
+# ---------------------------------------------------------------- sliders
+def test_gain_sliders_resimulate_and_replay(arm2r):
+    calls = []
+
+    def simulate_fn(wn, zeta, tau_limit):
+        calls.append((wn, zeta, tau_limit))
+        if zeta < 0.2:
+            raise ValueError("zeta too small for this demo")
+        return _log(arm2r, T=0.1)
+
+    v = NullViewer(arm2r)
+    plotted = []
+    panel = viz.gain_sliders(simulate_fn, v, plot_fn=lambda log: plotted.append(log) or viz.plot_torques(log),
+                             wn=(20.0, 1.0, 100.0), zeta=(1.0, 0.1, 3.0), tau_limit=(300.0, 10.0, 500.0, 10.0))
+    assert calls == [(20.0, 1.0, 300.0)] and len(plotted) == 1
+    panel.sliders["wn"].value = 50.0
+    assert calls[-1] == (50.0, 1.0, 300.0) and len(plotted) == 2
+    assert [c[0] for c in v.calls] == ["play", "play"]
+    assert v.calls[-1][1][0] is panel.log
+    panel.sliders["zeta"].value = 0.1
+    assert isinstance(panel.error, ValueError) and "zeta too small" in panel.status.value
+    assert len(v.calls) == 2                                     # nothing replayed after a failure
+    assert panel.sliders["tau_limit"].step == 10.0
+    assert "application/vnd.jupyter.widget-view+json" in panel._repr_mimebundle_()
+    with pytest.raises(ValueError, match="wn"):
+        viz.gain_sliders(simulate_fn, wn=(200.0, 1.0, 100.0))
+
+
+# ---------------------------------------------------------------- demos
+def _run_demo(monkeypatch, tmp_path, name):
+    monkeypatch.setenv("TSIDEDU_HEADLESS", "1")
+    result = demos.demo(name, out=tmp_path)
+    assert result.url is None
+    assert Image.open(result.files["png"]).size[0] > 1000
+    assert_self_contained(result.files["html"].read_text())
+    return result
+
+
+def test_demo_2r_computed_torque(monkeypatch, tmp_path, capsys):
+    result = _run_demo(monkeypatch, tmp_path, "2r-computed-torque")
+    ct, pd = result.numbers["computed torque"], result.numbers["PD"]
+    assert ct["max_tip_error"] < 1e-3 < 1e-2 < pd["max_tip_error"]      # seed 003: PD lags, CT tracks
+    err = result.numbers["computed torque, 10 % mass / 5 % CoM error"]["max_tip_error"]
+    assert ct["max_tip_error"] < err < pd["max_tip_error"]
+    log = result.logs["computed torque"]
+    assert np.allclose(Planar2R(payload=2.5).fk(log.q[0]), [0.0, 0.55], atol=1e-9)
+    assert np.allclose(Planar2R(payload=2.5).fk(log.q[1000]), [0.0, 1.45], atol=1e-3)
+    out = capsys.readouterr().out
+    assert "max |e_p| [mm]" in out and str(result.files["html"]) in out
+
+
+@pytest.mark.slow
+def test_demo_ur5_circle(monkeypatch, tmp_path):
+    result = _run_demo(monkeypatch, tmp_path, "ur5-circle")
+    ct, pdg = result.numbers["computed torque"], result.numbers["PD + gravity"]
+    assert ct["max_tip_error"] < 1e-3 and pdg["max_tip_error"] > ct["max_tip_error"]
+
+
+@pytest.mark.slow
+def test_demo_ur5_torque_limits(monkeypatch, tmp_path):
+    result = _run_demo(monkeypatch, tmp_path, "ur5-torque-limits")
+    limits = PinRobot.ur5().tau_max
+    free = result.numbers["computed torque, no limits"]["max_torque"]
+    assert (free > limits + 1.0).any()                            # the move needs more than the motors give
+    for label in ("ID QP, torque limits", "computed torque, clipped"):
+        assert (result.numbers[label]["max_torque"] <= limits + 1e-6).all()
+
+
+def test_unknown_demo_and_cli(monkeypatch, tmp_path):
+    with pytest.raises(ValueError, match="2r-computed-torque"):
+        demos.run("nope", out=tmp_path)
+    monkeypatch.setenv("TSIDEDU_HEADLESS", "1")
+    assert main(["demo", "2r-computed-torque", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "2r-computed-torque.png").exists()
