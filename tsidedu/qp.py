@@ -114,59 +114,67 @@ def _limits(n, bounds, k_tau, dt):
 class _Program:
     """The limits of seed 000 eqs. (10)-(15) as C^T a >= b, arrays allocated once, updated in place.
 
-    Column r of C reads s_r tau_j >= s_r bound (s = +1 for a lower, -1 for an upper bound),
-    with tau = M a + h for the torque and current columns (the first ``k``) and a box on
-    a_j for velocity and position columns.  Per step: C[:, :k] = M^T P and
-    b = c - Ph^T h - Pv^T v - Pq^T q, with constant P, Ph, Pv, Pq, c.
+    Column r of C reads s_r tau_j >= s_r bound (s = +1 for a lower, -1 for an upper bound).
+    Torque and current columns (the first ``k``) hold tau = M a + h: their part of C^T is
+    +-rows of M and b = s (bound - h_j) (current bounds divided by k_tau), refreshed per
+    step by a copy or a negation of M per bound (cheaper than a product with a selection
+    matrix).  Velocity and position columns are boxes on a_j: constant in C, and
+    b = c - Pv v - Pq q with constant Pv, Pq, c.
     """
 
     def __init__(self, n, bounds, k_tau=None, dt=None):
         lim, k_tau, dt, has = _limits(n, bounds, k_tau, dt)
         self.n, self.dt = n, dt
         self.needs_v, self.needs_q = has["v"] or has["q"], has["q"]
-        rows = []                                 # (name, joint, sign, kind, bound)
+        groups = []                               # (name, kind, sign, joints)
         for kind in ("tau", "i", "v", "q"):
             for side, sign in (("min", 1.0), ("max", -1.0)):
-                name = f"{kind}_{side}"
-                rows += [(name, j, sign, kind, lim[name][j]) for j in np.flatnonzero(np.isfinite(lim[name]))]
-        self.m = m = len(rows)
-        self.k = sum(kind in ("tau", "i") for _, _, _, kind, _ in rows)
-        self.names = [r[0] for r in rows]
-        self.joints = np.array([r[1] for r in rows], dtype=int)
-        CT = np.zeros((m, n))                     # C^T, C-ordered: C = CT.T is Fortran-ordered for quadprog
-        Ph, Pv, Pq, c = np.zeros((m, n)), np.zeros((m, n)), np.zeros((m, n)), np.zeros(m)
-        for r, (name, j, s, kind, value) in enumerate(rows):
-            if kind == "tau":
-                Ph[r, j], c[r] = s, s * value
-            elif kind == "i":                     # k (M a + h) >= i_min  <=>  M a >= i_min / k - h
-                Ph[r, j], c[r] = s, s * value / k_tau[j]
+                joints = np.flatnonzero(np.isfinite(lim[f"{kind}_{side}"]))
+                if joints.size:
+                    groups.append((f"{kind}_{side}", kind, sign, joints))
+        self.names = [name for name, _, _, J in groups for _ in J]
+        self.joints = np.concatenate([J for *_, J in groups]) if groups else np.zeros(0, dtype=int)
+        self.m = m = len(self.names)
+        self.k = k = sum(J.size for _, kind, _, J in groups if kind in ("tau", "i"))
+        self.CT, self.b, c = np.zeros((m, n)), np.zeros(m), np.zeros(m)
+        Pv, Pq = np.zeros((m - k, n)), np.zeros((m - k, n))
+        self._blocks, r = [], 0                   # torque/current: (C^T rows, b, c, joints, lower?)
+        for name, kind, s, J in groups:
+            rows = np.arange(r, r + J.size)
+            bound = lim[name][J]
+            if kind in ("tau", "i"):              # k (M a + h) >= i_min  <=>  M a >= i_min / k - h
+                c[rows] = s * (bound if kind == "tau" else bound / k_tau[J])
+                self._blocks.append((self.CT[r: r + J.size], self.b[r: r + J.size], c[r: r + J.size],
+                                     None if J.size == n else J, s > 0))
             elif kind == "v":                     # s a >= s (v_b - v) / dt          (eq. (13))
-                CT[r, j], Pv[r, j], c[r] = s, s / dt, s * value / dt
+                self.CT[rows, J], Pv[rows - k, J], c[rows] = s, s / dt, s * bound / dt
             else:                                 # s a >= s (q_b - q - dt v) 2/dt^2  (eq. (15))
-                CT[r, j], Pq[r, j], Pv[r, j], c[r] = s, 2.0 * s / dt**2, 2.0 * s / dt, 2.0 * s * value / dt**2
-        self.CT, self.c, self.b, self._tmp = CT, c, np.zeros(m), np.zeros(m)
-        self.C = CT.T                             # quadprog's C, with qp_C, qp_b None if m = 0
+                self.CT[rows, J], Pq[rows - k, J], Pv[rows - k, J] = s, 2.0 * s / dt**2, 2.0 * s / dt
+                c[rows] = 2.0 * s * bound / dt**2
+            r += J.size
+        self.c = c
+        self.C = self.CT.T                        # quadprog's C, with qp_C, qp_b None if m = 0
         self.qp_C, self.qp_b = (self.C, self.b) if m else (None, None)
-        self._CTk, self._PT = CT[: self.k], np.ascontiguousarray(Ph[: self.k])
-        self._Ph = Ph if self.k else None
-        self._Pv = Pv if self.needs_v else None
-        self._Pq = Pq if self.needs_q else None
+        self._box = (self.b[k:], c[k:], Pv, Pq if self.needs_q else None, np.zeros(m - k)) \
+            if m > k else None
 
     def update(self, M, h, v, q):
         """Fill C and b in place for the state (M, h, v, q) (unchecked: numpy raises on bad shapes)."""
-        b, tmp = self.b, self._tmp
-        if self.k:
-            np.dot(self._PT, M, out=self._CTk)
-            np.dot(self._Ph, h, out=b)
-        else:
-            b.fill(0.0)
-        if self._Pv is not None:
-            np.dot(self._Pv, v, out=tmp)
-            b += tmp
-        if self._Pq is not None:
-            np.dot(self._Pq, q, out=tmp)
-            b += tmp
-        np.subtract(self.c, b, out=b)
+        for CT, b, c, J, lower in self._blocks:
+            rows, hj = (M, h) if J is None else (M[J], h[J])
+            if lower:                             # M_j a >= bound - h_j
+                CT[...] = rows
+                np.subtract(c, hj, out=b)
+            else:                                 # -M_j a >= h_j - bound
+                np.negative(rows, out=CT)
+                np.add(c, hj, out=b)
+        if self._box is not None:
+            b, c, Pv, Pq, tmp = self._box
+            np.dot(Pv, v, out=b)
+            if Pq is not None:
+                np.dot(Pq, q, out=tmp)
+                b += tmp
+            np.subtract(c, b, out=b)
 
     def finite(self):
         return bool(np.isfinite(self.b).all() and np.isfinite(self.CT).all())
@@ -189,10 +197,13 @@ class IDQPResult:
     computed on first access (a control loop that only needs ``tau`` does not pay for them).
     """
 
-    def __init__(self, status, program, tau=None, dv=None, iterations=0, iact=None, qp=None,
-                 f=0.0, offset=None):
-        self.status, self.tau, self.dv, self.iterations = status, tau, dv, iterations
-        self._program, self._iact = program, iact   # iact: quadprog's active columns, 1-based
+    __slots__ = ("status", "tau", "dv", "_program", "_iact", "_iters", "_qp", "_f", "_offset",
+                 "_active", "_cost", "_kkt", "__weakref__")
+
+    def __init__(self, status, program, tau=None, dv=None, iters=None, iact=None, qp=None, f=0.0,
+                 offset=None):
+        self.status, self.tau, self.dv, self._program = status, tau, dv, program
+        self._iters, self._iact = iters, iact       # quadprog's counts; active columns, 1-based
         self._qp = qp                               # (G, g, C^T, b, lambda) as solved, or None
         self._f, self._offset = f, offset           # cost = 2 f + offset (offset None: g.g)
         self._active = self._cost = self._kkt = None
@@ -206,6 +217,10 @@ class IDQPResult:
         """Keep copies of the arrays a controller is about to overwrite (called by it)."""
         if self._qp is not None and (self._kkt is None or self._cost is None):
             self._qp = tuple(a.copy() for a in self._qp)
+
+    @property
+    def iterations(self):
+        return 0 if self._iters is None else int(self._iters[0])
 
     @property
     def active(self):
@@ -277,7 +292,7 @@ class _Solver:
         if not (math.isfinite(f) and math.isfinite(tau.dot(tau))            # NaN in M, h, g
                 and (not prog.needs_v or math.isfinite(prog.b.dot(prog.b)))):  # NaN in v, q
             raise _NotFinite
-        res = IDQPResult("optimal", prog, tau, x, int(iters[0]), iact,
+        res = IDQPResult("optimal", prog, tau, x, iters, iact,
                          (G, g, prog.CT, prog.b, lam if prog.m else lam[:0]), f, offset)
         if self._copy:
             self._last = weakref.ref(res)
@@ -408,8 +423,8 @@ def _reference(reference, n, dt, name="reference"):
     X, XD, XDD = (np.asarray(a, dtype=float).reshape(grid.size, n) for a in reference(grid))
 
     def sampled(t):
-        k = int(round(t / dt))
-        if k < grid.size and grid[k] == t:
+        k = int(t / dt + 0.5)
+        if 0 <= k < grid.size and grid[k] == t:
             return X[k], XD[k], XDD[k]
         return reference(t)
     return sampled
