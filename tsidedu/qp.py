@@ -45,8 +45,8 @@ import quadprog
 
 from ._checks import as_gain, as_matrix, as_positive, as_vector
 
-__all__ = ["QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp", "TSIDController",
-           "diff_ik"]
+__all__ = ["BOUNDS", "QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp",
+           "TSIDController", "diff_ik"]
 
 #: the bounds of seed 000 eqs. (10)-(15), in the order of the columns of C
 BOUNDS = ("tau_min", "tau_max", "i_min", "i_max", "v_min", "v_max", "q_min", "q_max")
@@ -310,9 +310,11 @@ class _Solver:
         return IDQPResult("infeasible", self.program)
 
     def infeasible_message(self):
-        return (f"the limits {self.program.kinds()} admit no acceleration at this state (quadprog: "
-                f"constraints are inconsistent); naive position limits (seed 000 eq. (15)) ask for "
-                f"accelerations that torque limits cannot give")
+        kinds = self.program.kinds()
+        hint = ("; the naive position limits (seed 000 eq. (15)) ask for accelerations that the "
+                "other limits cannot give" if "q" in kinds else "")
+        return (f"the limits on {', '.join(kinds)} admit no acceleration at this state (quadprog: "
+                f"constraints are inconsistent){hint}")
 
     def _state(self, M, h, v, q):
         """Checked (M, h, v, q) with messages that name the argument."""
