@@ -344,6 +344,8 @@ def test_diff_ik_qp_respects_velocity_and_position_limits(ur5, rng):
     (lambda M, h: tsid_qp(M, h, np.eye(2), [0, 0], [0, 0], w_task=0.0), "w_task"),
     (lambda M, h: diff_ik(np.eye(2), [1.0, 0.0], "jacobian-transpose"), "method"),
     (lambda M, h: diff_ik(np.eye(2), [1.0, 0.0], "dls", damping=0.0), "damping"),
+    (lambda M, h: diff_ik(np.ones((1, 2)), [1.0], "qp", damping=0.0), "damping"),
+    (lambda M, h: diff_ik(np.eye(2), [1.0, 0.0], "qp", v_max=[1.0, -1.0]), "v_max"),
     (lambda M, h: diff_ik(np.eye(2), [1.0], "pinv"), "xdot_des"),
     (lambda M, h: diff_ik(np.eye(2), [1.0, 0.0], "qp", q_max=1.0), "q and dt"),
 ])

@@ -698,12 +698,14 @@ def diff_ik(J, xdot_des, method="pinv", damping=1e-2, q=None, q_min=None, q_max=
     lo, hi = _velocity_box(n, q, q_min, q_max, v_max, dt)
     lower, upper = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
     eye = np.eye(n)
-    C = np.hstack([eye[:, lower], -eye[:, upper], np.zeros((n, 1))])   # last column: 0 >= -1
-    b = np.concatenate([lo[lower], -hi[upper], [-1.0]])
+    C = np.hstack([eye[:, lower], -eye[:, upper]])            # u_j >= lo_j, -u_j >= -hi_j
+    box = (C, np.concatenate([lo[lower], -hi[upper]])) if C.shape[1] else ()
     try:
-        return quadprog.solve_qp(J.T @ J + lam**2 * eye, J.T @ xdot, C, b)[0]
+        return quadprog.solve_qp(J.T @ J + lam**2 * eye, J.T @ xdot, *box)[0]
     except ValueError as exc:
-        raise ValueError(f"damping must be > 0 when J has rank < n={n}, got damping={lam}") from exc
+        if "positive definite" not in str(exc):
+            raise
+        raise ValueError(f"damping must be > 0 when J has rank < n={n}, got damping={lam}") from None
 
 
 def _velocity_box(n, q, q_min, q_max, v_max, dt):
