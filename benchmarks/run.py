@@ -13,8 +13,8 @@ ratio are measured alternately so that machine load hits both alike.  The refere
 1 s quintic of all six joints) is sampled once on the time grid and looked up by both
 loops, so neither pays for evaluating polynomials.  In (3) each joint's torque limit is
 its gravity torque along the motion plus half the rest of its computed-torque peak: the
-limits bind in the fast part of the motion and the arm can still hold itself.  A
-breakdown of (1) follows the table.
+arm can still hold itself, and some limit binds in most steps (the share is printed).
+A breakdown of (1) follows the table.
 """
 from __future__ import annotations
 
