@@ -55,13 +55,17 @@ class Scenario:
 
 @dataclass
 class DemoResult:
-    """The outcome of :func:`demo`: logs, key numbers per controller, files written, viewer URL."""
+    """The outcome of :func:`demo`: logs, key numbers per controller, files written, the viewer."""
 
     name: str
     logs: dict
     numbers: dict
     files: dict
-    url: str | None
+    viewer: object
+
+    @property
+    def url(self):
+        return self.viewer.url
 
 
 DEMOS = {}
@@ -259,11 +263,13 @@ def _show(name, scenario, out):
     """Viewer: reference, targets, other controllers' tip paths, the first log played."""
     robot = scenario.robot
     v = viz.viewer(robot)
-    if v.live:
-        print(f"meshcat: {v.url}  (live while the demo runs; the HTML recording stays)")
+    if v.live:       # get_server printed the URL
+        print("  (the live view lasts while the demo runs; the HTML recording below stays)")
         if _has_display():
             webbrowser.open(v.url, new=2)
     p_ref = np.asarray(scenario.p_ref(next(iter(scenario.logs.values())).t)[0])
+    box = np.vstack([np.zeros(p_ref.shape[1]), p_ref])          # the base and the reference path
+    v.set_camera(target=0.5 * (box.min(axis=0) + box.max(axis=0)))
     v.show_path(p_ref, "reference")
     for k, target in enumerate(scenario.targets):
         v.show_frame(target, f"target{k}")
@@ -308,7 +314,7 @@ def demo(name="2r-computed-torque", out="build"):
     fig.savefig(png)
     plt.close(fig)
     print(f"  wrote {html} (open it in a browser: the 3-D replay, offline)\n  wrote {png} (the plots)")
-    return DemoResult(name, scenario.logs, numbers, {"html": html, "png": png}, viewer.url)
+    return DemoResult(name, scenario.logs, numbers, {"html": html, "png": png}, viewer)
 
 
 def run(name="2r-computed-torque", out="build"):

@@ -284,7 +284,7 @@ class Viewer:
     def _load_tip(self):
         import meshcat.geometry as mg
 
-        self.vis[f"{ROOT}/tip"].set_object(mg.Sphere(0.03 * self._skeleton.reach),
+        self.vis[f"{ROOT}/tip"].set_object(mg.Sphere(0.02 * self._skeleton.reach),
                                             mg.MeshPhongMaterial(color=COLORS["tip"]))
 
     def poses(self, q):
@@ -390,13 +390,20 @@ class Viewer:
         height, spread = (0.4, 1.05) if planar else (0.3, 0.65)
         centre = R.T @ [0.0, 0.0, height * reach] if target is None else _pad3(as_vector(target, "target"))
         distance = spread * reach / np.tan(_FOV / 2) if distance is None else as_positive(distance, "distance")
-        shift = -R @ centre
-        self.vis[ROOT].set_transform(_transform(R, shift))
+        self.root = _transform(R, -R @ centre)
+        self.vis[ROOT].set_transform(self.root)
         for helper in ("/Grid", "/Axes"):
-            self.vis[helper].set_transform(_transform(p=shift))
+            self.vis[helper].set_transform(_transform(p=self.root[:3, 3]))
         eye = distance * np.array(CAMERA_PRESETS[preset]) / np.linalg.norm(CAMERA_PRESETS[preset])
+        self.camera_position = eye
         self.vis["/Cameras/default"].set_transform(np.eye(4))
         self.vis["/Cameras/default/rotated/<object>"].set_property("position", [eye[0], eye[2], -eye[1]])
+
+    def to_world(self, points):
+        """meshcat world coordinates of robot-frame ``points`` (N x 2 or N x 3); the camera
+        is at ``camera_position`` and looks at the world origin."""
+        pts = _pad3(np.atleast_2d(np.asarray(points, dtype=float)))
+        return pts @ self.root[:3, :3].T + self.root[:3, 3]
 
     def html(self, loop=True):
         """The scene and the last recording as one self-contained HTML page (meshcat's static_html)."""
@@ -434,7 +441,7 @@ class NullViewer:
     """The viewer used when grading or in headless runs: no server, no process, no port.
 
     It has the methods of :class:`Viewer`; each call is only recorded in ``calls``
-    (``(name, args, kwargs)``) and :meth:`save_html` replays them into a
+    (``(name, args, kwargs)``) and :meth:`save_html` :meth:`replay`-s them into a
     server-less :class:`Viewer` on a :class:`RecordingWindow`, so recordings still export.
 
     >>> from tsidedu.robots import Planar2R
@@ -455,17 +462,18 @@ class NullViewer:
     def __repr__(self):
         return f"NullViewer({self.robot!r}, {len(self.calls)} calls recorded)"
 
-    def _replay(self):
+    def replay(self):
+        """A server-less :class:`Viewer` (on a :class:`RecordingWindow`) after the recorded calls."""
         v = Viewer(self.robot, window=RecordingWindow(), **self.options)
         for name, args, kwargs in self.calls:
             getattr(v, name)(*args, **kwargs)
         return v
 
     def html(self, loop=True):
-        return self._replay().html(loop=loop)
+        return self.replay().html(loop=loop)
 
     def save_html(self, path, loop=True):
-        return self._replay().save_html(path, loop=loop)
+        return self.replay().save_html(path, loop=loop)
 
     def show(self, height=400):
         from IPython.display import HTML

@@ -161,7 +161,7 @@ def plot_torques(logs, tau_max=None, fig=None, title="Joint torques"):
         for lo, hi in ((limit, top), (-top, -limit)):
             ax.axhspan(lo, hi, color=LIMIT_COLOR, alpha=0.12, gid="torque-limit", lw=0)
         ax.axhline(limit, color=LIMIT_COLOR, lw=0.8, ls="--")
-        ax.axhline(-limit, color=LIMIT_COLOR, lw=0.8, ls="--", label=f"limit +-{limit:.3g}")
+        ax.axhline(-limit, color=LIMIT_COLOR, lw=0.8, ls="--", label=f"limit ±{limit:.3g}")
         ax.set_ylim(-top, top)
         ax.legend(loc="upper right")
     return fig
@@ -213,7 +213,7 @@ def plot_step_response(t, y, yfinal=None, tol=0.02, fig=None, title="Step respon
         ax.plot(t, y, color="C0", label="y(t)")
         ax.axhline(final, color="k", lw=0.8, ls="--", label=f"final value {final:.3g}")
         ax.axhspan(final * (1 - tol), final * (1 + tol), color="C2", alpha=0.15, gid="settling-band",
-                   label=f"+-{100 * tol:g} % band")
+                   label=f"±{100 * tol:g} % band")
         ax.plot([m["PeakTime"]], [m["Peak"]], "o", color="C3", gid="peak")
         ax.axvline(m["SettlingTime"], color="C2", lw=0.8, ls=":", gid="settling-time")
         text = (f"rise time {m['RiseTime']:.3g} s\npeak {m['Peak']:.3g} at {m['PeakTime']:.3g} s\n"

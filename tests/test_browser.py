@@ -1,0 +1,291 @@
+"""Headless Chromium (Playwright, /usr/bin/chromium) looks at what the course shows.
+
+(a) the live meshcat page of the 2R and of the UR5 shows the arm (pixels that differ from
+    the same scene without the arm, inside the arm's projected region);
+(b) each demo's HTML recording opens from file:// with every non-file request blocked,
+    needs none, and shows the arm;
+(c) JupyterLab on 127.0.0.1 with a token runs a small lecture-like notebook: meshcat
+    inline in its iframe, a matplotlib image, no error output; then JupyterLab, its
+    kernel and the kernel's meshcat server are stopped.
+
+Screenshots are kept in build/screenshots/. No browser is ever downloaded.
+"""
+import contextlib
+import json
+import os
+import re
+import secrets
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+import requests
+from PIL import Image
+
+from tsidedu import demos, viz
+from tsidedu.robots import PinRobot, Planar2R
+from tsidedu.viz import RecordingWindow, Viewer
+from tsidedu.viz.meshcat_viewer import _chain
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader"]
+SHOTS = Path(__file__).resolve().parents[1] / "build" / "screenshots"
+WIDTH, HEIGHT = 800, 600
+if not CHROMIUM.exists():
+    pytest.skip("headless browser tests need /usr/bin/chromium (apt-get install chromium; "
+                ".ci/run installs it)", allow_module_level=True)
+
+
+@pytest.fixture(scope="module")
+def context(tmp_path_factory):
+    from playwright.sync_api import sync_playwright
+
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=str(CHROMIUM), args=ARGS,
+            headless=True, viewport={"width": WIDTH, "height": HEIGHT})
+        ctx.set_default_timeout(60_000)
+        yield ctx
+        ctx.close()
+
+
+def _page(context, allowed):
+    """A page whose requests outside ``allowed`` (URL prefixes) are blocked and listed in ``page.blocked``."""
+    page = context.new_page()
+    page.blocked = []
+
+    def route(r):
+        if r.request.url.startswith(allowed):
+            r.continue_()
+        else:
+            page.blocked.append(r.request.url)
+            r.abort()
+
+    page.route("**/*", route)
+    return page
+
+
+def _project(v, points, width=WIDTH, height=HEIGHT):
+    """Pixel coordinates (x right, y down) of robot-frame ``points`` seen by the viewer's camera
+    (meshcat: 75 deg vertical field of view, looking at the world origin)."""
+    eye = v.camera_position
+    forward = -eye / np.linalg.norm(eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rays = v.to_world(points) - eye
+    depth = rays @ forward
+    f = 1.0 / np.tan(np.deg2rad(37.5))
+    return np.column_stack([0.5 * width * (1 + f * height / width * (rays @ right) / depth),
+                            0.5 * height * (1 - f * (rays @ up) / depth)])
+
+
+def _arm_pixels(arm_png, empty_png, region):
+    """(changed pixels inside the region, changed pixels outside) between two screenshots."""
+    a = np.asarray(Image.open(arm_png).convert("RGB"), dtype=int)
+    b = np.asarray(Image.open(empty_png).convert("RGB"), dtype=int)
+    changed = np.abs(a - b).max(axis=2) > 40
+    changed[:30] = False                                         # meshcat's "Open Controls" bar
+    (x0, y0), (x1, y1) = region
+    inside = np.zeros_like(changed)
+    inside[max(0, int(y0)):int(y1) + 1, max(0, int(x0)):int(x1) + 1] = True
+    return int((changed & inside).sum()), int((changed & ~inside).sum())
+
+
+def _region(v, robot, qs, margin=40):
+    pts = np.vstack([_project(v, _chain(robot, q)) for q in qs])
+    return pts.min(axis=0) - margin, pts.max(axis=0) + margin
+
+
+def _shoot(page, name, check, tries=5):
+    """Screenshot until ``check(path)`` holds (WebGL's first frames may be blank)."""
+    path = SHOTS / f"{name}.png"
+    for _ in range(tries):
+        page.wait_for_timeout(1500)
+        page.screenshot(path=str(path))
+        if check(path):
+            break
+    return path
+
+
+def _assert_arm_shown(page, name, empty, v, robot, qs, min_pixels):
+    region = _region(v, robot, qs)
+    shot = _shoot(page, name, lambda p: _arm_pixels(p, empty, region)[0] >= min_pixels)
+    inside, outside = _arm_pixels(shot, empty, region)
+    assert inside >= min_pixels, f"{name}: only {inside} arm pixels in {region} (see {shot})"
+    assert outside <= 0.1 * inside, f"{name}: {outside} changed pixels outside the arm's region (see {shot})"
+
+
+# ---------------------------------------------------------------- (a) the live meshcat page
+@pytest.mark.parametrize("robot_name, q, min_pixels", [
+    ("2r", [1.2, -0.8], 1500), ("ur5", [0.5, -1.0, 1.2, -0.5, 1.0, 0.0], 5000)], ids=["2r", "ur5"])
+def test_live_meshcat_page_shows_the_arm(context, robot_name, q, min_pixels):
+    robot = Planar2R() if robot_name == "2r" else PinRobot.ur5()
+    try:
+        v = Viewer(robot)
+        v.clear()                                                # same page, camera and grid, no arm
+        page = _page(context, ("http://127.0.0.1",))
+        page.goto(v.url)
+        page.wait_for_selector("canvas")
+        empty = _shoot(page, f"meshcat-{robot_name}-empty", lambda p: True)
+        v = Viewer(robot)
+        v.display(q)
+        _assert_arm_shown(page, f"meshcat-{robot_name}-live", empty, v, robot, [np.asarray(q)], min_pixels)
+        assert page.blocked == []
+        page.close()
+    finally:
+        viz.close_servers()
+
+
+# ---------------------------------------------------------------- (b) the HTML recordings
+@pytest.mark.parametrize("name", sorted(demos.DEMOS))
+def test_demo_recording_opens_offline_and_shows_the_arm(context, tmp_path, monkeypatch, name):
+    monkeypatch.setenv("TSIDEDU_HEADLESS", "1")
+    result = demos.demo(name, out=tmp_path)
+    blank = result.viewer.replay()                              # the demo's scene and camera,
+    blank.clear()                                                # without the arm
+    robot = blank.robot
+    empty_html = blank.save_html(tmp_path / "empty.html")
+    page = _page(context, ("file://",))
+    page.goto(empty_html.as_uri())
+    page.wait_for_selector("canvas")
+    empty = _shoot(page, f"empty-{name}", lambda p: True)
+    page.goto(result.files["html"].as_uri())
+    page.wait_for_selector("canvas")
+    played = next(iter(result.logs.values())).q
+    _assert_arm_shown(page, f"demo-{name}", empty, blank, robot, played[:: max(1, len(played) // 40)], 1500)
+    assert page.blocked == [], f"the recording asked the network for {page.blocked[:3]}"
+    page.close()
+
+
+# ---------------------------------------------------------------- (c) JupyterLab
+NOTEBOOK_CELLS = [
+    "import numpy as np\nfrom tsidedu import viz\nfrom tsidedu.robots import Planar2R\n"
+    "from tsidedu.response import step_response",
+    "arm = Planar2R()\nv = viz.viewer(arm)\nv.display([0.9, -0.7])\nprint('meshcat-pid', v.server.pid)\nv",
+    "t = np.linspace(0, 10, 1001)\nfig = viz.plot_step_response(t, step_response(0.5, 1.0, t))",
+    "print('notebook' + ' done')",
+]
+
+
+def _notebook(path):
+    cells = [{"cell_type": "code", "execution_count": None, "id": f"c{k}", "metadata": {}, "outputs": [],
+              "source": src} for k, src in enumerate(NOTEBOOK_CELLS)]
+    nb = {"cells": cells, "nbformat": 4, "nbformat_minor": 5,
+          "metadata": {"kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
+                                      "name": "python3"}}}
+    path.write_text(json.dumps(nb))
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def _jupyterlab(tmp_path):
+    """JupyterLab on 127.0.0.1, a free port and a token, in a temporary root with the notebook;
+    on exit its sessions (kernels) are deleted and the server is stopped."""
+    root = tmp_path / "course"
+    root.mkdir()
+    _notebook(root / "lecture.ipynb")
+    port, token = _free_port(), secrets.token_hex(16)
+    env = {k: v for k, v in os.environ.items() if k not in ("TSIDEDU_HEADLESS", "NBGRADER_EXECUTION")}
+    for name in ("CONFIG", "DATA", "RUNTIME"):
+        env[f"JUPYTER_{name}_DIR"] = str(tmp_path / name.lower())
+    labconfig = tmp_path / "config" / "labconfig"                    # no "Jupyter news?" pop-up
+    labconfig.mkdir(parents=True)
+    (labconfig / "page_config.json").write_text(json.dumps(
+        {"disabledExtensions": {"@jupyterlab/apputils-extension:announcements": True}}))
+    log = open(tmp_path / "jupyterlab.log", "wb")
+    lab = subprocess.Popen(
+        [str(Path(sys.executable).parent / "jupyter"), "lab", "--no-browser", "--ip=127.0.0.1",
+         f"--port={port}", "--port-retries=0", f"--IdentityProvider.token={token}",
+         f"--ServerApp.root_dir={root}", "--LabApp.expose_app_in_browser=True", "--LabApp.news_url=None",
+         "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
+        + (["--allow-root"] if os.geteuid() == 0 else []),                # CI containers run as root
+        env=env, stdout=log, stderr=subprocess.STDOUT)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            try:
+                if requests.get(f"{base}/api/status", params={"token": token}, timeout=2).ok:
+                    break
+            except requests.ConnectionError:
+                pass
+            assert lab.poll() is None and time.monotonic() < deadline, (tmp_path / "jupyterlab.log").read_text()
+            time.sleep(0.5)
+        yield base, token
+        for session in requests.get(f"{base}/api/sessions", params={"token": token}, timeout=10).json():
+            requests.delete(f"{base}/api/sessions/{session['id']}", params={"token": token}, timeout=30)
+    finally:
+        lab.terminate()
+        try:
+            lab.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            lab.kill()
+            lab.wait()
+        log.close()
+
+
+def _gone(pid, timeout=15.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not psutil.pid_exists(pid) or psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
+            return True
+        time.sleep(0.25)
+    return False
+
+
+def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_path):
+    with _jupyterlab(tmp_path) as (base, token):
+        page = _page(context, ("http://127.0.0.1",))
+        page.set_viewport_size({"width": 1100, "height": 1100})
+        page.goto(f"{base}/lab/tree/lecture.ipynb?token={token}")
+        page.wait_for_function(
+            "() => { const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;"
+            " const k = w && w.sessionContext && w.sessionContext.session && w.sessionContext.session.kernel;"
+            " return k && k.status === 'idle'; }", timeout=120_000)
+        page.evaluate("window.jupyterapp.commands.execute('application:toggle-left-area')")
+        page.evaluate("window.jupyterapp.commands.execute('notebook:run-all-cells')")
+        page.get_by_text("notebook done").wait_for(timeout=120_000)
+        iframe = page.locator("iframe.tsidedu-meshcat")
+        assert iframe.get_attribute("src").startswith("http://127.0.0.1:")
+        page.frame_locator("iframe.tsidedu-meshcat").locator("canvas").wait_for()
+        image = page.locator(".jp-OutputArea-output img")
+        image.wait_for()
+        assert image.evaluate("img => img.naturalWidth") > 300           # the matplotlib PNG
+        shot = SHOTS / "jupyterlab-meshcat-iframe.png"
+        for _ in range(5):                                               # WebGL's first frames
+            page.wait_for_timeout(1500)
+            iframe.screenshot(path=str(shot))
+            if _red_pixels(shot) > 15:
+                break
+        page.screenshot(path=str(SHOTS / "jupyterlab-notebook.png"))
+        assert _red_pixels(shot) > 15, f"the 2R's red tip is not visible in the meshcat iframe (see {shot})"
+        errors = page.locator('[data-mime-type="application/vnd.jupyter.stderr"],'
+                              ' [data-mime-type="application/vnd.jupyter.error"]')
+        assert errors.count() == 0, errors.all_inner_texts()
+        printed = page.locator(".jp-OutputArea-output pre", has_text="meshcat-pid").inner_text()
+        pid = int(re.search(r"meshcat-pid (\d+)", printed).group(1))
+        assert psutil.pid_exists(pid)
+        assert page.blocked == []
+        page.close()
+    assert _gone(pid), f"the kernel's meshcat server (pid {pid}) outlived its kernel"
+
+
+def _red_pixels(path):
+    """Pixels of the 2R's red tip sphere (0xd62728) in a screenshot."""
+    rgb = np.asarray(Image.open(path).convert("RGB"), dtype=int)
+    return int(((rgb[..., 0] > 150) & (rgb[..., 1] < 90) & (rgb[..., 2] < 90)).sum())
