@@ -1,6 +1,6 @@
 """Regenerate the bundled sample class course/submitted/<student>/NN_name/NN_name.ipynb.
 
-Run after `make release` whenever a lecture changes, from the repository root:
+Run whenever a lecture changes (it releases solutions/ afresh in a temporary folder):
     .venv/bin/python course/make_samples.py
 The students are described in tsidedu.course.make_samples; tests/test_course.py grades them
 and fails when this folder is stale.

@@ -153,26 +153,17 @@ def test_the_stub_only_release_fails_every_graded_cell_under_nbgrader_validate_i
         assert "Success! The notebook does not pass any tests." in proc.stdout, proc.stdout + proc.stderr
 
 
-def test_bundled_samples_are_current(graded, tmp_path):
-    """course/submitted equals what make_samples builds from the current solutions and release."""
-    copy = tmp_path / "course"
-    shutil.copytree(graded.root, copy, ignore=shutil.ignore_patterns("submitted", "autograded", "feedback"))
-    shutil.copytree(graded.tmp / "solutions", tmp_path / "solutions")
-    shutil.copytree(graded.tmp / "lectures", tmp_path / "lectures")
-    course.make_samples(copy)
-    assert tree_hash(copy / "submitted") == graded.submitted_before, \
-        "course/submitted is stale: run `python course/make_samples.py` and commit it"
-
-
-def test_validate_passes_the_course_and_catches_a_release_that_passes(graded, tmp_path):
-    rc, out = run_quietly(course.validate, graded.root)
-    assert rc == 0, out
-    assert len(re.findall(r"graded cells pass \([\d.]+ s\) OK$", out, re.M)) == 2 * len(ROUND_TRIP)
-    assert out.endswith("validate: OK\n")
-    leaky = ROUND_TRIP[0]          # a release that still holds the solutions must be flagged
+def test_validate_passes_solutions_and_flags_a_release_that_still_passes(graded):
+    """One `validate` run: every solution passes; the release that holds its solutions is flagged."""
+    leaky = ROUND_TRIP[0]
     shutil.copy2(graded.tmp / "solutions" / leaky / f"{leaky}.ipynb", graded.tmp / "lectures" / leaky)
     try:
         rc, out = run_quietly(course.validate, graded.root)
     finally:
         run_quietly(course.release, graded.root)
-    assert rc == 1 and "passes in the release (the stub should fail it)" in out
+    assert rc == 1 and out.endswith("validate: 1 notebook(s) FAILED\n"), out
+    for a in ROUND_TRIP:
+        assert re.search(rf"solutions/{a}/{a}.ipynb: (\d+)/\1 graded cells pass \([\d.]+ s\) OK$", out, re.M)
+        verdict = "FAILED" if a == leaky else "OK"
+        assert re.search(rf"lectures/{a}/{a}.ipynb: \d+/\d+ graded cells pass \([\d.]+ s\) {verdict}$", out, re.M)
+    assert "passes in the release (the stub should fail it)" in out

@@ -91,3 +91,17 @@ def test_lectures_equal_a_fresh_release_of_the_solutions(fresh_lectures):
         stale = [i for i, (x, y) in enumerate(zip(cell_signature(a), cell_signature(b))) if x != y]
         assert len(a.cells) == len(b.cells) and stale == [], \
             f"lectures/{name} differs from its release (cells {stale[:5]}): run `make release`"
+
+
+def tree_files(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in Path(folder).rglob("*") if p.is_file()}
+
+
+@pytest.mark.slow
+def test_bundled_sample_class_is_current(fresh_lectures):
+    """course/submitted is what make_samples builds from the current solutions and their release."""
+    tmp = fresh_lectures.parent
+    course.make_samples(tmp / "course", released=fresh_lectures)
+    fresh, committed = tree_files(tmp / "course" / "submitted"), tree_files(COURSE.submitted)
+    stale = sorted(name for name in fresh.keys() | committed.keys() if fresh.get(name) != committed.get(name))
+    assert stale == [], f"course/submitted is stale ({stale[:4]}...): run `.venv/bin/python course/make_samples.py`"

@@ -112,13 +112,14 @@ def _nbgrader(args, cwd, timeout=SUBMISSION_TIMEOUT):
     try:
         out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)      # nbgrader and the kernel it started
+        os.killpg(proc.pid, signal.SIGKILL)      # nbgrader's process group; its kernel exits with it
         proc.communicate()
         return False, f"nbgrader {args[0]} did not finish within {timeout:.0f} s"
     if proc.returncode == 0:
         return True, ""
     why = _reason(out + err) or f"nbgrader {args[0]} exited with status {proc.returncode}"
-    return False, why if len(why) <= 100 else why[:97] + "..."
+    short = why.split("\\n")[0][:100]           # a quoted file excerpt ends at its first newline
+    return False, short if short == why else short + "..."
 
 
 def _reason(log):
@@ -148,9 +149,8 @@ def release(course="course"):
     failures = 0
     for a in c.assignments:
         start = time.perf_counter()
-        ok, why = _nbgrader(["generate_assignment", a, "--force", "--no-db"], cwd=c.root)
+        ok, why = _generate(c, a)
         if ok:
-            _normalise(c.notebook(c.release, a))
             cells = graded_cells(nbformat.read(c.notebook(c.release, a), as_version=4))
             print(f"{a}: {_rel(c.notebook(c.release, a))} ({len(cells)} graded cells, "
                   f"{sum(p for _, p in cells):g} points, {time.perf_counter() - start:.1f} s)")
@@ -158,6 +158,15 @@ def release(course="course"):
             failures += 1
             print(f"{a}: release FAILED: {why}")
     return 1 if failures else 0
+
+
+def _generate(c, assignment, db=False):
+    """``nbgrader generate_assignment`` into ``c.release`` (``--no-db`` unless ``db``), normalised."""
+    ok, why = _nbgrader(["generate_assignment", assignment, "--force", *([] if db else ["--no-db"])],
+                        cwd=c.root)
+    if ok:
+        _normalise(c.notebook(c.release, assignment))
+    return ok, why
 
 
 def _normalise(path):
@@ -334,8 +343,11 @@ def grade(course="course"):
         todo = [(s, a) for a in w.assignments for s in w.students() if (w.submitted / s / a).is_dir()]
         print(f"grading {len(todo)} submissions ({len(w.students())} students, "
               f"{len(w.assignments)} assignments) from {_rel(c.submitted)}")
+        for extra in sorted({p.relative_to(w.submitted) for p in w.submitted.glob("*/*") if p.is_dir()}
+                            - {Path(s) / a for s, a in todo}):
+            print(f"skipping submitted/{extra}: not an assignment of this course")
         for a in w.assignments:
-            ok, why = _nbgrader(["generate_assignment", a, "--force"], cwd=w.root)
+            ok, why = _generate(w, a, db=True)
             if not ok:
                 print(f"generate_assignment {a} FAILED: {why}")
                 return 1
@@ -350,12 +362,12 @@ def grade(course="course"):
     return 1 if failed_steps or not any(r.graded for r in results) else 0
 
 
-def _working_copy(c, tmp):
-    """Copy the config, ``submitted/`` and the source folder under ``tmp``, same relative layout."""
+def _working_copy(c, tmp, submissions=True):
+    """Copy the config, the source folder (and ``submitted/``) under ``tmp``, same relative layout."""
     root = tmp / c.root.name
     root.mkdir()
     shutil.copy2(c.root / "nbgrader_config.py", root)
-    for folder in (c.source, c.submitted):
+    for folder in (c.source, c.submitted) if submissions else (c.source,):
         target = (root / os.path.relpath(folder, c.root)).resolve()
         if tmp not in target.parents:
             raise ValueError(f"{folder} must be inside the course root or next to it (as ../solutions)")
@@ -425,11 +437,7 @@ def _print_table(c, results):
                     else f"{float(row['score']):g}/{float(row['max_score']):g}")
             cells.append(f"{text:>{w}}")
         print(f"{s:<{width}}  " + "  ".join(cells))
-    notes = [f"  {r.student} / {r.assignment}: not graded: {r.why}" for r in results if not r.graded]
-    notes += [f"  {r.student} / {r.assignment}: -{sum(x[1] for x in r.lost):g} in {len(r.lost)} "
-              f"test cell(s), first {r.lost[0][0]}: {r.lost[0][2][:120]}"
-              + (f"; {len(r.errors)} other cell(s) raised, first {r.errors[0][:80]}" if r.errors else "")
-              for r in results if r.graded and r.lost]
+    notes = [f"  {r.student} / {r.assignment}: {_why_lost(r)}" for r in results if not r.graded or r.lost]
     if notes:
         print("\nwhy points were lost:")
         print("\n".join(notes))
@@ -438,12 +446,25 @@ def _print_table(c, results):
           f"{_rel(c.feedback)}/<student>/<assignment>/; autograded notebooks: {_rel(c.autograded)}/")
 
 
+def _why_lost(r):
+    """One line: why a submission was not graded, or where it lost points."""
+    if not r.graded:
+        return f"not graded: {r.why}"
+    text = (f"-{sum(x[1] for x in r.lost):g} in {len(r.lost)} test cell(s), "
+            f"first {r.lost[0][0]}: {r.lost[0][2][:120]}")
+    if r.errors:
+        text += f"; {len(r.errors)} other cell(s) raised, first {r.errors[0][:80]}"
+    return text
+
+
 # --- the bundled sample class ------------------------------------------------------------------
 
-def make_samples(course="course"):
+def make_samples(course="course", released=None):
     """Write the sample class ``submitted/<student>/NN_name/NN_name.ipynb`` for every assignment.
 
-    Built from the solution and the release notebooks, so ``make release`` first:
+    Built from the solution notebooks and their release: ``released`` is a folder holding
+    ``NN_name/NN_name.ipynb`` as generated by :func:`release`; by default the release is
+    generated afresh from the sources in a temporary copy (``lectures/`` is not read).
 
     - ``perfect``: every answer cell holds the solution code;
     - ``two_wrong``: as perfect, but the last two answer cells that are tested have a sign
@@ -458,13 +479,21 @@ def make_samples(course="course"):
     Returns the written paths.
     """
     c = load(course)
+    if released is None:
+        with tempfile.TemporaryDirectory(prefix="tsidedu-samples-") as tmp:
+            w = _working_copy(c, Path(tmp).resolve(), submissions=False)
+            for a in w.assignments:
+                ok, why = _generate(w, a)
+                if not ok:
+                    raise RuntimeError(f"nbgrader generate_assignment {a} failed: {why}")
+            return make_samples(course, released=w.release)
     written = []
     for a in c.assignments:
         solution = nbformat.read(c.notebook(c.source, a), as_version=4)
-        released = nbformat.read(c.notebook(c.release, a), as_version=4)
-        perfect = _filled(released, solution)
-        samples = {"perfect": perfect, "two_wrong": _two_wrong(perfect, released),
-                   "untouched": released, "import_error": _import_error(perfect)}
+        handout = nbformat.read(c.notebook(released, a), as_version=4)
+        perfect = _filled(handout, solution)
+        samples = {"perfect": perfect, "two_wrong": _two_wrong(perfect, handout),
+                   "untouched": handout, "import_error": _import_error(perfect)}
         texts = {s: nbformat.writes(nb) + "\n" for s, nb in samples.items()}
         texts["corrupt"] = texts["perfect"][: len(texts["perfect"]) // 2]
         for student in SAMPLE_STUDENTS:
