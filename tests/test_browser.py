@@ -136,6 +136,7 @@ def test_live_meshcat_page_shows_the_arm(context, robot_name, q, min_pixels):
         page = _page(context, ("http://127.0.0.1",))
         page.goto(v.url)
         page.wait_for_selector("canvas")
+        assert v.wait_for_browser(timeout=30) and v.server.clients() == 1
         empty = _shoot(page, f"meshcat-{robot_name}-empty", lambda p: True)
         v = Viewer(robot)
         v.display(q)

@@ -239,12 +239,12 @@ def test_server_binds_localhost_only_and_is_reused_then_closed(arm2r):
         assert len(sockets) >= 2                                # zmq + web/websocket
         assert {c.laddr.ip for c in sockets} == {"127.0.0.1"}   # stock meshcat-server: 0.0.0.0 and ::
         assert Viewer(PinRobot.planar2r()).server is server     # one server per process
+        assert server.clients() == 0 and not v.wait_for_browser(timeout=0.3)
         html = v.html()
         assert_self_contained(html)
     finally:
         viz.close_servers()
-    assert not server.alive() and not psutil.pid_exists(server.pid) or \
-        psutil.Process(server.pid).status() == psutil.STATUS_ZOMBIE
+    assert not server.alive() and not psutil.pid_exists(server.pid)      # stopped and reaped
     assert server_mod._SERVERS == {}
 
 
@@ -296,7 +296,9 @@ def test_step_response_plot_annotates_control_step_info():
 
 
 # ---------------------------------------------------------------- sliders
-def test_gain_sliders_resimulate_and_replay(arm2r):
+def test_gain_sliders_resimulate_and_replay(monkeypatch, arm2r):
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    monkeypatch.delenv("TSIDEDU_HEADLESS", raising=False)
     calls = []
 
     def simulate_fn(wn, zeta, tau_limit):
@@ -321,6 +323,12 @@ def test_gain_sliders_resimulate_and_replay(arm2r):
     assert "application/vnd.jupyter.widget-view+json" in panel._repr_mimebundle_()
     with pytest.raises(ValueError, match="wn"):
         viz.gain_sliders(simulate_fn, wn=(200.0, 1.0, 100.0))
+    monkeypatch.setenv("NBGRADER_EXECUTION", "autograde")         # grading: no simulation up front
+    graded = viz.gain_sliders(simulate_fn, wn=(20.0, 1.0, 100.0), zeta=(1.0, 0.1, 3.0),
+                              tau_limit=(300.0, 10.0, 500.0))
+    assert graded.log is None and len(calls) == 3
+    graded.sliders["wn"].value = 30.0
+    assert calls[-1] == (30.0, 1.0, 300.0) and graded.log is not None
 
 
 # ---------------------------------------------------------------- demos

@@ -265,8 +265,8 @@ def _show(name, scenario, out):
     v = viz.viewer(robot)
     if v.live:       # get_server printed the URL
         print("  (the live view lasts while the demo runs; the HTML recording below stays)")
-        if _has_display():
-            webbrowser.open(v.url, new=2)
+        if _has_display() and webbrowser.open(v.url, new=2):
+            v.wait_for_browser(timeout=20.0)      # the page receives the whole recording on connection
     p_ref = np.asarray(scenario.p_ref(next(iter(scenario.logs.values())).t)[0])
     box = np.vstack([np.zeros(p_ref.shape[1]), p_ref])          # the base and the reference path
     v.set_camera(target=0.5 * (box.min(axis=0) + box.max(axis=0)))
@@ -295,6 +295,9 @@ def demo(name="2r-computed-torque", out="build"):
     """Run demo ``name`` (see :data:`DEMOS`) and write ``out/NAME.html`` and ``out/NAME.png``.
 
     Returns a :class:`DemoResult`. An unknown name raises ``ValueError`` listing the demos.
+
+    >>> sorted(DEMOS)
+    ['2r-computed-torque', 'ur5-circle', 'ur5-torque-limits']
     """
     if name not in DEMOS:
         raise ValueError(f"unknown demo {name!r}; expected one of {sorted(DEMOS)}")

@@ -222,13 +222,19 @@ class Viewer:
     geometry : "auto" (meshes when the model has them, else links and joints),
         "meshes" or "skeleton". A mesh that does not load is reported and the arm is
         completed with the (orange) skeleton.
-    q0 : configuration displayed first (default zeros, or the robot's neutral).
+    q0 : configuration displayed first (default zeros).
 
     >>> from tsidedu.robots import Planar2R
-    >>> v = Viewer(Planar2R(), window=RecordingWindow())
+    >>> from tsidedu.sim import simulate
+    >>> arm = Planar2R()
+    >>> v = Viewer(arm, window=RecordingWindow())        # no server: the scene stays in-process
     >>> v.display([0.3, -0.6])
     >>> sorted({path for kind, path in v.window.commands if kind == "set_object"})[:2]
     ['/meshcat/tsidedu/robot/joint1', '/meshcat/tsidedu/robot/joint2']
+    >>> log = simulate(arm, lambda t, q, dq: arm.g(q), [0.3, 0.2], [0.0, 0.0], T=1.0, dt=0.01)
+    >>> v.play(log, fps=10)                               # 11 frames; returns at once without a server
+    >>> v.html().count('fetch("data:') > 5                # everything inlined as data: URLs
+    True
     """
 
     live = True
@@ -281,6 +287,11 @@ class Viewer:
     def _q(self, q):
         return as_vector(q, "q", self.robot.nq)
 
+    def wait_for_browser(self, timeout=20.0):
+        """Wait until a browser shows the live page (True) or ``timeout`` s passed (False; always
+        False without a server)."""
+        return self.live and self.server.wait_for_clients(timeout)
+
     def _load_tip(self):
         import meshcat.geometry as mg
 
@@ -307,10 +318,10 @@ class Viewer:
         q = np.asarray(log.q, dtype=float)
         if t.ndim != 1 or t.size < 1 or q.shape != (t.size, self.robot.nq):
             raise ValueError(f"log must have t (N,) and q (N, {self.robot.nq}), got {t.shape} and {q.shape}")
-        speed, fps = as_positive(speed, "speed"), as_positive(fps, "fps")
+        speed, fps = as_positive(speed, "speed"), max(1, int(round(as_positive(fps, "fps"))))
         n = int(np.floor((t[-1] - t[0]) / speed * fps + 1e-9)) + 1
         idx = np.searchsorted(t, t[0] + np.arange(n) * speed / fps - 1e-12).clip(0, t.size - 1)
-        return q[idx]
+        return q[idx], fps
 
     def play(self, log, speed=1.0, fps=30, wait=None, path=True):
         """Play a simulation log (``t``, ``q``) at real time times ``speed``.
@@ -322,8 +333,8 @@ class Viewer:
         """
         import meshcat.animation as ma
 
-        frames = self._frames(log, speed, fps)
-        anim = ma.Animation(default_framerate=int(round(fps)))
+        frames, fps = self._frames(log, speed, fps)
+        anim = ma.Animation(default_framerate=fps)
         for k, q in enumerate(frames):
             with anim.at_frame(self.vis, k) as frame:
                 for node, T in self.poses(q).items():
@@ -479,6 +490,10 @@ class NullViewer:
         from IPython.display import HTML
 
         return HTML(self._repr_html_())
+
+    def wait_for_browser(self, timeout=20.0):
+        """No server, no browser: False at once."""
+        return False
 
     def _repr_html_(self, height=None):
         return "<p><em>meshcat viewer off (grading or headless run): nothing to show.</em></p>"

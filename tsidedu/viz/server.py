@@ -22,6 +22,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 import warnings
 
 __all__ = ["headless", "get_server", "close_servers", "MeshcatServer"]
@@ -96,6 +97,21 @@ class MeshcatServer:
     def alive(self):
         return self.process.poll() is None
 
+    def clients(self):
+        """Number of browser pages connected to the server now."""
+        socket = self.visualizer.window.zmq_socket
+        socket.send(b"clients")
+        return int(socket.recv())
+
+    def wait_for_clients(self, timeout=20.0):
+        """Wait until a browser page is connected (True) or ``timeout`` seconds have passed (False)."""
+        deadline = time.monotonic() + timeout
+        while self.clients() == 0:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.2)
+        return True
+
     def close(self):
         """Stop the server process (idempotent)."""
         if self.alive():
@@ -117,6 +133,13 @@ def get_server(host="127.0.0.1"):
 
     Bound to 127.0.0.1 unless ``host`` says otherwise (e.g. "0.0.0.0" to serve a
     classroom network, explicitly). Stopped by :func:`close_servers` at exit.
+
+    >>> server = get_server()                 # doctest: +ELLIPSIS
+    meshcat viewer: http://127.0.0.1:.../static/
+    >>> get_server() is server, server.alive()
+    (True, True)
+    >>> close_servers(); server.alive()
+    False
     """
     server = _SERVERS.get(host)
     if server is None or not server.alive():
@@ -138,12 +161,19 @@ def main(argv=None):
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class LocalBridge(ZMQWebSocketBridge):
-        """``ZMQWebSocketBridge`` whose web server listens on ``host`` only."""
+        """``ZMQWebSocketBridge`` whose web server listens on ``host`` only, and which
+        answers ``clients`` with the number of connected browser pages."""
 
         def make_app(self):
             app = super().make_app()
             app.listen = functools.partial(app.listen, address=self.host)
             return app
+
+        def handle_zmq(self, frames):
+            if frames[0] == b"clients":
+                self.zmq_socket.send(str(len(self.websocket_pool)).encode())
+            else:
+                super().handle_zmq(frames)
 
     parser = argparse.ArgumentParser(description="meshcat server bound to one host")
     parser.add_argument("--host", default="127.0.0.1")
