@@ -81,6 +81,20 @@ def test_headless_flags(monkeypatch):
     assert viz.headless()
 
 
+@pytest.mark.parametrize("env", [{"TSIDEDU_HEADLESS": "1", "DISPLAY": ":0"}, {}])
+def test_plots_never_block_without_display(env):
+    """A GUI backend asked for (MPLBACKEND=TkAgg) gives way to Agg when headless or without a display."""
+    import os
+    import subprocess
+    import sys
+
+    base = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "TSIDEDU_HEADLESS")}
+    code = "import tsidedu.viz, matplotlib; print(matplotlib.get_backend().lower())"
+    out = subprocess.run([sys.executable, "-c", code], env={**base, "MPLBACKEND": "TkAgg", **env},
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "agg"
+
+
 # ---------------------------------------------------------------- scene content
 def test_2r_scene_follows_closed_form_and_pinocchio(arm2r, pin2r):
     q = np.array([0.7, -1.1])
