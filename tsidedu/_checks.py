@@ -26,7 +26,7 @@ def as_vector(x, name, size=None):
         raise ValueError(f"{name} must be a 1-D vector, got an array of shape {a.shape}")
     if size is not None and a.shape[0] != size:
         raise ValueError(f"{name} must have {size} entries, got {a.shape[0]}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{name} must be finite, got {a}")
     return a
 
@@ -41,7 +41,7 @@ def as_matrix(x, name, shape=None):
         raise ValueError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}")
     if shape is not None and a.shape != tuple(shape):
         raise ValueError(f"{name} must have shape {tuple(shape)}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{name} must be finite")
     return a
 
@@ -69,25 +69,27 @@ def as_positive(x, name, strict=True):
 def as_gain(K, name, n):
     """Return a symmetric positive-definite n x n gain matrix.
 
-    A scalar means ``K * I``, a vector a diagonal matrix.
+    A scalar means ``K * I``, a vector a diagonal matrix. Scalars and vectors are
+    checked entrywise (cheap); full matrices for symmetry and by a Cholesky factorisation.
 
     >>> as_gain([1.0, 4.0], "Kp", 2)
     array([[1., 0.],
            [0., 4.]])
     """
-    a = np.asarray(K, dtype=float) if not isinstance(K, str) else None
-    if a is None:
+    if isinstance(K, str):
         raise ValueError(f"{name} must be a number, vector or matrix, got a string")
-    if a.ndim == 0:
-        a = a * np.eye(n)
-    elif a.ndim == 1:
-        a = np.diag(as_vector(a, name, n))
-    else:
-        a = as_matrix(a, name, (n, n))
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
-    if not np.allclose(a, a.T, atol=1e-12 * max(1.0, np.abs(a).max())):
+    a = np.asarray(K, dtype=float)
+    if a.ndim <= 1:
+        d = as_vector(a, name, None if a.ndim == 0 else n)
+        if (d <= 0.0).any():
+            raise ValueError(f"{name} must be positive definite, got {d}")
+        return d[0] * np.eye(n) if a.ndim == 0 else np.diag(d)
+    a = as_matrix(a, name, (n, n))
+    if np.abs(a - a.T).max() > 1e-12 * max(1.0, np.abs(a).max()):
         raise ValueError(f"{name} must be symmetric")
-    if np.linalg.eigvalsh(a).min() <= 0.0:
-        raise ValueError(f"{name} must be positive definite, got eigenvalues {np.linalg.eigvalsh(a)}")
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"{name} must be positive definite, got eigenvalues "
+                         f"{np.linalg.eigvalsh(a)}") from None
     return a
