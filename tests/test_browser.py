@@ -30,7 +30,7 @@ from PIL import Image
 from tsidedu import demos, viz
 from tsidedu.robots import PinRobot, Planar2R
 from tsidedu.viz import RecordingWindow, Viewer
-from tsidedu.viz.meshcat_viewer import _chain
+from tsidedu.viz.scene import _chain
 
 pytestmark = pytest.mark.browser
 

@@ -147,7 +147,7 @@ UR5_POSES = {"zero": np.zeros(6), "upright": [0, -np.pi / 2, 0, -np.pi / 2, 0, 0
 
 
 def test_camera_preset_frames_the_arm(arm2r, ur5):
-    from tsidedu.viz.meshcat_viewer import _chain
+    from tsidedu.viz.scene import _chain
 
     v = Viewer(arm2r, window=RecordingWindow())
     for x in (-1.2, 0.0, 1.2):                                 # the arm above its base, elbow either side

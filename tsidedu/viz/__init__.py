@@ -5,10 +5,13 @@
   that starts nothing when grading (``NBGRADER_EXECUTION``) or headless (``TSIDEDU_HEADLESS=1``).
 * ``plot_*`` -- tracking errors, torques against limits, step responses (:mod:`tsidedu.viz.plots`).
 * :func:`gain_sliders` -- ipywidgets sliders that re-simulate and replay (:mod:`tsidedu.viz.widgets`).
+
+The arm geometry and the server-less :class:`RecordingWindow` live in :mod:`tsidedu.viz.scene`.
 """
-from .meshcat_viewer import CAMERA_PRESETS, NullViewer, RecordingWindow, Viewer, viewer
+from .meshcat_viewer import CAMERA_PRESETS, NullViewer, Viewer, viewer
 from .plots import (plot_cartesian_error, plot_step_response, plot_torques, plot_tracking,
                     plot_tracking_error)
+from .scene import RecordingWindow
 from .server import close_servers, get_server, headless
 from .widgets import gain_sliders
 

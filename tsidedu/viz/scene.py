@@ -1,0 +1,194 @@
+"""What the viewers put in a meshcat scene: arm geometry, its poses, and a server-less window.
+
+* :class:`RecordingWindow` -- a meshcat window that keeps the scene in this process
+  (meshcat's own server logic), so a scene exports as HTML without any server.
+* ``_Skeleton`` -- links as cylinders between the joint origins, joints as spheres
+  (the 2R, any model without meshes, and the visible fallback when a mesh fails);
+* ``_Meshes`` -- the visual meshes of a pinocchio model through pinocchio's
+  ``MeshcatVisualizer`` (the UR5 of example-robot-data);
+* ``_chain(robot, q)`` -- joint origins and tip (closed form for the 2R, pinocchio otherwise).
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from ..robots import Planar2R, PinRobot
+from .server import _meshcat
+
+__all__ = ["RecordingWindow", "ROOT", "COLORS"]
+
+ROOT = "tsidedu"
+COLORS = {"link": 0x4C72B0, "joint": 0x333333, "tip": 0xD62728, "skeleton_fallback": 0xFF8C00,
+          "reference": 0x2CA02C, "actual": 0xD62728, "target": 0x9467BD, "wall": 0x8C8C8C}
+
+
+class RecordingWindow:
+    """A meshcat window with no server: the scene is kept in this process.
+
+    It runs meshcat's own server-side scene logic (``ZMQWebSocketBridge.handle_zmq``)
+    on each command, so :meth:`get_scene` returns exactly the HTML that the server's
+    ``static_html()`` would. ``commands`` lists ``(type, path)`` of what was sent.
+    """
+
+    web_url = None
+
+    class _Reply:
+        data = b""
+
+        def send(self, data):
+            self.data = data
+
+    def __init__(self):
+        self.tree = _meshcat().servers.tree.SceneTree()
+        self.commands = []
+        self.zmq_socket = self._Reply()
+
+    def forward_to_websockets(self, frames):
+        """No browser is connected."""
+
+    def _handle(self, frames):
+        _meshcat().servers.zmqserver.ZMQWebSocketBridge.handle_zmq(self, frames)
+
+    def send(self, command):
+        import umsgpack
+
+        data = command.lower()
+        self.commands.append((data["type"], data["path"]))
+        self._handle([data["type"].encode(), data["path"].encode(), umsgpack.packb(data)])
+
+    def get_scene(self):
+        self._handle([b"get_scene"])
+        return self.zmq_socket.data.decode("utf-8")
+
+
+# ---------------------------------------------------------------- geometry helpers
+def _pad3(p):
+    p = np.asarray(p, dtype=float)
+    return np.concatenate([p, np.zeros(p.shape[:-1] + (3 - p.shape[-1],))], axis=-1)
+
+
+def _transform(R=np.eye(3), p=np.zeros(3)):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def _frame_from_axis(axis, column):
+    """A rotation whose ``column`` (0 = x, 1 = y) is the unit vector ``axis``."""
+    a = axis / np.linalg.norm(axis)
+    helper = np.eye(3)[np.argmin(np.abs(a))]
+    b = np.cross(a, helper)
+    b /= np.linalg.norm(b)
+    c = np.cross(a, b)
+    cols = [a, b, c] if column == 0 else [c, a, b]
+    return np.column_stack(cols)
+
+
+def _up_rotation(robot):
+    """Rotation from robot coordinates to meshcat's world, taking -gravity to +z.
+
+    >>> np.round(_up_rotation(Planar2R()) @ [0.0, 1.0, 0.0], 12) + 0.0   # the 2R's +y goes up
+    array([0., 0., 1.])
+    """
+    if isinstance(robot, Planar2R):
+        up = np.array([0.0, 1.0, 0.0])
+    else:
+        g = np.array(robot.model.gravity.linear, dtype=float)
+        up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+    z = np.array([0.0, 0.0, 1.0])
+    axis, c = np.cross(up, z), float(up @ z)
+    if np.linalg.norm(axis) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)          # Rodrigues: rotates up onto z
+
+
+def _chain(robot, q):
+    """Joint origins (universe first) and tip of the arm at ``q``, robot coordinates (k x 3)."""
+    if isinstance(robot, Planar2R):
+        elbow = robot.l1 * np.array([np.cos(q[0]), np.sin(q[0]), 0.0])
+        return np.array([np.zeros(3), np.zeros(3), elbow, _pad3(robot.fk(q))])
+    import pinocchio as pin
+
+    model, data = robot.model, robot.data
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacement(model, data, robot.frame_id)
+    return np.array([data.oMi[i].translation for i in range(model.njoints)]
+                    + [data.oMf[robot.frame_id].translation])
+
+
+def _chain_parents(robot):
+    if isinstance(robot, Planar2R):
+        return [-1, 0, 1, 2]
+    model = robot.model
+    return [-1] + list(model.parents)[1:] + [model.frames[robot.frame_id].parentJoint]
+
+
+class _Skeleton:
+    """Links as cylinders between joint origins, joints as spheres (any robot)."""
+
+    def __init__(self, robot, q, color):
+        self.robot, self.color = robot, color
+        points = _chain(robot, q)
+        parents = _chain_parents(robot)
+        self.segments = [(parents[i], i) for i in range(1, len(points))
+                         if np.linalg.norm(points[i] - points[parents[i]]) > 1e-9]
+        self.lengths = [float(np.linalg.norm(points[b] - points[a])) for a, b in self.segments]
+        self.joints = list(range(1, len(points) - 1))
+        self.reach = float(sum(self.lengths))
+
+    def load(self, vis):
+        import meshcat.geometry as mg
+
+        radius = 0.025 * self.reach
+        link = mg.MeshPhongMaterial(color=self.color)
+        joint = mg.MeshPhongMaterial(color=COLORS["joint"])
+        for k, length in enumerate(self.lengths):
+            vis[f"{ROOT}/robot/link{k}"].set_object(mg.Cylinder(length, radius), link)
+        for j in self.joints:
+            vis[f"{ROOT}/robot/joint{j}"].set_object(mg.Sphere(1.6 * radius), joint)
+
+    def poses(self, q, points):
+        out = {}
+        for k, (a, b) in enumerate(self.segments):
+            out[f"{ROOT}/robot/link{k}"] = _transform(_frame_from_axis(points[b] - points[a], 1),
+                                                      0.5 * (points[a] + points[b]))
+        for j in self.joints:
+            out[f"{ROOT}/robot/joint{j}"] = _transform(p=points[j])
+        return out
+
+
+class _Meshes:
+    """The robot's visual meshes through pinocchio's ``MeshcatVisualizer``."""
+
+    def __init__(self, robot):
+        from pinocchio.visualize import MeshcatVisualizer
+
+        self.robot = robot
+        self.viz = MeshcatVisualizer(robot.model, None, robot.visual_model)
+
+    def load(self, vis):
+        """Send every mesh; return the names of the geometry objects that failed to load."""
+        self.viz.initViewer(viewer=vis)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            self.viz.loadViewerModel(rootNodeName=f"{ROOT}/robot")
+        messages = [str(w.message) for w in caught]
+        return [g.name for g in self.robot.visual_model.geometryObjects
+                if any(g.name in m for m in messages)]
+
+    def poses(self, q, points):
+        import pinocchio as pin
+
+        viz = self.viz
+        pin.forwardKinematics(viz.model, viz.data, q)
+        pin.updateGeometryPlacements(viz.model, viz.data, viz.visual_model, viz.visual_data)
+        return {f"{ROOT}/robot/visuals/{g.name}":
+                viz.visual_data.oMg[i].homogeneous @ np.diag(np.append(g.meshScale, 1.0))
+                for i, g in enumerate(viz.visual_model.geometryObjects)}
+
+
+def _has_meshes(robot):
+    return isinstance(robot, PinRobot) and robot.visual_model is not None and robot.visual_model.ngeoms > 0
