@@ -66,8 +66,8 @@ def as_positive(x, name, strict=True):
     return v
 
 
-def as_gain(K, name, n):
-    """Return a symmetric positive-definite n x n gain matrix.
+def as_gain(K, name, n, semidefinite=False):
+    """Return a symmetric positive-definite (or, if ``semidefinite``, semi-definite) n x n gain matrix.
 
     A scalar means ``K * I``, a vector a diagonal matrix. Scalars and vectors are
     checked entrywise (cheap); full matrices for symmetry and by a Cholesky factorisation.
@@ -81,12 +81,17 @@ def as_gain(K, name, n):
     a = np.asarray(K, dtype=float)
     if a.ndim <= 1:
         d = as_vector(a, name, None if a.ndim == 0 else n)
-        if (d <= 0.0).any():
-            raise ValueError(f"{name} must be positive definite, got {d}")
+        if (d < 0.0).any() or (not semidefinite and (d == 0.0).any()):
+            kind = "positive semi-definite (>= 0)" if semidefinite else "positive definite (> 0)"
+            raise ValueError(f"{name} must be {kind}, got {d}")
         return d[0] * np.eye(n) if a.ndim == 0 else np.diag(d)
     a = as_matrix(a, name, (n, n))
     if np.abs(a - a.T).max() > 1e-12 * max(1.0, np.abs(a).max()):
         raise ValueError(f"{name} must be symmetric")
+    if semidefinite:
+        if np.linalg.eigvalsh(a).min() < -1e-12 * max(1.0, np.abs(a).max()):
+            raise ValueError(f"{name} must be positive semi-definite, got eigenvalues {np.linalg.eigvalsh(a)}")
+        return a
     try:
         np.linalg.cholesky(a)
     except np.linalg.LinAlgError:

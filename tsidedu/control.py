@@ -49,12 +49,15 @@ def _diagonal_gain(K, name, n):
 def pd(q, v, q_ref, v_ref, Kp, Kd):
     """PD law tau = -Kp e - Kd e' (seed 000 eq. (5) without gravity; seed 003 "PD control").
 
+    ``Kd`` may be zero (pure P control, the undamped case of the Lyapunov lecture); ``Kp`` must be
+    positive definite.
+
     >>> pd([0.1, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], Kp=100.0, Kd=20.0)
     array([-10.,   0.])
     """
     e, de = _errors(q, v, q_ref, v_ref)
     n = e.size
-    return -as_gain(Kp, "Kp", n) @ e - as_gain(Kd, "Kd", n) @ de
+    return -as_gain(Kp, "Kp", n) @ e - as_gain(Kd, "Kd", n, semidefinite=True) @ de
 
 
 def pd_gravity(g, q, v, q_ref, v_ref, Kp, Kd):
