@@ -15,12 +15,14 @@ import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from ._checks import as_finite_scalar, as_gain, as_matrix, as_positive, as_vector
+from .qp import IDQPController, TSIDController, diff_ik, id_qp, tsid_qp  # the QP laws (seeds 000, 001)
 from .robots import PinRobot, Planar2R
 
 __all__ = ["pd", "pd_gravity", "computed_torque", "feedforward", "PID",
            "ComputedTorqueController", "reference_policy", "perturbed_model", "model_uncertainty",
            "jacobian_transpose", "task_inverse_dynamics", "task_inertia", "operational_space",
-           "MassSpring", "force_control", "hybrid_force_position", "impedance"]
+           "MassSpring", "force_control", "hybrid_force_position", "impedance",
+           "diff_ik", "id_qp", "tsid_qp", "IDQPController", "TSIDController"]
 
 _JOINT = ("q", "v", "q_ref", "v_ref", "a_ref")
 _TASK = ("x", "xdot", "x_ref", "xdot_ref", "xddot_ref")

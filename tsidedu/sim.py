@@ -168,9 +168,12 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
         f, tau_f = _tip_force_torque(robot, environment, q, v)
         return robot._aba(q, v, u + tau_f), f
 
+    plain = dist is None and environment is None
+    times = t_log.tolist()             # policies get Python floats (numpy scalars are slower)
     for k in range(steps + 1):
-        t = t_log[k]
-        tau = _check_tau(policy(t, q, v), n, t) if k == 0 else np.asarray(policy(t, q, v), dtype=float)
+        t = times[k]
+        # a copy: a policy may return a buffer it overwrites later (pinocchio's data.tau)
+        tau = _check_tau(policy(t, q, v), n, t).copy() if k == 0 else np.array(policy(t, q, v), dtype=float)
         if lo is not None:
             tau = np.clip(tau, lo, hi)
         q_log[k], v_log[k], tau_log[k] = q, v, tau
@@ -179,7 +182,7 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
                 f_log[k] = _tip_force_torque(robot, environment, q, v)[0]
             break
         if method == "euler":
-            a, f = accel(t, q, v, tau)
+            a, f = (robot._aba(q, v, tau), None) if plain else accel(t, q, v, tau)
             v = v + dt * a
             q = q + dt * v
         else:
