@@ -22,7 +22,7 @@ test: $(STAMP)          ## the whole test suite (the command CI runs)
 	$(PY) -m pytest
 
 lab: $(STAMP)           ## JupyterLab on 127.0.0.1 in the repository
-	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --no-browser --ServerApp.root_dir=$(CURDIR)
+	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --no-browser --ServerApp.root_dir=$(CURDIR) $(if $(filter 0,$(shell id -u)),--allow-root)
 
 release: $(STAMP)       ## generate lectures/ (student release) from solutions/
 	$(PY) -m tsidedu release
