@@ -352,7 +352,8 @@ def grade(course="course"):
                 print(f"generate_assignment {a} FAILED: {why}")
                 return 1
         results = [_autograde(w, s, a, i, len(todo)) for i, (s, a) in enumerate(todo, 1)]
-        steps = [_nbgrader(["generate_feedback", a, "--force"], cwd=w.root) for a in w.assignments]
+        graded = sorted({r.assignment for r in results if r.graded}, key=w.assignments.index)
+        steps = [_nbgrader(["generate_feedback", a, "--force"], cwd=w.root) for a in graded]
         steps.append(_nbgrader(["export", "--to", "grades.csv"], cwd=w.root))
         _copy_outputs(w, c)
     failed_steps = [why for ok, why in steps if not ok]
@@ -425,13 +426,14 @@ def _print_table(c, results):
             rows = {(r["student_id"], r["assignment"]): r for r in csv.DictReader(f)}
     by_key = {(r.student, r.assignment): r for r in results}
     students = sorted({r.student for r in results})
+    assignments = [a for a in c.assignments if any(r.assignment == a for r in results)]
     width = max([len("student")] + [len(s) for s in students])
-    cols = [max(len(a), 11) for a in c.assignments]
+    cols = [max(len(a), 11) for a in assignments]
     print()
-    print(f"{'student':<{width}}  " + "  ".join(f"{a:>{w}}" for a, w in zip(c.assignments, cols)))
+    print(f"{'student':<{width}}  " + "  ".join(f"{a:>{w}}" for a, w in zip(assignments, cols)))
     for s in students:
         cells = []
-        for a, w in zip(c.assignments, cols):
+        for a, w in zip(assignments, cols):
             r, row = by_key.get((s, a)), rows.get((s, a))
             text = ("-" if r is None else "not graded" if not r.graded or row is None
                     else f"{float(row['score']):g}/{float(row['max_score']):g}")
@@ -441,6 +443,9 @@ def _print_table(c, results):
     if notes:
         print("\nwhy points were lost:")
         print("\n".join(notes))
+    missing = [a for a in c.assignments if a not in assignments]
+    if missing:
+        print(f"\nno submissions for: {', '.join(missing)}")
     html = sorted(c.feedback.glob("*/*/*.html")) if c.feedback.exists() else []
     print(f"\ngrades: {_rel(c.root / 'grades.csv')}; feedback: {len(html)} HTML files in "
           f"{_rel(c.feedback)}/<student>/<assignment>/; autograded notebooks: {_rel(c.autograded)}/")
