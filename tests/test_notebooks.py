@@ -72,36 +72,44 @@ def fresh_lectures(tmp_path_factory):
     return tmp / "lectures"
 
 
-def release_files(folder):
-    return sorted(str(p.relative_to(folder)) for p in Path(folder).rglob("*")
-                  if p.is_file() and ".ipynb_checkpoints" not in p.parts)
+def files(folder):
+    """``{relative path: bytes}`` of the files below ``folder`` (checkpoints excluded)."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in Path(folder).rglob("*")
+            if p.is_file() and ".ipynb_checkpoints" not in p.parts}
+
+
+def test_lectures_hold_only_released_assignments():
+    folders = sorted(p.name for p in COURSE.release.iterdir() if p.is_dir()) if COURSE.release.is_dir() else []
+    assert set(folders) <= set(ASSIGNMENTS), "lectures/ holds a lecture that solutions/ no longer has"
 
 
 @pytest.mark.slow
-def test_lectures_equal_a_fresh_release_of_the_solutions(fresh_lectures):
-    assert release_files(COURSE.release) == release_files(fresh_lectures), \
-        "lectures/ differs from solutions/: run `make release` and commit lectures/"
-    for name in release_files(fresh_lectures):
-        fresh, committed = fresh_lectures / name, COURSE.release / name
+@pytest.mark.parametrize("assignment", ASSIGNMENTS)
+def test_lecture_equals_a_fresh_release_of_its_solution(assignment, fresh_lectures):
+    fresh, committed = files(fresh_lectures / assignment), files(COURSE.release / assignment)
+    assert sorted(committed) == sorted(fresh), \
+        f"lectures/{assignment} differs from solutions/{assignment}: run `make release` and commit it"
+    for name in fresh:
         if not name.endswith(".ipynb"):
-            assert committed.read_bytes() == fresh.read_bytes(), f"lectures/{name} is stale"
+            assert committed[name] == fresh[name], f"lectures/{assignment}/{name} is stale"
             continue
-        a, b = nbformat.read(committed, as_version=4), nbformat.read(fresh, as_version=4)
+        a, b = (nbformat.reads(x.decode(), as_version=4) for x in (committed[name], fresh[name]))
         assert a.metadata.get("kernelspec") == b.metadata.get("kernelspec")
         stale = [i for i, (x, y) in enumerate(zip(cell_signature(a), cell_signature(b))) if x != y]
         assert len(a.cells) == len(b.cells) and stale == [], \
-            f"lectures/{name} differs from its release (cells {stale[:5]}): run `make release`"
-
-
-def tree_files(folder):
-    return {str(p.relative_to(folder)): p.read_bytes() for p in Path(folder).rglob("*") if p.is_file()}
+            f"lectures/{assignment}/{name} differs from its release (cells {stale[:5]}): run `make release`"
 
 
 @pytest.mark.slow
-def test_bundled_sample_class_is_current(fresh_lectures):
-    """course/submitted is what make_samples builds from the current solutions and their release."""
+@pytest.mark.parametrize("assignment", ASSIGNMENTS)
+def test_bundled_sample_class_is_current(assignment, fresh_lectures):
+    """course/submitted/*/NN_name is what make_samples builds from the solution and its release."""
     tmp = fresh_lectures.parent
-    course.make_samples(tmp / "course", released=fresh_lectures)
-    fresh, committed = tree_files(tmp / "course" / "submitted"), tree_files(COURSE.submitted)
-    stale = sorted(name for name in fresh.keys() | committed.keys() if fresh.get(name) != committed.get(name))
-    assert stale == [], f"course/submitted is stale ({stale[:4]}...): run `.venv/bin/python course/make_samples.py`"
+    if not (tmp / "course" / "submitted").is_dir():
+        course.make_samples(tmp / "course", released=fresh_lectures)
+    for student in course.SAMPLE_STUDENTS:
+        fresh = files(tmp / "course" / "submitted" / student / assignment)
+        committed = files(COURSE.submitted / student / assignment)
+        stale = sorted(n for n in fresh.keys() | committed.keys() if fresh.get(n) != committed.get(n))
+        assert stale == [], (f"course/submitted/{student}/{assignment} is stale ({stale}): "
+                             "run `.venv/bin/python course/make_samples.py` and commit course/submitted")
