@@ -119,6 +119,14 @@ def test_check_function_gives_each_side_its_own_copy_of_the_inputs():
     with pytest.raises(AssertionError):
         check_function(vandal, gravity_2r, inputs)
     assert inputs[0][0].tolist() == [0.4, 0.9]
+    def list_vandal(q):
+        q[0] = q[1] = 0.0
+        return gravity_2r(np.array(q))
+
+    cases = [([0.4, 0.9],)]                                   # lists are copied too
+    with pytest.raises(AssertionError, match=r"^result\[0\] is .* at x1=\[0\.4, 0\.9\]$"):
+        check_function(list_vandal, lambda q: gravity_2r(np.array(q)), cases)
+    assert cases[0][0] == [0.4, 0.9]
 
 
 def test_check_function_tuple_results_with_per_item_labels_and_units():
@@ -127,6 +135,8 @@ def test_check_function_tuple_results_with_per_item_labels_and_units():
     with pytest.raises(AssertionError, match=r"^velocity is 1\.5 rad/s, expected 3 rad/s at t=1\.5$"):
         check_function(lambda t: (t * t, t), ref, [(1.5,)], names=("t",),
                        label=("position", "velocity"), units=("rad", "rad/s"))
+    check_function(lambda t: [t * t, 2 * t], ref, [(1.5,)])            # any sequence of 2 will do
+    check_function(lambda t: np.array([t * t, 2 * t]), ref, [(1.5,)])
     with pytest.raises(AssertionError, match="expected a tuple of 2 results"):
         check_function(lambda t: t, ref, [(1.5,)])
 

@@ -36,6 +36,7 @@ while the functions under test run, so a correct answer that warns still gets it
 """
 from __future__ import annotations
 
+import copy
 import math
 import warnings
 
@@ -204,8 +205,9 @@ def _named_arguments(args, names):
 
 
 def _copied(values):
-    """Independent copies of array arguments (scalars and other objects as they are)."""
-    return [v.copy() if hasattr(v, "copy") and hasattr(v, "shape") else v for v in values]
+    """Independent copies of array and container arguments (other objects as they are)."""
+    return [v.copy() if isinstance(v, np.ndarray) else copy.deepcopy(v) if isinstance(v, (list, dict, tuple))
+            else v for v in values]
 
 
 def _call_student(student_fn, values, where):
@@ -225,7 +227,7 @@ def _call_student(student_fn, values, where):
 def _compare(got, expected, rtol, atol, units, label, where):
     """Raise AssertionError on the first entry of ``got`` outside the tolerance of ``expected``."""
     if isinstance(expected, tuple):
-        if not isinstance(got, (tuple, list)) or len(got) != len(expected):
+        if not isinstance(got, (tuple, list, np.ndarray)) or len(got) != len(expected):
             raise AssertionError(f"expected a tuple of {len(expected)} results, got {_fmt(got)} {where}")
         for i, (g, e) in enumerate(zip(got, expected)):
             _compare(g, e, rtol, atol, _nth(units, i), _nth(label, i), where)
