@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_vector", "as_matrix", "as_positive", "as_gain", "as_finite_scalar"]
+__all__ = ["as_vector", "as_matrix", "as_array", "as_positive", "as_gain", "as_finite_scalar", "as_robot",
+           "as_inertia"]
 
 
 def as_vector(x, name, size=None):
@@ -44,6 +45,35 @@ def as_matrix(x, name, shape=None):
     if not np.isfinite(a).all():
         raise ValueError(f"{name} must be finite")
     return a
+
+
+def as_array(x, name):
+    """Return ``x`` as a finite float array of any shape (inputs of vectorised functions).
+
+    >>> as_array([[0.0], [1.0]], "t").shape
+    (2, 1)
+    """
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number or an array of numbers, got {type(x).__name__}") from exc
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} must be finite, got {x!r}")
+    return a
+
+
+def as_robot(robot, name="robot", needs=("nq", "nv")):
+    """Return ``robot`` if it has the attributes ``needs`` of the robot interface (tsidedu.robots).
+
+    >>> as_robot("arm", needs=("nq",))
+    Traceback (most recent call last):
+    ...
+    ValueError: robot must be a robot model (Planar2R, PinRobot, ...) with nq, got str
+    """
+    if not all(hasattr(robot, attr) for attr in needs):
+        raise ValueError(f"{name} must be a robot model (Planar2R, PinRobot, ...) with {', '.join(needs)}, "
+                         f"got {type(robot).__name__}")
+    return robot
 
 
 def as_finite_scalar(x, name):
@@ -98,3 +128,14 @@ def as_gain(K, name, n, semidefinite=False):
         raise ValueError(f"{name} must be positive definite, got eigenvalues "
                          f"{np.linalg.eigvalsh(a)}") from None
     return a
+
+
+def as_inertia(M, name, n):
+    """Return an n x n symmetric positive-definite matrix (a joint-space inertia M(q)).
+
+    >>> as_inertia([[1.0, 0.0], [0.0, -1.0]], "M", 2)
+    Traceback (most recent call last):
+    ...
+    ValueError: M must be positive definite, got eigenvalues [-1.  1.]
+    """
+    return as_gain(as_matrix(M, name, (n, n)), name, n)
