@@ -213,6 +213,10 @@ class PinRobot(_RobotChecks):
     def __init__(self, model, frame, visual_model=None, collision_model=None, name=None):
         import pinocchio as pin
 
+        if not isinstance(model, pin.Model):
+            raise ValueError(f"model must be a pinocchio.Model, got {type(model).__name__}")
+        if not isinstance(frame, str):
+            raise ValueError(f"frame must be the name (str) of a frame of the model, got {frame!r}")
         self._pin = pin
         self.model = model
         self.data = model.createData()

@@ -26,7 +26,7 @@ from scipy.sparse import lil_array
 from scipy.sparse.linalg import spsolve
 from scipy.spatial.transform import Rotation, Slerp
 
-from ._checks import as_finite_scalar, as_matrix, as_positive, as_vector
+from ._checks import as_array, as_finite_scalar, as_matrix, as_positive, as_vector
 
 __all__ = ["PiecewisePolynomial", "TimeLawPath", "CircleArc", "Orientation",
            "piecewise_linear", "cubic", "quintic", "via_points", "line", "circle_arc", "slerp"]
@@ -49,12 +49,10 @@ class PiecewisePolynomial:
 
     def __init__(self, times, coeffs):
         self.times = _increasing_times(times, "times")
-        self.coeffs = np.asarray(coeffs, dtype=float)
+        self.coeffs = as_array(coeffs, "coeffs")
         if self.coeffs.ndim < 2 or self.coeffs.shape[0] != self.times.size - 1:
             raise ValueError(f"coeffs must have shape (n_segments={self.times.size - 1}, degree+1, ...),"
                              f" got {self.coeffs.shape}")
-        if not np.all(np.isfinite(self.coeffs)):
-            raise ValueError("coeffs must be finite")
         self._derivs = [self.coeffs, P.polyder(self.coeffs, 1, axis=1), P.polyder(self.coeffs, 2, axis=1)]
 
     @property
@@ -63,9 +61,7 @@ class PiecewisePolynomial:
 
     def __call__(self, t):
         """(q, qd, qdd) at t, shape t.shape + joint_shape; held at the end values outside the times."""
-        t = np.asarray(t, dtype=float)
-        if not np.all(np.isfinite(t)):
-            raise ValueError(f"t must be finite, got {t}")
+        t = as_array(t, "t")
         tc = np.clip(t, self.times[0], self.times[-1]).ravel()
         seg = np.clip(np.searchsorted(self.times, tc, side="right") - 1, 0, self.times.size - 2)
         joint_shape = self.coeffs.shape[2:]
@@ -84,6 +80,9 @@ class TimeLawPath:
     """
 
     def __init__(self, law):
+        if not isinstance(law, PiecewisePolynomial):
+            raise ValueError(f"law must be a PiecewisePolynomial time law (e.g. cubic(0, 1, tf)), "
+                             f"got {type(law).__name__}")
         self.law = law
 
     coeffs = property(lambda self: self.law.coeffs)
@@ -249,7 +248,9 @@ class CircleArc(TimeLawPath):
 
     def __init__(self, law, centre, radius, rotation):
         super().__init__(law)
-        self.centre, self.radius, self.rotation = centre, radius, rotation
+        self.centre = as_vector(centre, "centre")
+        self.radius = as_positive(radius, "radius")
+        self.rotation = as_matrix(rotation, "rotation", (3, 3))
 
     def _path(self, phi, dphi, ddphi):
         axes = self.rotation[:self.centre.size, :2].T     # rows: X and Y of {CIRC} in {0}
@@ -307,6 +308,10 @@ class Orientation(TimeLawPath):
 
     def __init__(self, law, r0, r1):
         super().__init__(law)
+        for name, r in (("r0", r0), ("r1", r1)):
+            if not isinstance(r, Rotation):
+                raise ValueError(f"{name} must be a scipy Rotation (see slerp() for quaternions), "
+                                 f"got {type(r).__name__}")
         self._slerp = Slerp([0.0, 1.0], Rotation.concatenate([r0, r1]))
         self.axis_angle = r0.apply((r0.inv() * r1).as_rotvec())   # theta k in {0}
 
