@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import as_finite_scalar, as_positive, as_vector
+from ._checks import as_finite_scalar, as_positive, as_robot, as_vector
 
 __all__ = ["SimLog", "SpringWall", "SimulationDiverged", "simulate", "torque_limits"]
 
@@ -65,11 +65,19 @@ class SpringWall:
                 f"stiffness={self.stiffness}, damping={self.damping})")
 
     def penetration(self, p):
-        """Depth of the tip behind the wall (> 0 in contact)."""
+        """Depth of the tip behind the wall (> 0 in contact).
+
+        Unchecked (the simulator calls it every step): ``p`` must be a float array of
+        ``normal.size`` entries.
+        """
         return float(self.normal @ (self.point - p))
 
     def force(self, p, pdot):
-        """Contact force on the tip (zero out of contact, never pulling)."""
+        """Contact force on the tip (zero out of contact, never pulling).
+
+        Unchecked (the simulator calls it every step): ``p``, ``pdot`` must be float arrays
+        of ``normal.size`` entries.
+        """
         depth = self.penetration(p)
         if depth <= 0.0:
             return np.zeros_like(self.normal)
@@ -87,7 +95,7 @@ def torque_limits(robot, tau_limits):
     >>> torque_limits(Planar2R(), [100.0, 50.0])
     (array([-100.,  -50.]), array([100.,  50.]))
     """
-    n = robot.nv
+    n = as_robot(robot).nv
     if isinstance(tau_limits, str):
         if tau_limits != "robot":
             raise ValueError(f"tau_limits must be 'robot', a vector or a pair, got {tau_limits!r}")
@@ -141,7 +149,7 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
     >>> log.q.shape, bool(np.allclose(log.q[-1], [0.3, 0.2]))
     ((501, 2), True)
     """
-    n = robot.nv
+    n = as_robot(robot, needs=("nq", "nv", "_aba")).nv
     q = as_vector(q0, "q0", robot.nq).copy()
     v = as_vector(v0, "v0", n).copy()
     T = as_positive(T, "T")
@@ -152,6 +160,9 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
         raise ValueError(f"method must be 'euler' or 'rk4', got {method!r}")
     if not callable(policy):
         raise ValueError(f"policy must be callable (t, q, v) -> tau, got {type(policy).__name__}")
+    if environment is not None and not (hasattr(environment, "normal") and hasattr(environment, "force")):
+        raise ValueError(f"environment must be None or a SpringWall (with normal and force), "
+                         f"got {type(environment).__name__}")
     lo, hi = (None, None) if tau_limits is None else torque_limits(robot, tau_limits)
     dist = _disturbance(disturbance, n)
     steps = int(round(T / dt))
@@ -170,32 +181,41 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
 
     plain = dist is None and environment is None
     times = t_log.tolist()             # policies get Python floats (numpy scalars are slower)
-    for k in range(steps + 1):
-        t = times[k]
-        # a copy: a policy may return a buffer it overwrites later (pinocchio's data.tau)
-        tau = _check_tau(policy(t, q, v), n, t).copy() if k == 0 else np.array(policy(t, q, v), dtype=float)
-        if lo is not None:
-            tau = np.clip(tau, lo, hi)
-        q_log[k], v_log[k], tau_log[k] = q, v, tau
-        if k == steps:
-            if environment is not None:
-                f_log[k] = _tip_force_torque(robot, environment, q, v)[0]
-            break
-        if method == "euler":
-            a, f = (robot._aba(q, v, tau), None) if plain else accel(t, q, v, tau)
-            v = v + dt * a
-            q = q + dt * v
-        else:
-            q, v, f = _rk4_step(accel, t, q, v, tau, dt)
-        if f is not None:
-            f_log[k] = f
-        if k % 64 == 0 and not np.isfinite(v).all():
-            raise SimulationDiverged(f"simulation diverged at t={t:.4g} s: the state is not finite "
-                                     f"(unstable closed loop, or dt={dt} too large)")
+    try:
+        for k in range(steps + 1):
+            t = times[k]
+            # a copy: a policy may return a buffer it overwrites later (pinocchio's data.tau)
+            tau = _check_tau(policy(t, q, v), n, t).copy() if k == 0 else np.array(policy(t, q, v), dtype=float)
+            if lo is not None:
+                tau = np.clip(tau, lo, hi)
+            q_log[k], v_log[k], tau_log[k] = q, v, tau
+            if k == steps:
+                if environment is not None:
+                    f_log[k] = _tip_force_torque(robot, environment, q, v)[0]
+                break
+            if method == "euler":
+                a, f = (robot._aba(q, v, tau), None) if plain else accel(t, q, v, tau)
+                v = v + dt * a
+                q = q + dt * v
+            else:
+                q, v, f = _rk4_step(accel, t, q, v, tau, dt)
+            if f is not None:
+                f_log[k] = f
+            if k % 64 == 0 and not np.isfinite(v).all():
+                raise _diverged(t, dt)
+    except ValueError as exc:          # a checked function (policy, robot.fk) met the diverged state
+        if isinstance(exc, SimulationDiverged) or (np.isfinite(q).all() and np.isfinite(v).all()):
+            raise
+        raise _diverged(t, dt) from exc
     if not (np.isfinite(q_log).all() and np.isfinite(v_log).all() and np.isfinite(tau_log).all()):
         raise SimulationDiverged("simulation diverged: the log holds non-finite values "
                                  f"(unstable closed loop, or dt={dt} too large)")
     return SimLog(t_log, q_log, v_log, tau_log, f_log)
+
+
+def _diverged(t, dt):
+    return SimulationDiverged(f"simulation diverged at t={t:.4g} s: the state is not finite "
+                              f"(unstable closed loop, or dt={dt} too large)")
 
 
 def _rk4_step(accel, t, q, v, tau, dt):
