@@ -29,7 +29,7 @@ from typing import NamedTuple
 import control
 import numpy as np
 
-from ._checks import as_finite_scalar, as_positive, as_vector
+from ._checks import as_array, as_finite_scalar, as_positive, as_vector
 
 __all__ = ["DCMotorLink", "MotorResponse"]
 
@@ -114,7 +114,7 @@ class DCMotorLink:
         >>> round(float(DCMotorLink(1e-4, 0, 1.0, 0, 0.01, 0.05, 0.05, 1.0).disturbance_torque(2.0)), 6)
         0.02
         """
-        return self.n * np.asarray(Tl, dtype=float)
+        return self.n * as_array(Tl, "Tl")
 
     # -- transfer functions -----------------------------------------------------------
     def _char_poly(self):

@@ -31,6 +31,16 @@ def _as_array(x, name, strict):
     return a
 
 
+def _zeta_wn(zeta, wn):
+    """``zeta`` >= 0 and ``wn`` > 0 as arrays broadcast against each other."""
+    zeta, wn = _as_array(zeta, "zeta", strict=False), _as_array(wn, "wn", strict=True)
+    try:
+        return np.broadcast_arrays(zeta, wn)
+    except ValueError:
+        raise ValueError(f"zeta and wn must be scalars or broadcast against each other, got shapes "
+                         f"{zeta.shape} and {wn.shape}") from None
+
+
 def _out(a):
     """A float for a 0-d result, the array otherwise."""
     a = np.asarray(a, dtype=float)
@@ -101,7 +111,7 @@ def peak_time(zeta, wn):
     >>> round(peak_time(0.6, 1.0), 4)            # pi / 0.8
     3.927
     """
-    zeta, wn = np.broadcast_arrays(_as_array(zeta, "zeta", False), _as_array(wn, "wn", True))
+    zeta, wn = _zeta_wn(zeta, wn)
     wd = wn * np.sqrt(np.clip(1.0 - zeta**2, 0.0, None))
     with np.errstate(divide="ignore"):
         return _out(np.where(zeta < 1.0, np.pi / wd, np.inf))
@@ -194,7 +204,7 @@ def settling_time(zeta, wn, tol=0.02, exact=False):
     >>> round(settling_time(0.5, 2.0, exact=True), 3)
     4.038
     """
-    zeta, wn = np.broadcast_arrays(_as_array(zeta, "zeta", False), _as_array(wn, "wn", True))
+    zeta, wn = _zeta_wn(zeta, wn)
     tol = _as_fraction(tol, "tol")
     if exact:
         return _out(np.vectorize(_settling_exact, otypes=[float])(zeta, wn, tol))
@@ -215,7 +225,7 @@ def rise_time(zeta, wn, limits=(0.1, 0.9)):
     >>> rise_time(1.0, 1.0, limits=(0.0, 1.0))
     inf
     """
-    zeta, wn = np.broadcast_arrays(_as_array(zeta, "zeta", False), _as_array(wn, "wn", True))
+    zeta, wn = _zeta_wn(zeta, wn)
     lo, hi = _as_limits(limits, "limits")
     crossing = np.vectorize(_crossing, otypes=[float])
     return _out(crossing(zeta, wn, hi) - crossing(zeta, wn, lo))
@@ -232,10 +242,11 @@ def pd_gains(wn, zeta, J=1.0, K=1.0, F=0.0):
     >>> pd_gains(wn=4.0, zeta=1.0)
     (16.0, 8.0)
     """
-    wn, zeta = _as_array(wn, "wn", True), _as_array(zeta, "zeta", False)
+    zeta_b, wn_b = _zeta_wn(zeta, wn)
+    wn = _as_array(wn, "wn", True)
     J, K = as_positive(J, "J"), as_positive(K, "K")
     F = as_positive(F, "F", strict=False)
-    return _out(J * wn**2 / K), _out((2.0 * zeta * wn * J - F) / K)
+    return _out(J * wn**2 / K), _out((2.0 * zeta_b * wn_b * J - F) / K)
 
 
 def step_metrics(t, y, yfinal=None, SettlingTimeThreshold=0.02, RiseTimeLimits=(0.1, 0.9)):
