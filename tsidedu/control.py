@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from ._checks import as_finite_scalar, as_gain, as_matrix, as_positive, as_vector
+from ._checks import (as_array, as_finite_scalar, as_gain, as_inertia, as_matrix, as_positive, as_robot,
+                      as_vector)
 from .qp import IDQPController, TSIDController, diff_ik, id_qp, tsid_qp  # the QP laws (seeds 000, 001)
 from .robots import PinRobot, Planar2R
 
@@ -34,11 +35,11 @@ def _errors(q, v, q_ref, v_ref, names=_JOINT, size=None):
     return (q - as_vector(q_ref, names[2], n), as_vector(v, names[1], n) - as_vector(v_ref, names[3], n))
 
 
-def _desired_acceleration(y, yd, y_ref, yd_ref, ydd_ref, Kp, Kd, names=_JOINT, size=None):
+def _desired_acceleration(y, yd, y_ref, yd_ref, ydd_ref, Kp, Kd, names=_JOINT, size=None, gains=("Kp", "Kd")):
     """a_des = ydd_ref - Kd e' - Kp e (seed 000 eq. (2); seed 004 eq. (8.114) in task space)."""
     e, de = _errors(y, yd, y_ref, yd_ref, names, size)
     n = e.size
-    return as_vector(ydd_ref, names[4], n) - as_gain(Kp, "Kp", n) @ e - as_gain(Kd, "Kd", n) @ de
+    return as_vector(ydd_ref, names[4], n) - as_gain(Kp, gains[0], n) @ e - as_gain(Kd, gains[1], n) @ de
 
 
 def _diagonal_gain(K, name, n):
@@ -90,7 +91,7 @@ def computed_torque(M, h, q, v, q_ref, v_ref, a_ref, Kp, Kd, variant="inner"):
         raise ValueError(f"variant must be 'inner' (eq. 3) or 'outer' (eq. 4), got {variant!r}")
     a_des = _desired_acceleration(q, v, q_ref, v_ref, a_ref, Kp, Kd)
     n = a_des.size
-    M = as_matrix(M, "M", (n, n))
+    M = as_inertia(M, "M", n)
     h = as_vector(h, "h", n)
     if variant == "inner":
         return M @ a_des + h
@@ -111,7 +112,7 @@ def feedforward(M_ref, h_ref, q, v, q_ref, v_ref, a_ref, Kp, Kd):
     """
     tau = pd(q, v, q_ref, v_ref, Kp, Kd)
     n = tau.size
-    return as_matrix(M_ref, "M_ref", (n, n)) @ as_vector(a_ref, "a_ref", n) + as_vector(h_ref, "h_ref", n) + tau
+    return as_inertia(M_ref, "M_ref", n) @ as_vector(a_ref, "a_ref", n) + as_vector(h_ref, "h_ref", n) + tau
 
 
 class PID:
@@ -143,6 +144,8 @@ class PID:
             if not shaped:
                 raise ValueError("n must be given when Kp, Ki and Kd are all scalars")
             n = shaped[0][0]
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n (the number of joints) must be a positive integer, got {n!r}")
         self.n = n
         self.Kp, self.Kd = as_gain(Kp, "Kp", n), as_gain(Kd, "Kd", n)
         self.Ki = as_gain(Ki, "Ki", n)
@@ -226,7 +229,7 @@ class ComputedTorqueController:
     def __init__(self, robot, Kp, Kd, variant="inner"):
         if variant not in ("inner", "outer"):
             raise ValueError(f"variant must be 'inner' (eq. 3) or 'outer' (eq. 4), got {variant!r}")
-        n = robot.nv
+        n = as_robot(robot, needs=("nv", "_rnea")).nv
         self.robot, self.variant = robot, variant
         self.Kp, self.Kd = _diagonal_gain(Kp, "Kp", n), _diagonal_gain(Kd, "Kd", n)
         self._mul_p = np.multiply if self.Kp.ndim == 1 else np.matmul
@@ -311,8 +314,8 @@ def model_uncertainty(M, h, M_hat, h_hat, y):
     """
     y = as_vector(y, "y")
     n = y.size
-    M = as_matrix(M, "M", (n, n))
-    M_hat = as_matrix(M_hat, "M_hat", (n, n))
+    M = as_inertia(M, "M", n)
+    M_hat = as_inertia(M_hat, "M_hat", n)
     dh = as_vector(h_hat, "h_hat", n) - as_vector(h, "h", n)
     return y - np.linalg.solve(M, M_hat @ y + dh)
 
@@ -349,7 +352,7 @@ def _posture_acceleration(q, v, q_posture, Kp_posture, Kd_posture, n):
     if q is None or v is None:
         raise ValueError("q and v must be given with q_posture (the posture term needs the state)")
     return _desired_acceleration(q, v, q_posture, np.zeros(n), np.zeros(n), Kp_posture, Kd_posture,
-                                 ("q", "v", "q_posture", "v_ref", "a_ref"), n)
+                                 ("q", "v", "q_posture", "v_ref", "a_ref"), n, ("Kp_posture", "Kd_posture"))
 
 
 def task_inverse_dynamics(M, h, J, dJv, x, xdot, x_ref, xdot_ref, xddot_ref, Kp, Kd, damping=0.0,
@@ -492,7 +495,7 @@ class MassSpring:
 
     def force(self, q):
         """Force on the environment f_e = K_e x (N), vectorised over an array of positions."""
-        return self.K_e * np.asarray(q, dtype=float)
+        return self.K_e * as_array(q, "q")
 
 
 def force_control(f_e, f_ref, xdot, m, K_e, Kpf, Kvf, Kif=0.0, e_int=None):
@@ -524,10 +527,7 @@ def force_control(f_e, f_ref, xdot, m, K_e, Kpf, Kvf, Kif=0.0, e_int=None):
 
 
 def _selection(S, m):
-    S = np.asarray(S, dtype=float)
-    if S.ndim == 1:
-        S = np.diag(as_vector(S, "S", m))
-    S = as_matrix(S, "S", (m, m))
+    S = np.diag(as_vector(S, "S", m)) if np.ndim(S) == 1 else as_matrix(S, "S", (m, m))
     if not np.array_equal(S, np.diag(np.diag(S))) or not np.all(np.isin(np.diag(S), (0.0, 1.0))):
         raise ValueError(f"S must be a diagonal selection matrix of 0s and 1s, got {S.tolist()}")
     return S
@@ -600,7 +600,7 @@ def impedance(M, h, J, dJv, x, xdot, x_ref, xdot_ref, xddot_ref, K, D, M_d=None,
     task = _TaskSpace(M, h, J, dJv)
     m = task.m
     a0 = _posture_acceleration(q, v, q_posture, Kp_posture, Kd_posture, task.n)
-    spring_damper = _desired_acceleration(x, xdot, x_ref, xdot_ref, np.zeros(m), K, D, _TASK, m)
+    spring_damper = _desired_acceleration(x, xdot, x_ref, xdot_ref, np.zeros(m), K, D, _TASK, m, ("K", "D"))
     xddot_ref = as_vector(xddot_ref, "xddot_ref", m)
     if M_d is None:
         return task.torque(xddot_ref, spring_damper, a0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import root
 
-from ._checks import as_gain, as_positive, as_vector
+from ._checks import as_gain, as_positive, as_robot, as_vector
 
 __all__ = ["pendulum_energy", "pd_lyapunov", "vdot_along", "check_skew_symmetry", "pd_equilibrium"]
 
@@ -28,7 +28,11 @@ def pendulum_energy(theta, omega, m, l, g=9.81, Kp=0.0):
     >>> pendulum_energy([0.0, 0.0], [1.0, 2.0], m=2.0, l=0.5)              # 1/2 m l^2 omega^2
     array([0.25, 1.  ])
     """
-    theta, omega = np.asarray(theta, dtype=float), np.asarray(omega, dtype=float)
+    try:
+        theta, omega = np.asarray(theta, dtype=float), np.asarray(omega, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"theta and omega must be numbers or arrays of numbers, "
+                         f"got {theta!r} and {omega!r}") from exc
     if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(omega))):
         raise ValueError("theta and omega must be finite")
     m, l = as_positive(m, "m"), as_positive(l, "l")
@@ -50,7 +54,7 @@ def pd_lyapunov(robot, q, v, q_ref, Kp, gravity=False):
     >>> round(pd_lyapunov(arm, [0.1, 0.0], [0.0, 0.0], [0.0, 0.0], Kp=100.0), 6)   # 1/2 100 0.1^2
     0.5
     """
-    q = as_vector(q, "q", robot.nq)
+    q = as_vector(q, "q", as_robot(robot, needs=("nq", "nv", "M", "energy")).nq)
     v = as_vector(v, "v", robot.nv)
     e = q - as_vector(q_ref, "q_ref", robot.nq)
     spring = 0.5 * float(e @ as_gain(Kp, "Kp", robot.nq) @ e)
@@ -72,6 +76,9 @@ def vdot_along(log, V):
     """
     if not callable(V):
         raise ValueError(f"V must be callable (q, v) -> float, got {type(V).__name__}")
+    if not all(hasattr(log, attr) for attr in ("t", "q", "v")):
+        raise ValueError(f"log must be a simulation log with t, q and v (tsidedu.sim.simulate), "
+                         f"got {type(log).__name__}")
     t = as_vector(log.t, "log.t")
     if t.size < 2 or len(log.q) != t.size or len(log.v) != t.size:
         raise ValueError(f"log must hold at least 2 samples with as many q and v rows as t, got "
@@ -93,7 +100,7 @@ def check_skew_symmetry(robot, q, v, eps=1e-6, C=None):
     >>> bool(check_skew_symmetry(Planar2R(), [0.3, 0.5], [1.0, -2.0]) < 1e-8)
     True
     """
-    q = as_vector(q, "q", robot.nq)
+    q = as_vector(q, "q", as_robot(robot, needs=("nq", "nv", "M", "C")).nq)
     v = as_vector(v, "v", robot.nv)
     eps = as_positive(eps, "eps")
     if C is None:
@@ -120,7 +127,7 @@ def pd_equilibrium(robot, q_ref, Kp, q0=None):
     >>> bool(np.allclose(5000.0 * (0.0 - q), arm.g(q)))
     True
     """
-    q_ref = as_vector(q_ref, "q_ref", robot.nq)
+    q_ref = as_vector(q_ref, "q_ref", as_robot(robot, needs=("nq", "g")).nq)
     Kp = as_gain(Kp, "Kp", robot.nq)
     start = q_ref if q0 is None else as_vector(q0, "q0", robot.nq)
     sol = root(lambda q: Kp @ (q - q_ref) + robot.g(q), start)

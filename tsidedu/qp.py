@@ -43,7 +43,7 @@ import weakref
 import numpy as np
 import quadprog
 
-from ._checks import as_gain, as_matrix, as_positive, as_vector
+from ._checks import as_gain, as_inertia, as_matrix, as_positive, as_robot, as_vector
 
 __all__ = ["BOUNDS", "QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp",
            "TSIDController", "diff_ik"]
@@ -386,6 +386,7 @@ def id_qp(M, h, a_des, tau_min=None, tau_max=None, *, k_tau=None, i_min=None, i_
     'infeasible'
     """
     n = as_matrix(M, "M").shape[0]
+    M = as_inertia(M, "M", n)
     bounds = dict(tau_min=tau_min, tau_max=tau_max, i_min=i_min, i_max=i_max, v_min=v_min,
                   v_max=v_max, q_min=q_min, q_max=q_max)
     return _IDSolver(n, bounds, k_tau, dt, raise_on_infeasible, copy=False).solve(M, h, a_des, v, q)
@@ -413,6 +414,7 @@ def _reference(reference, n, dt, name="reference"):
     for exactly those times, so the per-step cost is a lookup (evaluating a trajectory
     costs tens of microseconds).  Other times are evaluated on the fly.
     """
+    dt = None if dt is None else as_positive(dt, "dt")
     if not callable(reference):
         x = as_vector(reference, name, n)
         zero = np.zeros(n)
@@ -420,7 +422,6 @@ def _reference(reference, n, dt, name="reference"):
     duration = getattr(reference, "duration", None)
     if dt is None or duration is None:
         return reference
-    dt = as_positive(dt, "dt")
     grid = np.arange(int(math.floor(duration / dt + 1e-9)) + 1) * dt
     X, XD, XDD = (np.asarray(a, dtype=float).reshape(grid.size, n) for a in reference(grid))
 
@@ -485,13 +486,24 @@ class IDQPController(_Controller):
                  v_min=None, v_max=None, q_min=None, q_max=None, dt=None, raise_on_infeasible=False):
         bounds = dict(tau_min=tau_min, tau_max=tau_max, i_min=i_min, i_max=i_max, v_min=v_min,
                       v_max=v_max, q_min=q_min, q_max=q_max)
-        super().__init__(robot, _IDSolver(robot.nv, bounds, k_tau, dt, raise_on_infeasible, copy=True))
+        n = as_robot(robot).nv
+        super().__init__(robot, _IDSolver(n, bounds, k_tau, dt, raise_on_infeasible, copy=True))
 
     def solve(self, M, h, a_des, v=None, q=None):
-        """Solve the program for the model terms M, h (and the state v, q if limits need it)."""
+        """Solve the program for the model terms M, h (and the state v, q if limits need it).
+
+        Shapes, types and NaN are checked (on a failure of the fast path); M is not checked
+        for symmetry or positive definiteness here (:func:`id_qp` checks it).
+        """
         return self._solver.solve(M, h, a_des, v, q)
 
     def __call__(self, q, v, a_des):
+        """The program at the state (q, v): M(q) and h(q, v) from the robot, then :meth:`solve`.
+
+        Hot path, q and v are not checked up front: a wrong type, size or a NaN makes the fast
+        path fail and the checked path name the argument, except a q longer than ``robot.nq``
+        that the closed-form model can still index (the 2R reads q[0] and q[1] only).
+        """
         try:
             M, h = self._terms(q, v)
             return self._solver._fast(M, h, a_des, v, q)
@@ -593,6 +605,7 @@ def tsid_qp(M, h, J, dJv, xddot_des, a_posture=None, tau_min=None, tau_max=None,
     (array([1.5 , 1.25]), array([ True, False]))
     """
     n = as_matrix(M, "M").shape[0]
+    M = as_inertia(M, "M", n)
     bounds = dict(tau_min=tau_min, tau_max=tau_max, i_min=i_min, i_max=i_max, v_min=v_min,
                   v_max=v_max, q_min=q_min, q_max=q_max)
     solver = _TSIDSolver(n, bounds, k_tau, dt, raise_on_infeasible, False, w_task, w_posture)
@@ -626,12 +639,13 @@ class TSIDController(_Controller):
                  raise_on_infeasible=False):
         bounds = dict(tau_min=tau_min, tau_max=tau_max, i_min=i_min, i_max=i_max, v_min=v_min,
                       v_max=v_max, q_min=q_min, q_max=q_max)
-        super().__init__(robot, _TSIDSolver(robot.nv, bounds, k_tau, dt, raise_on_infeasible, True,
+        n = as_robot(robot, needs=("nq", "nv", "fk", "position_jacobian", "position_dJv")).nv
+        super().__init__(robot, _TSIDSolver(n, bounds, k_tau, dt, raise_on_infeasible, True,
                                             w_task, w_posture))
         self.g = self._solver.g
 
     def solve(self, M, h, J, dJv, xddot_des, a_posture=None, v=None, q=None):
-        """Solve the program for given model and task terms."""
+        """Solve the program for given model and task terms (M not checked for definiteness: :func:`tsid_qp`)."""
         return self._solver.solve(M, h, J, dJv, xddot_des, a_posture, v, q)
 
     def _step(self, q, v, task, a_posture):
