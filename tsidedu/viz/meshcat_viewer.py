@@ -18,13 +18,14 @@ and embedded by :meth:`Viewer.save_html` in a self-contained HTML file.
 """
 from __future__ import annotations
 
+import os
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .._checks import as_positive, as_vector
+from .._checks import as_array, as_positive, as_vector
 from ..robots import Planar2R, PinRobot
 from .scene import (COLORS, ROOT, RecordingWindow, _chain, _frame_from_axis, _has_meshes, _Meshes, _pad3,
                     _Skeleton, _transform, _up_rotation)
@@ -70,19 +71,14 @@ class Viewer:
 
     def __init__(self, robot, window=None, host="127.0.0.1", geometry="auto", q0=None):
         meshcat = _meshcat()
-        if not isinstance(robot, (Planar2R, PinRobot)):
-            raise ValueError(f"robot must be a Planar2R or a PinRobot, got {type(robot).__name__}")
-        if geometry not in ("auto", "meshes", "skeleton"):
-            raise ValueError(f"geometry must be 'auto', 'meshes' or 'skeleton', got {geometry!r}")
-        if geometry == "meshes" and not _has_meshes(robot):
-            raise ValueError("geometry='meshes' needs a PinRobot with a visual model (e.g. PinRobot.ur5())")
+        q0 = _checked_options(robot, geometry, q0)
         self.robot = robot
         self.server = get_server(host) if window is None else None
         self.vis = self.server.visualizer if window is None else meshcat.Visualizer(window=window)
         self.window = self.vis.window
         self.live = window is None
         self._animation = None
-        self.q = self._q(np.zeros(robot.nq) if q0 is None else q0)
+        self.q = q0
         self.failed_meshes = []
         self.vis[ROOT].delete()
         self._skeleton = _Skeleton(robot, self.q, COLORS["link"])
@@ -143,6 +139,9 @@ class Viewer:
             self.vis[path].set_transform(T)
 
     def _frames(self, log, speed, fps):
+        if not (hasattr(log, "t") and hasattr(log, "q")):
+            raise ValueError(f"log must be a simulation log with t and q (tsidedu.sim.simulate), "
+                             f"got {type(log).__name__}")
         t = np.asarray(log.t, dtype=float)
         q = np.asarray(log.q, dtype=float)
         if t.ndim != 1 or t.size < 1 or q.shape != (t.size, self.robot.nq):
@@ -180,8 +179,8 @@ class Viewer:
         """Draw a polyline through tip positions ``points`` (N x 2 or N x 3, robot coordinates)."""
         import meshcat.geometry as mg
 
-        pts = np.asarray(points, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2 or not np.isfinite(pts).all():
+        pts = as_array(points, "points")
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2:
             raise ValueError(f"points must be a finite N x 2 or N x 3 array with N >= 2, got shape {pts.shape}")
         color = COLORS.get(name, COLORS["reference"]) if color is None else color
         self.vis[f"{ROOT}/paths/{name}"].set_object(
@@ -192,8 +191,8 @@ class Viewer:
         """Draw a target frame: ``pose`` is a 4 x 4 transform or a 2/3-vector position."""
         import meshcat.geometry as mg
 
-        pose = np.asarray(pose, dtype=float)
-        if pose.shape not in ((4, 4), (2,), (3,)) or not np.isfinite(pose).all():
+        pose = as_array(pose, "pose")
+        if pose.shape not in ((4, 4), (2,), (3,)):
             raise ValueError(f"pose must be a finite 4 x 4 transform or a 2- or 3-vector, got shape {pose.shape}")
         T = pose if pose.shape == (4, 4) else _transform(p=_pad3(pose))
         scale = 0.1 * self._skeleton.reach if scale is None else as_positive(scale, "scale")
@@ -207,6 +206,9 @@ class Viewer:
         """Draw a :class:`tsidedu.sim.SpringWall` (a line for the 2R, a plane for the 6R) as a thin slab."""
         import meshcat.geometry as mg
 
+        if not (hasattr(wall, "normal") and hasattr(wall, "point")):
+            raise ValueError(f"wall must be a tsidedu.sim.SpringWall (with normal and point), "
+                             f"got {type(wall).__name__}")
         size = 1.5 * self._skeleton.reach if size is None else as_positive(size, "size")
         n, p = _pad3(wall.normal), _pad3(wall.point)
         thickness = 0.01 * self._skeleton.reach
@@ -228,7 +230,7 @@ class Viewer:
         R = _up_rotation(self.robot)
         reach = self._skeleton.reach        # a planar arm sweeps its whole disc, a 3-D arm stays nearer its base
         height, spread = (0.4, 1.05) if planar else (0.3, 0.65)
-        centre = R.T @ [0.0, 0.0, height * reach] if target is None else _pad3(as_vector(target, "target"))
+        centre = R.T @ [0.0, 0.0, height * reach] if target is None else _pad3(_coordinates(target, "target"))
         distance = spread * reach / np.tan(_FOV / 2) if distance is None else as_positive(distance, "distance")
         self.root = _transform(R, -R @ centre)
         self.vis[ROOT].set_transform(self.root)
@@ -242,7 +244,7 @@ class Viewer:
     def to_world(self, points):
         """meshcat world coordinates of robot-frame ``points`` (N x 2 or N x 3); the camera
         is at ``camera_position`` and looks at the world origin."""
-        pts = _pad3(np.atleast_2d(np.asarray(points, dtype=float)))
+        pts = _pad3(np.atleast_2d(_coordinates(points, "points")))
         return pts @ self.root[:3, :3].T + self.root[:3, 3]
 
     def html(self, loop=True):
@@ -253,6 +255,8 @@ class Viewer:
 
     def save_html(self, path, loop=True):
         """Write :meth:`html` to ``path`` (folders created); it opens offline from file://."""
+        if not isinstance(path, (str, os.PathLike)):
+            raise ValueError(f"path must be a file name (str or pathlib.Path), got {type(path).__name__}")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.html(loop=loop), encoding="utf-8")
@@ -262,7 +266,7 @@ class Viewer:
         """The live viewer as a notebook cell output (an iframe on the server's page)."""
         from IPython.display import HTML
 
-        return HTML(self._repr_html_(height))
+        return HTML(self._repr_html_(as_positive(height, "height")))
 
     def _repr_html_(self, height=400):
         return (f'<div style="height: {int(height)}px; width: 100%; resize: both; overflow: hidden">'
@@ -272,6 +276,25 @@ class Viewer:
     def clear(self):
         """Remove everything this viewer drew."""
         self.vis[ROOT].delete()
+
+
+def _checked_options(robot, geometry, q0):
+    """The checked initial configuration; the same checks for :class:`Viewer` and :class:`NullViewer`."""
+    if not isinstance(robot, (Planar2R, PinRobot)):
+        raise ValueError(f"robot must be a Planar2R or a PinRobot, got {type(robot).__name__}")
+    if geometry not in ("auto", "meshes", "skeleton"):
+        raise ValueError(f"geometry must be 'auto', 'meshes' or 'skeleton', got {geometry!r}")
+    if geometry == "meshes" and not _has_meshes(robot):
+        raise ValueError("geometry='meshes' needs a PinRobot with a visual model (e.g. PinRobot.ur5())")
+    return np.zeros(robot.nq) if q0 is None else as_vector(q0, "q0", robot.nq)
+
+
+def _coordinates(x, name):
+    """Finite robot-frame point(s): the last axis has 2 (planar arm) or 3 entries."""
+    a = as_array(x, name)
+    if a.ndim == 0 or a.shape[-1] not in (2, 3):
+        raise ValueError(f"{name} must hold 2-D or 3-D points (a last axis of 2 or 3), got shape {a.shape}")
+    return a
 
 
 _RECORDED = ("display", "play", "show_path", "show_frame", "show_wall", "set_camera", "clear")
@@ -295,6 +318,7 @@ class NullViewer:
     server = None
 
     def __init__(self, robot, **options):
+        _checked_options(robot, options.get("geometry", "auto"), options.get("q0"))
         self.robot = robot
         self.options = options
         self.calls = []

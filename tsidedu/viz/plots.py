@@ -15,7 +15,7 @@ import sys
 import matplotlib
 import numpy as np
 
-from .._checks import as_vector
+from .._checks import as_array, as_robot, as_vector
 from .server import headless
 
 __all__ = ["plot_tracking_error", "plot_cartesian_error", "plot_torques", "plot_tracking",
@@ -43,18 +43,30 @@ _use_agg_without_display()
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
 
 
-def _as_logs(logs):
+def _as_logs(logs, field):
+    """{label: log}, each log with ``t`` and ``field`` ("q" or "tau") holding one row per time."""
     if isinstance(logs, dict):
         if not logs:
             raise ValueError("logs must not be an empty dict")
-        return dict(logs)
-    return {"": logs}
+        logs = dict(logs)
+    else:
+        logs = {"": logs}
+    for label, log in logs.items():
+        name = f"logs[{label!r}]" if label else "logs"
+        if not (hasattr(log, "t") and hasattr(log, field)):
+            raise ValueError(f"{name} must be a simulation log with t and {field} (tsidedu.sim.simulate), "
+                             f"got {type(log).__name__}")
+        shape = np.shape(getattr(log, field))
+        if len(shape) != 2 or shape[0] != len(log.t):
+            raise ValueError(f"{name}.{field} must have one row per time of {name}.t ({len(log.t)}), "
+                             f"got shape {shape}")
+    return logs
 
 
 def _reference(ref, t, name, width):
     """``ref`` sampled at ``t``: an (N, width) array, or a trajectory ``ref(t) -> (q, qd, qdd)``."""
-    values = np.asarray(ref(t)[0] if callable(ref) else ref, dtype=float)
-    if values.size != len(t) * width or not np.isfinite(values).all():
+    values = as_array(ref(t)[0] if callable(ref) else ref, name)
+    if values.size != len(t) * width:
         raise ValueError(f"{name} must give {len(t)} finite rows of {width} values, got shape {values.shape}")
     return values.reshape(len(t), width)
 
@@ -67,6 +79,8 @@ def _margins(fig, top=0.5):
 
 
 def _rows(fig, n, title, xlabel="t [s]"):
+    if fig is not None and not isinstance(fig, matplotlib.figure.FigureBase):
+        raise ValueError(f"fig must be None, a matplotlib Figure or SubFigure, got {type(fig).__name__}")
     with plt.rc_context(STYLE):
         fig = plt.figure(figsize=(6.4, 1.2 + 1.5 * n)) if fig is None else fig
         axes = fig.subplots(n, 1, sharex=True, squeeze=False, gridspec_kw=_margins(fig))[:, 0]
@@ -101,7 +115,7 @@ def plot_tracking_error(logs, q_ref, fig=None, title="Joint tracking error"):
     (2, 'max 0.01 rad')
     """
     series = {}
-    for label, log in _as_logs(logs).items():
+    for label, log in _as_logs(logs, "q").items():
         q = np.asarray(log.q, dtype=float)
         series[label] = (log.t, q - _reference(q_ref, log.t, "q_ref", q.shape[1]))
     n = next(iter(series.values()))[1].shape[1]
@@ -118,8 +132,9 @@ def plot_cartesian_error(logs, p_ref, robot, fig=None, title="Tip tracking error
     >>> [ax.get_ylabel() for ax in fig.axes]
     ['x [m]', 'y [m]']
     """
+    as_robot(robot, needs=("fk",))
     series = {}
-    for label, log in _as_logs(logs).items():
+    for label, log in _as_logs(logs, "q").items():
         p = np.array([robot.fk(q) for q in np.asarray(log.q, dtype=float)])
         series[label] = (log.t, p - _reference(p_ref, log.t, "p_ref", p.shape[1]))
     return _draw_series(fig, series, "xyz", "m", title)
@@ -147,7 +162,7 @@ def plot_torques(logs, tau_max=None, fig=None, title="Joint torques"):
     >>> [len([p for p in ax.patches if p.get_gid() == "torque-limit"]) for ax in fig.axes]
     [2, 0]
     """
-    logs = _as_logs(logs)
+    logs = _as_logs(logs, "tau")
     series = {label: (log.t, np.asarray(log.tau, dtype=float)) for label, log in logs.items()}
     n = next(iter(series.values()))[1].shape[1]
     fig = _draw_series(fig, series, [f"tau{j + 1}" for j in range(n)], "N m", title)
@@ -177,7 +192,7 @@ def plot_tracking(logs, q_ref, p_ref, robot, tau_max=None, title=None):
     >>> [sub.get_suptitle() for sub in fig.subfigs[1].subfigs], len(fig.axes)
     (['Joint tracking error', 'Tip tracking error', 'Joint torques'], 6)
     """
-    n = robot.nv
+    n = as_robot(robot, needs=("nv", "fk")).nv
     with plt.rc_context(STYLE):
         fig = plt.figure(figsize=(15.0, 1.6 + 1.5 * n))
     head = 0.35 if title else 0.0
@@ -203,9 +218,9 @@ def plot_step_response(t, y, yfinal=None, tol=0.02, fig=None, title="Step respon
     >>> "Overshoot" in fig.axes[0].step_metrics
     True
     """
-    from ..response import step_metrics
+    from ..response import _as_fraction, step_metrics
 
-    t, y = as_vector(t, "t"), as_vector(y, "y")
+    t, y, tol = as_vector(t, "t"), as_vector(y, "y"), _as_fraction(tol, "tol")
     m = step_metrics(t, y, yfinal=yfinal, SettlingTimeThreshold=tol)
     final = m["SteadyStateValue"]
     fig, (ax,) = _rows(fig, 1, title)

@@ -25,9 +25,17 @@ import tempfile
 import time
 import warnings
 
+from .._checks import as_positive
+
 __all__ = ["headless", "get_server", "close_servers", "MeshcatServer"]
 
 _SERVERS = {}
+
+
+def _checked_host(host):
+    if not isinstance(host, str) or not host:
+        raise ValueError(f"host must be an interface name or address such as '127.0.0.1', got {host!r}")
+    return host
 
 
 def _meshcat():
@@ -64,7 +72,8 @@ class MeshcatServer:
     def __init__(self, host="127.0.0.1", timeout=30.0):
         import zmq
 
-        self.host = host
+        self.host = _checked_host(host)
+        timeout = as_positive(timeout, "timeout")
         self._log = tempfile.TemporaryFile()
         self.process = subprocess.Popen(
             [sys.executable, "-u", "-m", "tsidedu.viz.server", "--host", host, "--parent", str(os.getpid())],
@@ -141,7 +150,7 @@ def get_server(host="127.0.0.1"):
     >>> close_servers(); server.alive()
     False
     """
-    server = _SERVERS.get(host)
+    server = _SERVERS.get(_checked_host(host))
     if server is None or not server.alive():
         server = _SERVERS[host] = MeshcatServer(host)
         print(f"meshcat viewer: {server.url}")

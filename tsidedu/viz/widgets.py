@@ -35,6 +35,11 @@ class GainSliders:
 
         if not callable(simulate_fn):
             raise ValueError(f"simulate_fn must be callable (**values) -> log, got {type(simulate_fn).__name__}")
+        if plot_fn is not None and not callable(plot_fn):
+            raise ValueError(f"plot_fn must be None or callable log -> Figure, got {type(plot_fn).__name__}")
+        if viewer is not None and not callable(getattr(viewer, "play", None)):
+            raise ValueError(f"viewer must be None or a viewer with play(log) (tsidedu.viz.viewer), "
+                             f"got {type(viewer).__name__}")
         ranges = {k: v for k, v in (ranges or DEFAULT_RANGES).items() if v is not None}
         if not ranges:
             raise ValueError("give at least one slider range, e.g. wn=(20, 1, 100)")
@@ -52,7 +57,10 @@ class GainSliders:
 
     @staticmethod
     def _slider(w, name, spec):
-        spec = tuple(float(x) for x in spec)
+        try:
+            spec = tuple(float(x) for x in spec)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be (value, min, max[, step]) numbers, got {spec!r}") from None
         if len(spec) not in (3, 4) or not np.isfinite(spec).all() or not spec[1] <= spec[0] <= spec[2]:
             raise ValueError(f"{name} must be (value, min, max[, step]) with min <= value <= max, got {spec}")
         value, lo, hi = spec[:3]
