@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import as_finite_scalar, as_positive, as_robot, as_vector
+from ._checks import as_positive, as_robot, as_vector
 
 __all__ = ["SimLog", "SpringWall", "SimulationDiverged", "simulate", "torque_limits"]
 
