@@ -29,6 +29,18 @@ Comparisons use ``|got - expected| <= atol + rtol |expected|`` (as :func:`numpy.
 evaluated in plain Python floats, with the numpy functions this module needs bound when
 it is imported, so that an answer cell redefining numpy names does not change the verdict.
 
+Integrity (SPEC section 5, README "Grading integrity"). Test cells import this module
+afresh (``sys.modules.pop("tsidedu.grading", None)`` before the import), so an answer
+cell that patched or replaced it is not used. Every check first looks for tampering:
+a function, class or object defined in the notebook, or an object that is not the one
+first seen, in ``builtins``, ``math``, ``numpy`` (``linalg``, ``testing``, ``random``)
+or any ``tsidedu`` module or class. :func:`check_function` runs the reference with a
+profiler hook to learn the package functions it is built on, then runs the answer with
+the hook armed: an answer that executes any of them (directly, through an alias, a
+reloaded copy or another package function that wraps them), or that touches the
+profiler, fails. :func:`check_no_reference` is the static form, for answers tested by
+their behaviour. Hidden tests draw fresh random inputs, so hard-coded values fail.
+
 Two nbgrader rules for test cells (nbgrader.utils.determine_grade): a test cell that
 writes to stderr scores 0, and one whose last line evaluates to a number is given that
 number as partial credit. The checks return None and silence Python warnings raised
@@ -36,14 +48,19 @@ while the functions under test run, so a correct answer that warns still gets it
 """
 from __future__ import annotations
 
+import builtins
 import copy
+import functools
 import math
+import os
+import sys
+import types
 import warnings
 
 import numpy as np
 
 __all__ = ["random_state", "random_inputs", "check_function", "check_value",
-           "check_tracking", "check_limits"]
+           "check_tracking", "check_limits", "check_no_reference", "tampering"]
 
 # Bound at import: a later ``np.asarray = ...`` in an answer cell does not reach these.
 _asarray = np.asarray
@@ -51,6 +68,7 @@ _default_rng = np.random.default_rng
 _ndindex = np.ndindex
 _float = float
 _isfinite = math.isfinite
+_getprofile, _setprofile = sys.getprofile, sys.setprofile
 
 
 def random_state(seed=None):
@@ -62,6 +80,7 @@ def random_state(seed=None):
     >>> float(random_state(0).uniform())
     0.6369616873214543
     """
+    _guard()
     return _default_rng(seed)
 
 
@@ -86,7 +105,7 @@ def random_inputs(rng, count, /, **ranges):
 
 
 def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, atol=1e-8,
-                   units="", label="result"):
+                   units="", label="result", forbid=()):
     """Assert that ``student_fn(*args)`` equals ``reference_fn(*args)`` for every argument set.
 
     Parameters
@@ -102,25 +121,34 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
         entry (``"torque on joint {}"``, ``"M[{},{}]"``); otherwise a 0-based ``[i]`` is
         appended for arrays. A tuple when the function returns a tuple.
 
-    Each function gets its own copy of the arguments, so an answer that modifies its
-    inputs in place cannot change the expected value.
+    forbid : more callables the answer must not use (e.g. ``np.linalg.det``), or method
+        names (``"ik"``) it must not call on any object.
 
-    >>> check_function(lambda m, a: m * a, lambda m, a: m * a, [(2.0, 3.0)], names=("m", "a"))
+    Each function gets its own copy of the arguments, so an answer that modifies its
+    inputs in place cannot change the expected value. The answer fails when it uses the
+    reference: ``reference_fn`` itself, the ``tsidedu`` functions and methods that
+    ``reference_fn`` calls directly (learnt while it runs), or ``forbid``.
+
+    >>> check_function(lambda m, a: a * m, lambda m, a: m * a, [(2.0, 3.0)], names=("m", "a"))
     >>> check_function(lambda q: 2 * q, lambda q: 2 * q + [0, 1], [(np.array([0.5, 0.1]),)],
     ...                names=("q",), units="N·m", label="torque on joint {}")
     Traceback (most recent call last):
     ...
     AssertionError: torque on joint 2 is 0.2 N·m, expected 1.2 N·m at q=[0.5, 0.1]
     """
+    _guard()
     if student_fn is reference_fn:
         raise AssertionError("the answer is the reference function itself: implement it")
+    forbidden = _Forbidden(forbid)
+    forbidden.add(reference_fn)
     for args in inputs:
         arg_names, values = _named_arguments(args, names)
         where = "at " + ", ".join(f"{k}={_fmt(v)}" for k, v in zip(arg_names, values))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            expected = reference_fn(*_copied(values))
-            got = _call_student(student_fn, _copied(values), where)
+            expected = forbidden.learn(reference_fn, _copied(values))
+            _no_reference(student_fn, forbidden)
+            got = forbidden.watch(student_fn, _copied(values), where)
         _compare(got, expected, rtol, atol, units, label, where)
 
 
@@ -135,6 +163,7 @@ def check_value(value, expected, *, rtol=1e-6, atol=1e-8, units="", label="value
     ...
     AssertionError: settling time is 1.9 s, expected 2 s (tolerance 0.002 s)
     """
+    _guard()
     _compare(value, expected, rtol, atol, units, label, "")
 
 
@@ -153,6 +182,7 @@ def check_tracking(log, reference, bound, *, after=0.0, units="rad", label="trac
     ...
     AssertionError: tracking error on joint 2 reaches 0.1 rad at t=1 s, allowed 0.05 rad
     """
+    _guard()
     t, q = _asarray(log.t, dtype=_float), _asarray(log.q, dtype=_float).reshape(len(log.t), -1)
     q_ref = _reference_positions(reference, t, q.shape)
     error = abs(q - q_ref)
@@ -176,6 +206,7 @@ def check_limits(log, low, high, *, field="tau", tol=1e-9, units="N·m", label="
     ...
     AssertionError: torque on joint 2 is -60 N·m at t=0.1 s, below the limit -50 N·m
     """
+    _guard()
     t = _asarray(log.t, dtype=_float)
     x = _asarray(getattr(log, field), dtype=_float).reshape(len(t), -1)
     everywhere = t == t
@@ -188,6 +219,284 @@ def check_limits(log, low, high, *, field="tau", tol=1e-9, units="N·m", label="
                 raise AssertionError(f"{_entry_label(label, (j,), x.shape[1:])} is "
                                      f"{_fmt(x[k, j], units)} at t={t[k]:.4g} s, "
                                      f"{word} the limit {_fmt(sign * b, units)}")
+
+
+def check_no_reference(student_fn, *forbidden, hint="implement it yourself"):
+    """Assert that ``student_fn`` does not use any of ``forbidden`` (read off its code).
+
+    ``forbidden`` holds callables (functions, methods, properties, classes: a class stands
+    for all its methods) or method names such as ``"ik"`` (a call ``anything.ik(...)``).
+    The answer's code is followed through its nested functions, closures, default
+    arguments, the globals it names (aliases included) and the notebook functions it calls.
+    For answers tested by their behaviour; :func:`check_function` also runs this check.
+
+    >>> from tsidedu.robots import Planar2R
+    >>> def det_j(q, l1, l2):
+    ...     return np.linalg.det(Planar2R(l1, l2).jacobian(q))
+    >>> check_no_reference(det_j, Planar2R.jacobian, hint="use the closed form")
+    Traceback (most recent call last):
+    ...
+    AssertionError: det_j uses Planar2R.jacobian, which it is graded against: use the closed form
+    """
+    _guard()
+    _no_reference(student_fn, _Forbidden(forbidden), hint)
+
+
+def tampering():
+    """What the notebook changed in the modules grading relies on (empty list: nothing).
+
+    Each entry names the object, e.g. ``"numpy.allclose was replaced by a function
+    defined in the notebook"``. The checks raise AssertionError when it is not empty.
+
+    >>> tampering()
+    []
+    """
+    found = []
+    for module_name in _watched_modules():
+        module = sys.modules.get(module_name)
+        if module is None:
+            continue
+        seen = _SNAPSHOT.setdefault(("sys.modules", module_name), module)
+        if seen is not module or _foreign(module):
+            found.append(f"sys.modules[{module_name!r}] was replaced by another module")
+            continue
+        names = _SYS_NAMES if module_name == "sys" else list(vars(module))
+        for name in names:
+            obj = vars(module).get(name)
+            if name.startswith("__") or obj is None or (module_name == "tsidedu" and "grading" in name):
+                continue
+            where = f"{module_name}.{name}"
+            if _foreign(obj):
+                found.append(f"{where} was replaced by {_defined_in_notebook(obj)}")
+            elif _SNAPSHOT.setdefault((module_name, name), obj) is not obj and _pinned(module_name, obj):
+                found.append(f"{where} was replaced by another object ({_describe(obj)})")
+            elif isinstance(obj, type) and obj.__module__.startswith("tsidedu"):
+                found += [f"{where}.{attr} was replaced by {_defined_in_notebook(value)}"
+                          for attr, value in list(vars(obj).items()) if _foreign(value)]
+    return found
+
+
+def _guard():
+    """AssertionError naming what the notebook changed, if anything."""
+    found = tampering()
+    if found:
+        raise AssertionError("grading detected that the notebook changed the code it checks with: "
+                             + "; ".join(found[:3]) + ("; ..." if len(found) > 3 else "")
+                             + ". Remove that code, restart the kernel and run all cells.")
+
+
+_TSIDEDU_DIR = os.path.dirname(os.path.realpath(__file__))
+_TRUSTED_DIRS = tuple({os.path.dirname(os.path.realpath(m.__file__)) + os.sep for m in (os, np)}
+                      | {os.path.dirname(os.path.dirname(os.path.realpath(np.__file__))) + os.sep,
+                         _TSIDEDU_DIR + os.sep})
+_SYS_NAMES = ("setprofile", "getprofile", "settrace", "gettrace")
+_ALWAYS_WATCHED = ("builtins", "math", "operator", "copy", "functools", "sys",
+                   "numpy", "numpy.linalg", "numpy.testing", "numpy.random")
+# The first objects seen under each watched name, kept across fresh imports of this module.
+_SNAPSHOT = sys.modules.setdefault("tsidedu._grading_snapshot", types.ModuleType("tsidedu._grading_snapshot")
+                                   ).__dict__.setdefault("objects", {})
+
+
+def _watched_modules():
+    return [*_ALWAYS_WATCHED, *sorted(n for n in list(sys.modules)
+                                      if (n == "tsidedu" or n.startswith("tsidedu.")) and n != __name__
+                                      and not n.startswith("tsidedu._grading"))]
+
+
+def _pinned(module_name, obj):
+    """Must this name keep its first object? (IPython rebinds some builtins, e.g. input.)"""
+    if module_name != "builtins":
+        return callable(obj) or isinstance(obj, types.ModuleType)
+    return isinstance(obj, (types.BuiltinFunctionType, type))
+
+
+def _trusted_code(code):
+    filename = code.co_filename
+    return filename.startswith("<") or os.path.realpath(filename).startswith(_TRUSTED_DIRS)
+
+
+def _foreign(obj, depth=0):
+    """Is ``obj`` (or what it wraps) defined in the notebook rather than an installed module?"""
+    if depth > 3:
+        return False
+    if isinstance(obj, (staticmethod, classmethod, types.MethodType)):
+        return _foreign(obj.__func__, depth + 1)
+    if isinstance(obj, property):
+        return any(_foreign(f, depth + 1) for f in (obj.fget, obj.fset, obj.fdel) if f is not None)
+    if isinstance(obj, functools.partial):
+        return _foreign(obj.func, depth + 1)
+    if isinstance(obj, types.FunctionType):
+        return obj.__module__ == "__main__" or not _trusted_code(obj.__code__)
+    if isinstance(obj, types.ModuleType):
+        return getattr(obj, "__file__", None) is None and obj.__name__ in _ALWAYS_WATCHED[6:]
+    if isinstance(obj, type):
+        return obj.__module__ == "__main__"
+    return type(obj).__module__ == "__main__"
+
+
+def _defined_in_notebook(obj):
+    return f"{_describe(obj)} defined in the notebook"
+
+
+def _describe(obj):
+    name = getattr(obj, "__qualname__", None) or getattr(obj, "__name__", None) or type(obj).__name__
+    return f"{type(obj).__name__} {name!r}"
+
+
+def _code_key(code):
+    """Identity of a function's code that survives reloading its module (file, name, line, bytecode)."""
+    return code.co_filename, code.co_qualname, code.co_firstlineno, code.co_code, code.co_consts
+
+
+def _codes(obj, depth=0):
+    """The code objects a callable runs first: function, method, property getters, class methods."""
+    if depth > 2:
+        return []
+    if isinstance(obj, (staticmethod, classmethod, types.MethodType)):
+        return _codes(obj.__func__, depth + 1)
+    if isinstance(obj, property):
+        return [c for f in (obj.fget, obj.fset) if f is not None for c in _codes(f, depth + 1)]
+    if isinstance(obj, functools.partial):
+        return _codes(obj.func, depth + 1)
+    if isinstance(obj, types.FunctionType):
+        return [obj.__code__]
+    if isinstance(obj, type):
+        return [c for value in vars(obj).values() for c in _codes(value, depth + 1)]
+    inner = getattr(obj, "_implementation", None) or getattr(obj, "__wrapped__", None)
+    return _codes(inner, depth + 1) if inner is not None else []
+
+
+def _is_package_code(code):
+    return (code is not None and os.path.realpath(code.co_filename).startswith(_TSIDEDU_DIR + os.sep)
+            and os.path.basename(code.co_filename) != "grading.py")
+
+
+class _Forbidden:
+    """What an answer must not use: code keys (with display names), objects and method names."""
+
+    def __init__(self, items=()):
+        self.keys, self.objects, self.names = {}, {}, set()
+        for item in items:
+            self.add(item)
+
+    def add(self, item, name=None):
+        if isinstance(item, str):
+            self.names.add(item)
+            return
+        self.objects[id(item)] = name or _qualified(item)
+        for code in _codes(item):
+            self.keys.setdefault(_code_key(code), name or _qualified(item))
+
+    def learn(self, reference_fn, values):
+        """Run the reference; forbid the package code it calls directly (its entry points)."""
+        def hook(frame, event, arg):
+            if event == "call" and _is_package_code(frame.f_code) and not _is_package_code(
+                    frame.f_back.f_code if frame.f_back is not None else None) \
+                    and frame.f_code.co_name not in _CONSTRUCTORS:
+                self.keys.setdefault(_code_key(frame.f_code), frame.f_code.co_qualname)
+
+        return _profiled(hook, reference_fn, values)
+
+    def watch(self, student_fn, values, where):
+        """The student's result; AssertionError if it ran forbidden code or touched the profiler."""
+        hits = []
+
+        def hook(frame, event, arg):
+            if event == "call" and _code_key(frame.f_code) in self.keys:
+                hits.append(self.keys[_code_key(frame.f_code)])
+            elif event == "c_call" and getattr(arg, "__name__", "") in ("setprofile", "settrace") \
+                    and getattr(arg, "__self__", None) is sys and frame.f_code is not _PROFILED_CODE:
+                hits.append("sys." + arg.__name__)
+
+        name = getattr(student_fn, "__name__", "the function")
+        got = _profiled(hook, _call_student, student_fn, values, where, check=True)
+        if hits:
+            if hits[0].startswith("sys."):
+                raise AssertionError(f"{name} calls {hits[0]}, which would hide what it runs from grading")
+            raise AssertionError(f"{name} runs {hits[0]}, the reference it is graded against {where}: "
+                                 "implement it yourself")
+        return got
+
+
+def _profiled(hook, fn, *args, check=False):
+    """``fn(*args)`` (``args``: one sequence of positional values unless ``check``) under ``hook``."""
+    previous = _getprofile()
+    _setprofile(hook)
+    try:
+        return fn(*args) if check else fn(*args[0])
+    finally:
+        changed = _getprofile() is not hook
+        _setprofile(previous)
+        if changed:
+            raise AssertionError("the answer changed the profiler (sys.setprofile) while it ran: "
+                                 "grading needs it to see which functions the answer uses")
+
+
+_PROFILED_CODE = _profiled.__code__
+_CONSTRUCTORS = ("__init__", "__post_init__", "__new__")
+
+
+def _qualified(obj):
+    name = getattr(obj, "__qualname__", None) or getattr(obj, "__name__", None) or repr(obj)
+    if isinstance(obj, property) and obj.fget is not None:
+        name = obj.fget.__qualname__
+    return name
+
+
+def _no_reference(student_fn, forbidden, hint="implement it yourself"):
+    """AssertionError if the code of ``student_fn`` reaches a forbidden object, code or method name."""
+    name = getattr(student_fn, "__name__", "the function")
+    used = _reaches(student_fn, forbidden, set())
+    if used:
+        raise AssertionError(f"{name} uses {used}, which it is graded against: {hint}")
+
+
+def _reaches(obj, forbidden, seen, depth=0):
+    """Name of the first forbidden thing reachable from ``obj``'s code, else None."""
+    if id(obj) in forbidden.objects:
+        return forbidden.objects[id(obj)]
+    keys = [forbidden.keys[k] for k in map(_code_key, _codes(obj)) if k in forbidden.keys]
+    if keys:
+        return keys[0]
+    if isinstance(obj, types.MethodType):
+        obj = obj.__func__
+    if not isinstance(obj, types.FunctionType) or id(obj) in seen or depth > 8:
+        return None
+    seen.add(id(obj))
+    namespace = obj.__globals__
+    targets = [cell.cell_contents for cell in obj.__closure__ or () if _filled_cell(cell)]
+    targets += list(obj.__defaults__ or ()) + list((obj.__kwdefaults__ or {}).values())
+    codes, names = [obj.__code__], set()
+    while codes:
+        code = codes.pop()
+        codes += [c for c in code.co_consts if isinstance(c, types.CodeType)]
+        names.update(code.co_names)
+    hit = forbidden.names.intersection(names)
+    if hit:
+        return sorted(hit)[0]
+    targets += [namespace.get(ref, getattr(builtins, ref, None)) for ref in sorted(names)]
+    targets += [vars(t)[a] for t in list(targets) if isinstance(t, (types.ModuleType, type))   # module.attr,
+                for a in sorted(names) if a in vars(t)]                                          # Class.method
+    for target in targets:
+        if isinstance(target, (types.FunctionType, types.MethodType)) and not _foreign(target) \
+                and id(target) not in forbidden.objects:
+            keys = [forbidden.keys[k] for k in map(_code_key, _codes(target)) if k in forbidden.keys]
+            if keys:
+                return keys[0]
+            continue                                     # package code: not followed further
+        found = _reaches(target, forbidden, seen, depth + 1) if callable(target) or id(target) in \
+            forbidden.objects else None
+        if found:
+            return found
+    return None
+
+
+def _filled_cell(cell):
+    try:
+        cell.cell_contents
+    except ValueError:
+        return False
+    return True
 
 
 # --- internals ---------------------------------------------------------------------------
