@@ -772,39 +772,16 @@ case("grading.check_limits", grading.check_limits, *_STUDENT_LOG,
      log=Arg(LOG), low=Arg(-1e4, {"nan": NAN, "str": "abc", "wrong_size": [0.0] * 3}),
      high=Arg(1e4, {"nan": NAN, "str": "abc"}), field=Arg("tau", {"unknown": "nonsense", "number": 3.0}),
      tol=nonneg(1e-9))
+case("grading.check_no_reference", lambda student_fn, forbidden: grading.check_no_reference(student_fn, forbidden),
+     ("uses_it", {"student_fn": lambda x: _SQUARE(x)}, Fails("uses")),
+     ("answer_not_callable", {"student_fn": 3.0}, Fails("must be a function")),
+     student_fn=Arg(lambda x: x * x), forbidden=Arg(_SQUARE, {"number": 3.0, "none": None}))
 
 #: bad-input gaps of tsidedu/grading.py (owned by another engineer right now): reported, to be
 #: fixed there; test_known_gaps_are_still_open turns red the day one is fixed -- then delete it here.
 _NOT_NAMED = "numpy/Python error that does not name the argument"
 _WRONG_VERDICT = "a bad teacher-side value gives a misleading AssertionError (or a pass) instead of ValueError"
 KNOWN_GAPS = {
-    "grading.random_state-seed": _NOT_NAMED,
-    "grading.random_inputs-rng": "AttributeError: rng is not checked to be a numpy Generator",
-    "grading.random_inputs-count-negative": "a negative count silently gives no argument sets",
-    "grading.random_inputs-count": _NOT_NAMED,
-    **{f"grading.random_inputs-range_{k}": "a bad range raises numpy's error without the argument's name"
-       for k in ("str", "inverted", "nan")},
-    "grading.check_function-reference_fn": _NOT_NAMED,
-    "grading.check_function-inputs": _NOT_NAMED,
-    "grading.check_function-names_wrong_count": "the message says what is wrong, not what is expected",
-    "grading.check_function-rtol": _WRONG_VERDICT,
-    "grading.check_function-atol": _WRONG_VERDICT,
-    "grading.check_value-expected": _WRONG_VERDICT,
-    "grading.check_value-rtol": _WRONG_VERDICT,
-    "grading.check_value-atol": _WRONG_VERDICT,
-    "grading.check_tracking-log_str": "the student's log is not checked: AttributeError instead of a failed check",
-    "grading.check_tracking-log_none": "the student's log is not checked: AttributeError instead of a failed check",
-    "grading.check_tracking-reference": _NOT_NAMED,
-    "grading.check_tracking-bound": _WRONG_VERDICT,
-    "grading.check_tracking-after": _NOT_NAMED,
-    "grading.check_tracking-after_end": "the message asks whether after is beyond the log, not what is expected",
-    "grading.check_limits-log_str": "the student's log is not checked: AttributeError instead of a failed check",
-    "grading.check_limits-log_none": "the student's log is not checked: AttributeError instead of a failed check",
-    "grading.check_limits-low": _WRONG_VERDICT,
-    "grading.check_limits-high": _WRONG_VERDICT,
-    "grading.check_limits-field": "AttributeError: field is not checked against the log",
-    "grading.check_limits-tol": _WRONG_VERDICT,
-    "grading.check_limits-low_above_high": _WRONG_VERDICT,
 }
 
 

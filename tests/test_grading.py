@@ -346,5 +346,8 @@ def test_a_fresh_import_ignores_a_patched_or_replaced_grading_module(monkeypatch
     sys.modules.pop("tsidedu.grading", None)                   # what the test cells do
     from tsidedu.grading import check_value as fresh_check_value
 
+    with pytest.raises(AssertionError, match=r"detected .*: tsidedu.grading.check_value was replaced by function"):
+        fresh_check_value(1.0, 2.0)
+    monkeypatch.undo()
     with pytest.raises(AssertionError, match="is 1, expected 2"):
         fresh_check_value(1.0, 2.0)

@@ -81,6 +81,8 @@ def random_state(seed=None):
     0.6369616873214543
     """
     _guard()
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
     return _default_rng(seed)
 
 
@@ -94,6 +96,13 @@ def random_inputs(rng, count, /, **ranges):
     >>> len(cases), list(cases[0]), cases[0]["q"].shape
     (2, ['Jm', 'n', 'q'], (2,))
     """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator (from random_state), got {type(rng).__name__}")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
+        raise ValueError(f"count must be a non-negative integer, got {count!r}")
+    for name, spec in ranges.items():
+        _check_range(name, spec)
+
     def draw(spec):
         if callable(spec):
             return spec(rng)
@@ -137,6 +146,11 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
     AssertionError: torque on joint 2 is 0.2 N·m, expected 1.2 N·m at q=[0.5, 0.1]
     """
     _guard()
+    if not callable(reference_fn):
+        raise TypeError(f"reference_fn must be callable, got {type(reference_fn).__name__}")
+    if not isinstance(inputs, (list, tuple)):
+        raise TypeError(f"inputs must be a list of argument sets (tuples or dicts), got {type(inputs).__name__}")
+    rtol, atol = _tolerance(rtol, "rtol"), _tolerance(atol, "atol")
     if student_fn is reference_fn:
         raise AssertionError("the answer is the reference function itself: implement it")
     forbidden = _Forbidden(forbid)
@@ -164,7 +178,8 @@ def check_value(value, expected, *, rtol=1e-6, atol=1e-8, units="", label="value
     AssertionError: settling time is 1.9 s, expected 2 s (tolerance 0.002 s)
     """
     _guard()
-    _compare(value, expected, rtol, atol, units, label, "")
+    _teacher_array(expected, "expected")
+    _compare(value, expected, _tolerance(rtol, "rtol"), _tolerance(atol, "atol"), units, label, "")
 
 
 def check_tracking(log, reference, bound, *, after=0.0, units="rad", label="tracking error on joint {}"):
@@ -183,8 +198,14 @@ def check_tracking(log, reference, bound, *, after=0.0, units="rad", label="trac
     AssertionError: tracking error on joint 2 reaches 0.1 rad at t=1 s, allowed 0.05 rad
     """
     _guard()
-    t, q = _asarray(log.t, dtype=_float), _asarray(log.q, dtype=_float).reshape(len(log.t), -1)
-    q_ref = _reference_positions(reference, t, q.shape)
+    bound = _teacher_array(bound, "bound", low=0.0)
+    after = _finite(after, "after")
+    t, q = _student_log(log, "q")
+    try:
+        q_ref = _reference_positions(reference, t, q.shape)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"reference must be a trajectory, a function t -> q or an array shaped like "
+                         f"log.q {q.shape}: {exc}") from None
     error = abs(q - q_ref)
     for j, b, k in _worst(error, bound, t >= after):
         if not error[k, j] <= b:
@@ -207,8 +228,14 @@ def check_limits(log, low, high, *, field="tau", tol=1e-9, units="N·m", label="
     AssertionError: torque on joint 2 is -60 N·m at t=0.1 s, below the limit -50 N·m
     """
     _guard()
-    t = _asarray(log.t, dtype=_float)
-    x = _asarray(getattr(log, field), dtype=_float).reshape(len(t), -1)
+    if not isinstance(field, str) or field not in ("q", "v", "tau", "f_ext"):
+        raise ValueError(f"field must name a log array: 'q', 'v', 'tau' or 'f_ext', got {field!r}")
+    tol = _tolerance(tol, "tol")
+    t, x = _student_log(log, field)
+    low, high = (None if b is None else _teacher_array(b, name, size=x.shape[1])
+                 for b, name in ((low, "low"), (high, "high")))
+    if low is not None and high is not None and not bool((low <= high).all()):
+        raise ValueError(f"low must be <= high on every joint, got low={_fmt(low)}, high={_fmt(high)}")
     everywhere = t == t
     for bound, sign, word in ((high, 1.0, "above"), (low, -1.0, "below")):
         if bound is None:
@@ -239,6 +266,11 @@ def check_no_reference(student_fn, *forbidden, hint="implement it yourself"):
     AssertionError: det_j uses Planar2R.jacobian, which it is graded against: use the closed form
     """
     _guard()
+    bad = [f for f in forbidden if not (callable(f) or isinstance(f, str))]
+    if bad:
+        raise TypeError(f"forbidden must be callables or method names (str), got {bad[0]!r}")
+    if not callable(student_fn):
+        raise AssertionError(f"the answer must be a function, got {type(student_fn).__name__} {student_fn!r}")
     _no_reference(student_fn, _Forbidden(forbidden), hint)
 
 
@@ -251,7 +283,9 @@ def tampering():
     >>> tampering()
     []
     """
-    found = []
+    found = [f"tsidedu.grading.{name} was replaced by {_describe(vars(module).get(name))}"
+             for module, functions in _GRADING_MODULES for name, fn in functions.items()
+             if vars(module).get(name) is not fn]
     for module_name in _watched_modules():
         module = sys.modules.get(module_name)
         if module is None:
@@ -293,8 +327,10 @@ _SYS_NAMES = ("setprofile", "getprofile", "settrace", "gettrace")
 _ALWAYS_WATCHED = ("builtins", "math", "operator", "copy", "functools", "sys",
                    "numpy", "numpy.linalg", "numpy.testing", "numpy.random")
 # The first objects seen under each watched name, kept across fresh imports of this module.
-_SNAPSHOT = sys.modules.setdefault("tsidedu._grading_snapshot", types.ModuleType("tsidedu._grading_snapshot")
-                                   ).__dict__.setdefault("objects", {})
+_SNAPSHOT_MODULE = sys.modules.setdefault("tsidedu._grading_snapshot", types.ModuleType("tsidedu._grading_snapshot"))
+_SNAPSHOT = _SNAPSHOT_MODULE.__dict__.setdefault("objects", {})
+# Every copy of this module imported so far, with its public functions (see the end of the file).
+_GRADING_MODULES = _SNAPSHOT_MODULE.__dict__.setdefault("grading_modules", [])
 
 
 def _watched_modules():
@@ -388,22 +424,38 @@ class _Forbidden:
             self.keys.setdefault(_code_key(code), name or _qualified(item))
 
     def learn(self, reference_fn, values):
-        """Run the reference; forbid the package code it calls directly (its entry points)."""
+        """Run the reference; forbid the package code it calls directly (its entry points).
+
+        Constructors are not forbidden, nor what the inputs themselves provide: a callable
+        passed as an argument, or a method of an object passed as an argument (``robot.M``).
+        """
+        given = {id(v) for v in values if v is not None}
+        provided, decided = _provided(values), set()
+
         def hook(frame, event, arg):
-            if event == "call" and _is_package_code(frame.f_code) and not _is_package_code(
-                    frame.f_back.f_code if frame.f_back is not None else None) \
-                    and frame.f_code.co_name not in _CONSTRUCTORS:
+            if event != "call":
+                return
+            caller = frame.f_back.f_code if frame.f_back is not None else None
+            pair = (id(frame.f_code), id(caller), id(frame.f_locals.get("self", None)))
+            if pair in decided:
+                return
+            decided.add(pair)
+            if _is_package_code(frame.f_code) and not _is_package_code(caller) \
+                    and frame.f_code.co_name not in _CONSTRUCTORS and pair[2] not in given \
+                    and not _inside(frame, provided):
                 self.keys.setdefault(_code_key(frame.f_code), frame.f_code.co_qualname)
 
         return _profiled(hook, reference_fn, values)
 
     def watch(self, student_fn, values, where):
         """The student's result; AssertionError if it ran forbidden code or touched the profiler."""
-        hits = []
+        hits, provided, keys = [], _provided(values), {}
 
         def hook(frame, event, arg):
-            if event == "call" and _code_key(frame.f_code) in self.keys:
-                hits.append(self.keys[_code_key(frame.f_code)])
+            if event == "call":
+                key = keys.get(id(frame.f_code)) or keys.setdefault(id(frame.f_code), _code_key(frame.f_code))
+                if key in self.keys and not _inside(frame, provided):
+                    hits.append(self.keys[key])
             elif event == "c_call" and getattr(arg, "__name__", "") in ("setprofile", "settrace") \
                     and getattr(arg, "__self__", None) is sys and frame.f_code is not _PROFILED_CODE:
                 hits.append("sys." + arg.__name__)
@@ -416,6 +468,20 @@ class _Forbidden:
             raise AssertionError(f"{name} runs {hits[0]}, the reference it is graded against {where}: "
                                  "implement it yourself")
         return got
+
+
+def _provided(values):
+    """ids of the code objects of the callables among the inputs (they are part of the question)."""
+    return {id(c) for v in values if callable(v) for c in _codes(v)}
+
+
+def _inside(frame, provided):
+    """Is ``frame`` (or a caller of it) running the code of a callable given as an input?"""
+    while frame is not None:
+        if id(frame.f_code) in provided:
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _profiled(hook, fn, *args, check=False):
@@ -501,6 +567,56 @@ def _filled_cell(cell):
 
 # --- internals ---------------------------------------------------------------------------
 
+def _tolerance(x, name):
+    """A teacher-side tolerance: a finite float >= 0."""
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)) \
+            or not _isfinite(x) or x < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {x!r}")
+    return _float(x)
+
+
+def _finite(x, name):
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)) or not _isfinite(x):
+        raise ValueError(f"{name} must be a finite number, got {x!r}")
+    return _float(x)
+
+
+def _teacher_array(x, name, low=None, size=None):
+    """A teacher-side value (expected result, bound): finite numbers, >= ``low``, ``size`` entries."""
+    try:
+        a = _asarray(x, dtype=_float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or an array of numbers, got {x!r}") from None
+    if not np.isfinite(a).all() or (low is not None and (a < low).any()):
+        raise ValueError(f"{name} must be finite{'' if low is None else f' and >= {low:g}'}, got {_fmt(a)}")
+    if size is not None and a.ndim > 0 and a.size != size:
+        raise ValueError(f"{name} must be a scalar or have one entry per joint ({size}), got {a.size}")
+    return a
+
+
+def _check_range(name, spec):
+    """A random_inputs range: a callable, (low, high) or (low, high, shape) with finite low <= high."""
+    if callable(spec):
+        return
+    if not isinstance(spec, tuple) or len(spec) not in (2, 3):
+        raise ValueError(f"{name} must be (low, high), (low, high, shape) or a callable rng -> value, got {spec!r}")
+    low, high = (_finite(v, name) for v in spec[:2])
+    if low > high:
+        raise ValueError(f"{name} must have low <= high, got ({low:g}, {high:g})")
+
+
+def _student_log(log, field):
+    """(t, log.<field> as rows per time) of a student's log, or an AssertionError saying what is wrong."""
+    try:
+        t = _asarray(log.t, dtype=_float).reshape(-1)
+        x = _asarray(getattr(log, field), dtype=_float)
+        x = x.reshape(len(t), -1)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise AssertionError(f"the log must be a simulation log with arrays t and {field} of one row per "
+                             f"time (as tsidedu.sim.simulate returns), got {type(log).__name__}: {exc}") from None
+    return t, x
+
+
 def _named_arguments(args, names):
     """(names, values) of one argument set given as a dict, a tuple or a single value."""
     if isinstance(args, dict):
@@ -509,7 +625,8 @@ def _named_arguments(args, names):
     if names is None:
         names = [f"x{i + 1}" for i in range(len(values))]
     if len(names) != len(values):
-        raise ValueError(f"names has {len(names)} entries but an argument set has {len(values)}")
+        raise ValueError(f"names must name each of the {len(values)} values of an argument set, "
+                         f"got {len(names)} names")
     return list(names), values
 
 
@@ -616,8 +733,12 @@ def _worst(values, bound, mask):
     bounds = _asarray(bound, dtype=_float) * np.ones(n)
     rows = [k for k, keep in enumerate(mask.tolist()) if keep]
     if not rows:
-        raise ValueError("no logged sample to check (is `after` beyond the end of the log?)")
+        raise ValueError("after must be <= the last logged time: no logged sample to check")
     for j in range(n):
         column = values[:, j].tolist()
         k = max(rows, key=lambda r: column[r] if _isfinite(column[r]) else math.inf)
         yield j, _float(bounds[j]), k
+
+
+if sys.modules.get(__name__) is not None and sys.modules[__name__].__dict__ is globals():
+    _GRADING_MODULES.append((sys.modules[__name__], {name: globals()[name] for name in __all__}))
