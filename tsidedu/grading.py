@@ -521,7 +521,8 @@ def _reaches(obj, forbidden, seen, depth=0):
     """Name of the first forbidden thing reachable from ``obj``'s code, else None."""
     if id(obj) in forbidden.objects:
         return forbidden.objects[id(obj)]
-    keys = [forbidden.keys[k] for k in map(_code_key, _codes(obj)) if k in forbidden.keys]
+    keys = [] if isinstance(obj, type) else [forbidden.keys[k] for k in map(_code_key, _codes(obj))
+                                             if k in forbidden.keys]     # a class: only the methods named
     if keys:
         return keys[0]
     if isinstance(obj, types.MethodType):
