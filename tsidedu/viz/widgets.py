@@ -27,12 +27,12 @@ class GainSliders:
     ``sliders`` maps names to ipywidgets ``FloatSlider``; ``log`` is the last result,
     ``widget`` the ``VBox`` shown in the notebook (the object displays as it).
     A failing simulation (unstable gains, bad value) shows its message instead of raising.
-    The first simulation runs at construction, except when grading or headless.
+    The first simulation runs at construction, except when grading or headless: then no
+    ipywidget is created at all (widget comm traffic can stall nbclient, jupyter/nbclient#312),
+    the sliders are plain :class:`Setting` values and the panel displays as a line saying so.
     """
 
     def __init__(self, simulate_fn, viewer=None, plot_fn=None, **ranges):
-        import ipywidgets as w
-
         if not callable(simulate_fn):
             raise ValueError(f"simulate_fn must be callable (**values) -> log, got {type(simulate_fn).__name__}")
         if plot_fn is not None and not callable(plot_fn):
@@ -44,27 +44,27 @@ class GainSliders:
         if not ranges:
             raise ValueError("give at least one slider range, e.g. wn=(20, 1, 100)")
         self.simulate_fn, self.viewer, self.plot_fn = simulate_fn, viewer, plot_fn
+        self.log = None
+        self.error = None
+        self.live = not headless()
+        if not self.live:           # grading / headless: no widgets, nothing simulated until a value is set
+            self.sliders = {name: Setting(*_spec(name, spec)[:3], on_change=self.update)
+                            for name, spec in ranges.items()}
+            self.status = self.output = self.widget = None
+            return
+        import ipywidgets as w
+
         self.sliders = {name: self._slider(w, name, spec) for name, spec in ranges.items()}
         self.status = w.HTML()
         self.output = w.Output()
-        self.log = None
-        self.error = None
         self.widget = w.VBox([*self.sliders.values(), self.status, self.output])
         for slider in self.sliders.values():
             slider.observe(lambda change: self.update(), names="value")
-        if not headless():          # grading / headless runs: nothing is simulated until a slider moves
-            self.update()
+        self.update()
 
     @staticmethod
     def _slider(w, name, spec):
-        try:
-            spec = tuple(float(x) for x in spec)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be (value, min, max[, step]) numbers, got {spec!r}") from None
-        if len(spec) not in (3, 4) or not np.isfinite(spec).all() or not spec[1] <= spec[0] <= spec[2]:
-            raise ValueError(f"{name} must be (value, min, max[, step]) with min <= value <= max, got {spec}")
-        value, lo, hi = spec[:3]
-        step = spec[3] if len(spec) == 4 else (hi - lo) / 100.0
+        value, lo, hi, step = _spec(name, spec)
         return w.FloatSlider(value=value, min=lo, max=hi, step=step, description=LABELS.get(name, name),
                              continuous_update=False, style={"description_width": "initial"})
 
@@ -79,7 +79,10 @@ class GainSliders:
             self.error = None
         except Exception as exc:  # shown to the lecturer, the panel stays usable
             self.error = exc
-            self.status.value = f"<b style='color:#d62728'>simulation failed:</b> {exc}"
+            if self.live:
+                self.status.value = f"<b style='color:#d62728'>simulation failed:</b> {exc}"
+            return
+        if not self.live:
             return
         self.status.value = ", ".join(f"{LABELS.get(k, k)} = {v:.4g}" for k, v in self.values.items())
         if self.viewer is not None:
@@ -98,7 +101,40 @@ class GainSliders:
             plt.close(fig)
 
     def _repr_mimebundle_(self, **kwargs):
+        if not self.live:
+            names = ", ".join(LABELS.get(k, k) for k in self.sliders)
+            return {"text/plain": f"[sliders {names}: live in JupyterLab, not shown while grading or headless]"}
         return self.widget._repr_mimebundle_(**kwargs)
+
+
+class Setting:
+    """A slider's value without a widget (grading/headless): setting ``value`` re-simulates."""
+
+    def __init__(self, value, min, max, on_change):
+        self.min, self.max, self._on_change = min, max, on_change
+        self._value = value
+
+    @property
+    def value(self):
+        return self._value
+
+    @value.setter
+    def value(self, new):
+        self._value = float(new)
+        self._on_change()
+
+
+def _spec(name, spec):
+    """(value, min, max, step) from a ``(value, min, max[, step])`` range, checked."""
+    try:
+        spec = tuple(float(x) for x in spec)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be (value, min, max[, step]) numbers, got {spec!r}") from None
+    if len(spec) not in (3, 4) or not np.isfinite(spec).all() or not spec[1] <= spec[0] <= spec[2]:
+        raise ValueError(f"{name} must be (value, min, max[, step]) with min <= value <= max, got {spec}")
+    value, lo, hi = spec[:3]
+    step = spec[3] if len(spec) == 4 else (hi - lo) / 100.0
+    return value, lo, hi, step
 
 
 def gain_sliders(simulate_fn, viewer=None, plot_fn=None, **ranges):
