@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= 2r-computed-torque
 
-.PHONY: demo test lab release grade validate bench clean
+.PHONY: demo test lab release grade validate samples bench clean
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,9 @@ grade: $(STAMP)         ## autograde course/submitted, feedback HTML, grades.csv
 
 validate: $(STAMP)      ## solutions pass every test, the release fails every graded test
 	$(PY) -m tsidedu validate
+
+samples: $(STAMP)       ## regenerate the bundled sample class in course/submitted
+	$(PY) course/make_samples.py
 
 bench: $(STAMP)         ## benchmark ratios (control step vs bare pinocchio, QP vs quadprog)
 	$(PY) benchmarks/run.py
