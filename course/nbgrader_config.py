@@ -34,7 +34,32 @@ c.TsideduCourse.assignments = sorted(
 
 # Execution (autograde, validate): the python3 kernel of the environment nbgrader runs in.
 # Every lecture runs top to bottom in < 60 s (SPEC section 3); a cell still busy after
-# 120 s is a student's infinite loop: nbgrader interrupts it and the cell scores 0.
+# 120 s is a student's infinite loop: nbgrader interrupts it, the cell scores 0, the next ones run.
 c.Execute.kernel_name = "python3"
 c.Execute.timeout = 120
 c.Execute.startup_timeout = 120
+c.Execute.interrupt_on_timeout = True
+c.Execute.error_on_timeout = {
+    "ename": "CellTimeoutError",
+    "evalue": "the cell was still running after the time limit (an infinite loop?) and was interrupted",
+    "traceback": ["CellTimeoutError: the cell was still running after the time limit (an infinite loop?) "
+                  "and was interrupted; the cells after it ran"]}
+# Each kernel limits its address space (a MemoryError in the cell, not the machine's OOM killer;
+# TSIDEDU_KERNEL_MEMORY bytes, 4 GiB by default) and imports tsidedu.grading before any student code.
+c.Execute.extra_arguments = ["--HistoryManager.hist_file=:memory:",
+                             "--IPKernelApp.exec_lines=from tsidedu._sandbox import limit_kernel; limit_kernel()"]
+
+# Autograde that survives hostile submissions (tsidedu/_sandbox.py, README "Grading integrity"):
+# nbgrader's preprocessors, with RobustExecute (a cell that kills the kernel -- os._exit, a
+# segfault -- scores 0 and the next cells run in a fresh kernel) and CapOutput (characters per output).
+from nbconvert.preprocessors import ClearMetadataPreprocessor  # noqa: E402
+from nbgrader.preprocessors import (AssignLatePenalties, CheckCellMetadata, IgnorePattern,  # noqa: E402
+                                    LimitOutput, SaveAutoGrades)
+
+from tsidedu._sandbox import CapOutput, RobustExecute  # noqa: E402
+
+c.Autograde.autograde_preprocessors = [RobustExecute, IgnorePattern, ClearMetadataPreprocessor, LimitOutput,
+                                       CapOutput, SaveAutoGrades, AssignLatePenalties, CheckCellMetadata]
+c.LimitOutput.max_lines = 1000          # lines of one cell's output kept in the autograded notebook,
+c.CapOutput.max_chars = 20000           # and characters of one output
+c.OverwriteCells.add_missing_cells = True      # a deleted test cell is put back from the gradebook

@@ -18,7 +18,9 @@ The course root (``course/``) holds ``nbgrader_config.py``, which names the sour
 nbgrader runs as ``sys.executable -m nbgrader`` (one subprocess per step, with the
 environment's ``bin/`` on PATH: nbgrader's gradebook calls the ``alembic`` executable) and
 ``NBGRADER_EXECUTION`` set, so that viewers do nothing heavy. Notebooks are executed by
-nbgrader's own :class:`nbgrader.preprocessors.Execute` with the course configuration.
+:class:`tsidedu._sandbox.RobustExecute` (nbgrader's ``Execute``, restarting a kernel that a
+cell killed) with the course configuration, which also limits each kernel's memory, caps
+outputs, interrupts a cell after ``Execute.timeout`` and restores deleted test cells.
 """
 from __future__ import annotations
 
@@ -229,14 +231,15 @@ class NotebookRun:
 
 
 def run_notebook(path, course="course"):
-    """Execute a notebook top to bottom with nbgrader's Execute preprocessor and grade its cells.
+    """Execute a notebook top to bottom as autograde does (nbgrader's Execute, restarting a dead kernel).
 
     Runs in a temporary copy of the notebook's folder (whatever the notebook writes stays
     there), with the course's Execute settings (kernel, timeouts) and ``NBGRADER_EXECUTION``
     set. Scores follow ``nbgrader.utils.determine_grade`` (an error or stderr output: 0).
     """
-    from nbgrader.preprocessors import Execute
     from nbgrader.utils import determine_grade, setenv
+
+    from tsidedu._sandbox import RobustExecute
 
     path = Path(path)
     config = load(course).config
@@ -246,7 +249,7 @@ def run_notebook(path, course="course"):
         nb = nbformat.read(work / path.name, as_version=4)
         start = time.perf_counter()
         with setenv(NBGRADER_EXECUTION="validate", PATH=_environment()["PATH"]):
-            nb, _ = Execute(config=config).preprocess(nb, {"metadata": {"path": str(work)}})
+            nb, _ = RobustExecute(config=config).preprocess(nb, {"metadata": {"path": str(work)}})
         seconds = time.perf_counter() - start
     grades = [(cell.metadata.nbgrader.get("grade_id", "?"), *determine_grade(cell), _why_zero(cell))
               for cell in nb.cells if _is_test(cell)]
@@ -256,11 +259,10 @@ def run_notebook(path, course="course"):
 
 
 def _first_error(cell):
-    """``"Ename: value"`` of the first error output of a cell, else ""."""
-    for out in cell.get("outputs", []):
-        if out.get("output_type") == "error":
-            return f"{out.get('ename', '')}: {out.get('evalue', '')}".strip()
-    return ""
+    """``"Ename: value"`` of the error output of a cell (a timeout or dead kernel first), else ""."""
+    errors = [out for out in cell.get("outputs", []) if out.get("output_type") == "error"]
+    errors.sort(key=lambda out: out.get("ename") not in ("CellTimeoutError", "DeadKernelError"))
+    return f"{errors[0].get('ename', '')}: {errors[0].get('evalue', '')}".strip() if errors else ""
 
 
 def _why_zero(cell):
