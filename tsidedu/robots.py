@@ -107,6 +107,10 @@ class Planar2R(_RobotChecks):
     def _aba(self, q, v, tau):
         return np.linalg.solve(self._M(q), tau - self._h(q, v))
 
+    def dynamics(self, q, v):
+        """(M(q), h(q, v)) without argument checks: the fast tier of per-step loops."""
+        return self._M(q), self._h(q, v)
+
     def M(self, q):
         """Joint-space inertia matrix M(q) (seed 002, 2R example)."""
         return self._M(self._q(q))
@@ -304,6 +308,12 @@ class PinRobot(_RobotChecks):
 
     def _aba(self, q, v, tau):
         return self._pin.aba(self.model, self.data, q, v, tau)
+
+    def dynamics(self, q, v):
+        """(M(q), h(q, v)) without argument checks: ``pin.crba`` (full matrix) and
+        ``pin.nonLinearEffects``, the fast tier of per-step loops."""
+        pin = self._pin
+        return pin.crba(self.model, self.data, q), pin.nonLinearEffects(self.model, self.data, q, v)
 
     def inverse_dynamics(self, q, v, a):
         """tau = M a + h, ``pin.rnea`` (seed 000 eq. (1))."""
