@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= 2r-computed-torque
 
-.PHONY: demo test lab release grade validate samples bench clean
+.PHONY: demo test test-fast lint lab release grade validate samples bench clean
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,12 @@ demo: $(STAMP)          ## run a lecture demo (headless-safe); DEMO=name picks a
 
 test: $(STAMP)          ## the whole test suite (the command CI runs)
 	$(PY) -m pytest
+
+test-fast: $(STAMP)     ## the library tests only (no notebooks, grading runs or browser): a couple of minutes
+	$(PY) -m pytest -q -m "not slow and not browser" -p no:cacheprovider
+
+lint: $(STAMP)          ## ruff on the package, tests, benchmarks and solution notebooks
+	$(VENV)/bin/ruff check .
 
 lab: $(STAMP)           ## JupyterLab on 127.0.0.1 in the repository
 	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --no-browser --ServerApp.root_dir=$(CURDIR) $(if $(filter 0,$(shell id -u)),--allow-root)
