@@ -217,8 +217,10 @@ def test_check_limits_on_a_saturated_simulation():
 
 
 def test_grading_exports_the_documented_api():
-    assert set(grading.__all__) == {"random_state", "random_inputs", "check_function", "check_value",
-                                    "check_tracking", "check_limits", "check_no_reference", "tampering"}
+    assert set(grading.__all__) == {"random_state", "random_inputs", "random_spd", "check_function",
+                                    "check_value", "check_threshold", "check_constraint_rows", "check_tracking",
+                                    "check_limits", "check_no_reference", "tampering"}
+    assert all(callable(getattr(grading, name)) for name in grading.__all__)
 
 
 # --- integrity: answers that use the reference, tampering with what grading relies on -----------
@@ -351,3 +353,81 @@ def test_a_fresh_import_ignores_a_patched_or_replaced_grading_module(monkeypatch
     monkeypatch.undo()
     with pytest.raises(AssertionError, match="is 1, expected 2"):
         fresh_check_value(1.0, 2.0)
+
+
+# --- random_spd, threshold and constraint-row checks, no-cascade substitution ---------------
+
+def test_random_spd_is_symmetric_with_eigenvalues_in_range():
+    rng = random_state(4)
+    for n in (1, 2, 6):
+        M = grading.random_spd(rng, n, eig_range=(0.5, 3.0))
+        eig = np.linalg.eigvalsh(M)
+        assert M.shape == (n, n) and np.array_equal(M, M.T)
+        assert eig.min() >= 0.5 - 1e-12 and eig.max() <= 3.0 + 1e-12
+        np.linalg.cholesky(M)                      # independent test of positive definiteness
+    with pytest.raises(ValueError, match="eig_range"):
+        grading.random_spd(rng, 2, eig_range=(0.0, 1.0))
+    with pytest.raises(ValueError, match="n must be a positive integer"):
+        grading.random_spd(rng, 0)
+
+
+def test_check_threshold_on_the_critical_gain_of_a_third_order_loop():
+    # s^3 + 2 s^2 + 2 s + Ki is stable iff Ki < 4 (Routh: a1 a2 > a0 a3)
+    stable = lambda Ki: bool(np.all(np.roots([1.0, 2.0, 2.0, Ki]).real < 0))
+    grading.check_threshold(4.0, stable, label="Ki*", below="stable", above="unstable")
+    with pytest.raises(AssertionError, match=r"^Ki\* 3\.5 is too small: at 1\.02 x 3\.5 = 3\.57 it is not unstable"):
+        grading.check_threshold(3.5, stable, label="Ki*", below="stable", above="unstable")
+    with pytest.raises(AssertionError, match="must be a positive finite number"):
+        grading.check_threshold(float("nan"), stable)
+
+
+def test_check_constraint_rows_accepts_exactly_the_torque_box():
+    M, h = np.array([[2.0, 0.3], [0.3, 1.0]]), np.array([1.0, -0.5])
+    lo, hi = np.array([-2.0, -1.0]), np.array([2.0, 1.0])
+    inside = lambda x: bool(np.all((M @ x + h >= lo) & (M @ x + h <= hi)))
+    points = random_state(2).uniform(-4.0, 4.0, (300, 2))
+    right = np.hstack([M.T, -M.T]), np.concatenate([lo - h, h - hi])
+    grading.check_constraint_rows(*right, points, inside)
+    sign_error = np.hstack([M.T, -M.T]), np.concatenate([lo + h, h - hi])
+    with pytest.raises(AssertionError, match=r"^constraints C\^T x >= b (accept|reject) x = \["):
+        grading.check_constraint_rows(*sign_error, points, inside)
+
+
+def jacobian_2r(q, l1=1.0, l2=1.0):
+    """The planar 2R tip Jacobian in closed form (Module 7, the 2R kinematics)."""
+    s1, c1, s12, c12 = np.sin(q[0]), np.cos(q[0]), np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
+    return np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
+
+
+def test_jacobian_2r_closed_form_matches_the_package():
+    q = np.array([0.3, 1.2])
+    assert np.allclose(jacobian_2r(q), Planar2R().jacobian(q))
+
+
+def test_substitute_grades_an_answer_without_the_cascade_of_a_wrong_helper(capsys):
+    namespace = {"np": np}
+    exec("def jacobian(q):\n    return np.eye(2) * 2.0\n\n"           # a wrong earlier answer
+         "def tip_velocity(q, v):\n    return jacobian(q) @ v\n", namespace)
+    reference_J = jacobian_2r
+    reference = lambda q, v: jacobian_2r(q) @ v
+    cases = [(np.array([0.3, 1.2]), np.array([1.0, -0.5]))]
+    with pytest.raises(AssertionError, match="xdot"):
+        check_function(namespace["tip_velocity"], reference, cases, names=("q", "v"), label="xdot")
+    check_function(namespace["tip_velocity"], reference, cases, names=("q", "v"), label="xdot",
+                   substitute={"jacobian": reference_J})
+    assert "tip_velocity is right with the reference jacobian; your jacobian is wrong" in capsys.readouterr().out
+    assert namespace["jacobian"] is not reference_J and namespace["jacobian"].__name__ == "jacobian"  # restored
+
+
+def test_substitute_says_the_error_is_in_the_answer_itself():
+    namespace = {"np": np}
+    exec("def jacobian(q):\n    return np.eye(2)\n\n"
+         "def tip_velocity(q, v):\n    return -jacobian(q) @ v\n", namespace)
+    with pytest.raises(AssertionError) as info:
+        check_function(namespace["tip_velocity"], lambda q, v: jacobian_2r(q) @ v,
+                       [(np.array([0.3, 1.2]), np.array([1.0, -0.5]))], names=("q", "v"), label="xdot",
+                       substitute={"jacobian": jacobian_2r})
+    message = str(info.value)
+    assert message.startswith("xdot[0] is ")
+    assert "with the reference jacobian in place of yours, so the error is in tip_velocity itself" in message
+    assert "your jacobian is wrong: jacobian[0, 0] is 1" in message

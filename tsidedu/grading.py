@@ -59,8 +59,9 @@ import warnings
 
 import numpy as np
 
-__all__ = ["random_state", "random_inputs", "check_function", "check_value",
-           "check_tracking", "check_limits", "check_no_reference", "tampering"]
+__all__ = ["random_state", "random_inputs", "random_spd", "check_function", "check_value",
+           "check_threshold", "check_constraint_rows", "check_tracking", "check_limits",
+           "check_no_reference", "tampering"]
 
 # Bound at import: a later ``np.asarray = ...`` in an answer cell does not reach these.
 _asarray = np.asarray
@@ -113,8 +114,34 @@ def random_inputs(rng, count, /, **ranges):
     return [{name: draw(spec) for name, spec in ranges.items()} for _ in range(count)]
 
 
+def random_spd(rng, n, *, eig_range=(0.5, 5.0)):
+    """A random symmetric positive-definite ``n`` x ``n`` matrix (an inertia, a stiffness, a gain).
+
+    ``Q diag(e) Q^T`` with ``Q`` a random rotation (QR of a Gaussian matrix) and eigenvalues
+    ``e`` uniform in ``eig_range``, so that the conditioning is known: at most
+    ``eig_range[1] / eig_range[0]``.
+
+    >>> M = random_spd(random_state(0), 3, eig_range=(1.0, 2.0))
+    >>> bool(np.allclose(M, M.T)), bool(np.all((np.linalg.eigvalsh(M) >= 1.0) & (np.linalg.eigvalsh(M) <= 2.0)))
+    (True, True)
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator (from random_state), got {type(rng).__name__}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    if not isinstance(eig_range, tuple) or len(eig_range) != 2:
+        raise ValueError(f"eig_range must be a pair (low, high) with 0 < low <= high, got {eig_range!r}")
+    low, high = (_finite(v, "eig_range") for v in eig_range)
+    if not 0.0 < low <= high:
+        raise ValueError(f"eig_range must be a pair (low, high) with 0 < low <= high, got {eig_range!r}")
+    Q, R = np.linalg.qr(rng.normal(size=(n, n)))
+    Q = Q * np.where(np.diag(R) < 0.0, -1.0, 1.0)          # a uniformly distributed rotation
+    A = (Q * rng.uniform(low, high, n)) @ Q.T
+    return 0.5 * (A + A.T)
+
+
 def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, atol=1e-8,
-                   units="", label="result", forbid=()):
+                   units="", label="result", forbid=(), substitute=None):
     """Assert that ``student_fn(*args)`` equals ``reference_fn(*args)`` for every argument set.
 
     Parameters
@@ -132,6 +159,11 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
 
     forbid : more callables the answer must not use (e.g. ``np.linalg.det``), or method
         names (``"ik"``) it must not call on any object.
+    substitute : ``{"helper_name": reference_helper}``: while the answer runs, the
+        notebook's global ``helper_name`` (an earlier exercise the answer reuses) is the
+        reference helper, so that a wrong earlier answer does not cost this one its points
+        (no cascade). A failure says that the error is in the answer itself, and whether the
+        notebook's own helper is wrong too; a pass with a wrong helper prints a note naming it.
 
     Each function gets its own copy of the arguments, so an answer that modifies its
     inputs in place cannot change the expected value. The answer fails when it uses the
@@ -153,8 +185,10 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
     rtol, atol = _tolerance(rtol, "rtol"), _tolerance(atol, "atol")
     if student_fn is reference_fn:
         raise AssertionError("the answer is the reference function itself: implement it")
+    substitute = _substitutions(substitute)
     forbidden = _Forbidden(forbid)
     forbidden.add(reference_fn)
+    calls = {name: [] for name in substitute}
     for args in inputs:
         arg_names, values = _named_arguments(args, names)
         where = "at " + ", ".join(f"{k}={_fmt(v)}" for k, v in zip(arg_names, values))
@@ -162,8 +196,180 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
             warnings.simplefilter("ignore")
             expected = forbidden.learn(reference_fn, _copied(values))
             _no_reference(student_fn, forbidden)
-            got = forbidden.watch(student_fn, _copied(values), where)
-        _compare(got, expected, rtol, atol, units, label, where)
+            with _substituted(student_fn, substitute, calls):
+                got = forbidden.watch(student_fn, _copied(values), where)
+        try:
+            _compare(got, expected, rtol, atol, units, label, where)
+        except AssertionError as exc:
+            if not substitute:
+                raise
+            raise AssertionError(f"{exc} (graded with the reference {_names(substitute)} in place of yours, "
+                                 f"so the error is in {_name_of(student_fn)} itself"
+                                 f"{_helper_verdicts(student_fn, substitute, calls, rtol, atol)})") from None
+    wrong = _helper_verdicts(student_fn, substitute, calls, rtol, atol)
+    if wrong:
+        print(f"note: {_name_of(student_fn)} is right with the reference {_names(substitute)}{wrong}")
+
+
+def _substitutions(substitute):
+    """The ``substitute`` mapping of check_function, checked: helper name -> reference callable."""
+    if substitute is None:
+        return {}
+    if not isinstance(substitute, dict) or not all(isinstance(k, str) and k.isidentifier() and callable(v)
+                                                   for k, v in substitute.items()):
+        raise ValueError(f"substitute must map helper names to reference callables, got {substitute!r}")
+    return dict(substitute)
+
+
+def _name_of(fn):
+    return getattr(fn, "__name__", "the function")
+
+
+def _names(substitute):
+    return " and ".join(sorted(substitute))
+
+
+class _Recorder:
+    """A reference helper that remembers the arguments it is called with."""
+
+    def __init__(self, name, fn, calls):
+        self.__name__, self.fn, self.calls = name, fn, calls
+
+    def __call__(self, *args):
+        if len(self.calls) < 20:
+            self.calls.append(_copied(list(args)))
+        return self.fn(*args)
+
+
+class _substituted:
+    """While the answer runs, its globals ``substitute`` are the reference helpers (then restored)."""
+
+    def __init__(self, student_fn, substitute, calls):
+        self.student_fn, self.substitute, self.calls = student_fn, substitute, calls
+
+    def __enter__(self):
+        if not self.substitute:
+            return
+        recorders = {name: _Recorder(name, fn, self.calls[name]) for name, fn in self.substitute.items()}
+        bind = getattr(self.student_fn, "_tsidedu_bind_globals", None)
+        if bind is not None:                      # a proxy of a function in the student's kernel
+            self.restore = bind(recorders)
+            return
+        namespace = _globals_of(self.student_fn)
+        missing = [name for name in self.substitute if name not in namespace]
+        if missing:
+            raise AssertionError(f"{_name_of(self.student_fn)} must use the notebook's {missing[0]} "
+                                 f"(an earlier exercise), but there is no {missing[0]} in the notebook")
+        saved = {name: namespace[name] for name in self.substitute}
+        namespace.update(recorders)
+        self.restore = lambda: namespace.update(saved)
+
+    def __exit__(self, *exc):
+        if self.substitute:
+            self.restore()
+
+
+def _globals_of(fn):
+    fn = getattr(fn, "__func__", fn)
+    namespace = getattr(fn, "__globals__", None)
+    if namespace is None:
+        raise ValueError(f"substitute needs a function defined in the notebook, got {type(fn).__name__}")
+    return namespace
+
+
+def _helper_verdicts(student_fn, substitute, calls, rtol, atol):
+    """'; your helper is wrong too: ...' for each notebook helper that differs from its reference."""
+    if not substitute:
+        return ""
+    lookup = getattr(student_fn, "_tsidedu_global", None) or _globals_of(student_fn).get
+    out = []
+    for name, reference in substitute.items():
+        own = lookup(name)
+        for args in calls[name]:
+            where = "at " + ", ".join(f"x{i + 1}={_fmt(v)}" for i, v in enumerate(args))
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    _compare(_call_student(own, _copied(args), where), reference(*_copied(args)),
+                             rtol, atol, "", name, where)
+            except AssertionError as exc:
+                out.append(f"; your {name} is wrong: {exc}")
+                break
+    return "".join(out)
+
+
+def check_threshold(value, holds, *, margin=0.02, label="threshold", units="", below="holds",
+                    above="fails", where=""):
+    """Assert that ``value`` is a threshold: ``holds(x)`` is true just below it and false just above.
+
+    ``holds`` maps a candidate ``x`` to a bool, or to ``(bool, detail)`` whose text the
+    message shows (e.g. the largest pole). It is evaluated at ``(1 - margin) value`` and
+    ``(1 + margin) value``; ``below``/``above`` say in words what is expected on each side
+    (a critical gain: ``below="stable", above="unstable"``).
+
+    >>> check_threshold(2.0, lambda k: k < 2.0, label="critical gain", below="stable", above="unstable")
+    >>> check_threshold(3.0, lambda k: k < 2.0, label="critical gain", below="stable", above="unstable")
+    Traceback (most recent call last):
+    ...
+    AssertionError: critical gain 3 is too large: at 0.98 x 3 = 2.94 it is not stable
+    """
+    _guard()
+    margin = _tolerance(margin, "margin")
+    if not callable(holds):
+        raise TypeError(f"holds must be a callable x -> bool, got {type(holds).__name__}")
+    try:
+        x = _float(value)
+    except (TypeError, ValueError):
+        raise AssertionError(f"{label} must be one number, got {value!r} {where}".rstrip()) from None
+    if not (_isfinite(x) and x > 0):
+        raise AssertionError(f"{label} must be a positive finite number, got {_fmt(x, units)} {where}".rstrip())
+    for factor, want, word, size in ((1.0 - margin, True, below, "large"), (1.0 + margin, False, above, "small")):
+        out = holds(factor * x)
+        ok, detail = out if isinstance(out, tuple) else (out, "")
+        if bool(ok) != want:
+            raise AssertionError(f"{label} {_fmt(x, units)} is too {size}: at {factor:g} x {_fmt(x)} = "
+                                 f"{_fmt(factor * x, units)} it is not {word}{f' ({detail})' if detail else ''}"
+                                 f"{f' {where}' if where else ''}")
+
+
+def check_constraint_rows(C, b, points, inside, *, label="constraints C^T x >= b", units="", where="",
+                          rtol=1e-9):
+    """Assert that the rows ``C^T x >= b`` accept exactly the ``points`` x for which ``inside(x)``.
+
+    ``C`` is n x m (one column per constraint, quadprog's form), ``b`` has m entries,
+    ``points`` is a sequence of n-vectors and ``inside`` the true feasible set as a predicate.
+    A point counts as accepted when every row holds within ``rtol`` of its scale.
+
+    >>> box = lambda x: bool(np.all(np.abs(x) < 1.0))
+    >>> C, b = np.hstack([np.eye(2), -np.eye(2)]), -np.ones(4)
+    >>> check_constraint_rows(C, b, random_state(0).uniform(-2, 2, (50, 2)), box)
+    >>> check_constraint_rows(C[:, :3], b[:3], [np.array([0.0, 1.5])], box, units="rad/s²")
+    Traceback (most recent call last):
+    ...
+    AssertionError: constraints C^T x >= b accept x = [0, 1.5] rad/s², which is outside the feasible set
+    """
+    _guard()
+    if not callable(inside):
+        raise TypeError(f"inside must be a callable x -> bool, got {type(inside).__name__}")
+    try:
+        C, b = _asarray(C, dtype=_float), _asarray(b, dtype=_float)
+    except (TypeError, ValueError):
+        raise AssertionError(f"C and b must be arrays of numbers, got {type(C).__name__}, {type(b).__name__}") \
+            from None
+    tail = f" ({where})" if where else ""
+    if C.ndim != 2 or b.shape != (C.shape[1],):
+        raise AssertionError(f"C must be n x m and b must have m entries, got C of shape {C.shape} and b of "
+                             f"shape {b.shape}{tail}")
+    for x in points:
+        x = _asarray(x, dtype=_float)
+        if x.shape != (C.shape[0],):
+            raise AssertionError(f"C must have one row per entry of x ({x.size}), got shape {C.shape}{tail}")
+        slack = C.T @ x - b
+        accepted = bool(np.all(slack >= -rtol * (np.abs(C).sum(axis=0) * np.abs(x).max() + np.abs(b) + 1.0)))
+        truth = bool(inside(x))
+        if accepted != truth:
+            verb, side = ("accept", "outside") if accepted else ("reject", "inside")
+            raise AssertionError(f"{label} {verb} x = {_fmt(x, units)}, which is {side} the feasible set{tail}")
 
 
 def check_value(value, expected, *, rtol=1e-6, atol=1e-8, units="", label="value"):
