@@ -1,0 +1,136 @@
+"""The instructor's lab as a browser sees it: `make lab` is the course's home.
+
+A JupyterLab server is started exactly as `make lab` starts it (in ``course/``, with
+``course/jupyter`` as its Jupyter configuration), on a copy of the course tree in a
+temporary folder so the repository is not touched, and headless Chromium (Playwright)
+reads what an instructor sees: Formgrader's list of assignments and students, where
+the gradebook is written, and that no page shows the server's token.
+"""
+
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import requests
+
+pytestmark = pytest.mark.browser
+
+REPO = Path(__file__).resolve().parents[1]
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader"]
+STUDENTS = ("ada", "ben", "cleo")
+if not CHROMIUM.exists():
+    pytest.skip("headless browser tests need /usr/bin/chromium (apt-get install chromium; "
+                ".ci/run installs it)", allow_module_level=True)
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _course_tree(root):
+    """solutions/, lectures/ and course/ as the lab expects them, with three submitted students."""
+    for name in ("solutions", "lectures"):
+        shutil.copytree(REPO / name, root / name)
+    course = root / "course"
+    shutil.copytree(REPO / "course", course, ignore=shutil.ignore_patterns(
+        "submitted", "autograded", "feedback", "gradebook.db", "exchange", "grades.csv"))
+    lecture = sorted(p.name for p in (root / "lectures").glob("[0-9][0-9]_*"))[0]
+    for student in STUDENTS:
+        target = course / "submitted" / student / lecture
+        target.mkdir(parents=True)
+        shutil.copy(root / "lectures" / lecture / f"{lecture}.ipynb", target)
+    return course
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    """(base URL, token, course folder, server log) of a lab started the way `make lab` does."""
+    root = tmp_path_factory.mktemp("lab")
+    course = _course_tree(root)
+    port, token = _free_port(), secrets.token_hex(16)
+    env = dict(os.environ, JUPYTER_CONFIG_DIR=str(course / "jupyter"), JUPYTER_TOKEN=token,
+               PATH=f"{REPO / '.venv' / 'bin'}:{os.environ['PATH']}")
+    log = root / "lab.log"
+    cmd = [str(REPO / ".venv" / "bin" / "jupyter"), "lab", f"--port={port}", f"--ServerApp.root_dir={root}",
+           *(["--allow-root"] if os.getuid() == 0 else [])]
+    with open(log, "w") as out:
+        server = subprocess.Popen(cmd, cwd=course, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                  start_new_session=True)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(120):
+            try:
+                if requests.get(f"{base}/api/status", headers={"Authorization": f"token {token}"},
+                                timeout=2).ok:
+                    break
+            except requests.ConnectionError:
+                pass
+            time.sleep(0.5)
+        else:
+            pytest.fail(f"the lab did not start:\n{log.read_text()[-3000:]}")
+        yield base, token, course, log
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        try:
+            server.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+            server.wait()
+
+
+@pytest.fixture(scope="module")
+def page(lab, tmp_path_factory):
+    from playwright.sync_api import sync_playwright
+
+    base, token, _, _ = lab
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=str(CHROMIUM), args=ARGS,
+            headless=True, viewport={"width": 1280, "height": 800})
+        ctx.set_default_timeout(60_000)
+        page = ctx.new_page()
+        page.goto(f"{base}/lab?token={token}")       # logs in: the token becomes a cookie
+        yield page
+        ctx.close()
+
+
+def _rows(page, url):
+    """The text of each row of a Formgrader table, once its script has filled it."""
+    page.goto(url)
+    page.wait_for_function("document.querySelectorAll('#main-table tr[role=row] td').length > 1"
+                           " && !document.body.innerText.includes('Loading, please wait')", timeout=120_000)
+    return [r.split("\t") for r in page.locator("#main-table tr").all_inner_texts() if r.strip()]
+
+
+def test_formgrader_lists_every_lecture_of_the_course(lab, page):
+    base, *_ = lab
+    names = [row[0].strip() for row in _rows(page, f"{base}/formgrader/manage_assignments")]
+    lectures = sorted(p.parent.name for p in REPO.glob("solutions/[0-9][0-9]_*/*.ipynb"))
+    assert sorted(names) == lectures, names
+
+
+def test_formgrader_sees_the_submitted_class_and_writes_its_gradebook_in_the_course(lab, page):
+    base, _, course, _ = lab
+    seen = {cell.strip() for row in _rows(page, f"{base}/formgrader/manage_students") for cell in row}
+    assert set(STUDENTS) <= seen, seen
+    assert (course / "gradebook.db").is_file()
+    assert not (course.parent / "gradebook.db").exists(), "a gradebook at the server root means the course was missed"
+
+
+def test_no_page_shows_the_server_token(lab, page):
+    base, token, _, log = lab
+    for url in ("/formgrader/manage_assignments", "/formgrader/manage_students", "/formgrader/gradebook"):
+        page.goto(f"{base}{url}")
+        page.wait_for_timeout(1500)
+        assert token not in page.content(), url
+    assert "Unwritable directory" not in log.read_text(), "the exchange folder is missing"
