@@ -33,16 +33,17 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tsidedu import control, grading, lyapunov, motor, qp, response, sim, trajectory, viz
+from tsidedu import contact, control, grading, lecture, lyapunov, motor, qp, response, sim, trajectory, viz
 from tsidedu.qp import QPInfeasible
 from tsidedu.robots import PinRobot, Planar2R
 from tsidedu.sim import SimulationDiverged, SpringWall
+from tsidedu.viz.arm import draw_arm
 from tsidedu.viz import NullViewer, RecordingWindow, Viewer
 from tsidedu.viz import server as viz_server
 from tsidedu.viz import widgets as viz_widgets
 
-MODULES = ("robots", "trajectory", "sim", "motor", "response", "control", "lyapunov", "qp", "viz",
-           "viz.meshcat_viewer", "viz.plots", "viz.scene", "viz.server", "viz.widgets", "grading")
+MODULES = ("robots", "trajectory", "sim", "contact", "lecture", "motor", "response", "control", "lyapunov", "qp",
+           "viz", "viz.arm", "viz.meshcat_viewer", "viz.plots", "viz.scene", "viz.server", "viz.widgets", "grading")
 NAN, INF = float("nan"), float("inf")
 #: a fast path may compute with a NaN/inf (and warn) before its checked fallback names the argument
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -255,8 +256,11 @@ def case(qual, call, *extra, no_bad="", skip_valid="", **args):
 
 #: names with no bad-input row, and why
 EXEMPT = {
+    "grading.check_no_reference": "kept for old test cells; checks nothing (references are withheld while grading)",
     "sim.SimulationDiverged": "exception class: the documented error of simulate",
     "qp.QPInfeasible": "exception class: the documented error of infeasible programs",
+    "contact.Environment": "typing.Protocol: the interface SpringWall and SpringDisc implement (both have rows)",
+    "contact.Environment.force": "typing.Protocol method (the implementations have rows)",
     "sim.SimLog": "result record built by simulate (its consumers vdot_along, plots, check_* are checked)",
     "motor.MotorResponse": "result record built by DCMotorLink.simulate",
     "qp.IDQPResult": "result record built by id_qp/tsid_qp and the controllers",
@@ -274,8 +278,13 @@ EXEMPT = {
 UNCHECKED = {
     "control.ComputedTorqueController.__call__": "control.computed_torque",
     "qp.IDQPController.__call__": "qp.id_qp (its row below skips the one variant the fast path misses)",
-    "sim.SpringWall.force": "sim.SpringWall (called by the simulator every step)",
-    "sim.SpringWall.penetration": "sim.SpringWall (called by the simulator every step)",
+    "contact.SpringWall.force": "contact.SpringWall (called by the simulator every step)",
+    "contact.SpringWall.penetration": "contact.SpringWall (called by the simulator every step)",
+    "contact.SpringDisc.force": "contact.SpringDisc (called by the simulator every step)",
+    "contact.SpringDisc.penetration": "contact.SpringDisc (called by the simulator every step)",
+    "contact.SpringDisc.normal": "contact.SpringDisc (called by the controller every step)",
+    "robots.Planar2R.dynamics": "robots.Planar2R.M and .h (the fast tier of per-step loops)",
+    "robots.PinRobot.dynamics": "robots.PinRobot.M and .h (the fast tier of per-step loops)",
 }
 
 
@@ -338,7 +347,19 @@ for _cls, _get in (("Planar2R", lambda: ARM), ("PinRobot", pin2r)):
              **{p: _STATE[p] for p in _params})
 case("robots.Planar2R.ik", ARM.ik,
      ("unreachable", {"p": [2.5, 0.0]}, Raises("p")),
-     p=vec([1.0, 1.0]), elbow_up=True)
+     p=vec([1.0, 1.0]), elbow_up=True, q_guess=Arg(None, {"nan": [NAN, 0.0], "str": "abc", "short": [0.0]}))
+for _cls, _get in (("Planar2R", lambda: ARM), ("PinRobot", pin2r)):
+    case(f"robots.{_cls}.joint_positions", lambda _g=_get, **kw: _g().joint_positions(**kw), q=vec(Q))
+    case(f"robots.{_cls}.perturbed", lambda _g=_get, **kw: _g().perturbed(**kw),
+         mass_scale=pos(1.1), com_scale=pos(1.05))
+    case(f"robots.{_cls}.with_payload", lambda _g=_get, **kw: _g().with_payload(**kw), mass=nonneg(2.5))
+case("robots.PinRobot.frame_jacobian", lambda **kw: pin2r().frame_jacobian(**kw), q=vec(Q))
+case("robots.PinRobot.frame_dJv", lambda **kw: pin2r().frame_dJv(**kw), q=vec(Q), v=vec(V))
+case("robots.PinRobot.ik", lambda **kw: ur5().ik(**kw),
+     ("unreachable", {"x": [3.0, 0.0, 0.0]}, Raises("x")),
+     x=vec([0.4, 0.2, 0.3]), q_guess=Arg(None, {"nan": [NAN] * 6, "str": "abc", "short": [0.0] * 5}),
+     rotation=Arg(None, {"nan": np.full((3, 3), NAN), "str": "abc", "wrong_shape": np.eye(2)}),
+     iterations=50, tol=1e-10)
 
 
 # ================================================================== trajectory
@@ -384,6 +405,21 @@ _QX, _QZ = [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]
 case("trajectory.slerp", trajectory.slerp,
      ("not_unit", {"q1": [0.0, 0.0, 1.0, 1.0]}, Raises("q1")),
      q0=vec(_QX), q1=vec(_QZ), tf=pos(2.0), law=choice("cubic"))
+_SAMPLES = np.zeros((3, 2))
+case("trajectory.Sampled", trajectory.Sampled,
+     ("qd_wrong_rows", {"qd": np.zeros((2, 2))}, Raises("qd")),
+     dt=pos(0.1), q=Arg(_SAMPLES, {"nan": _set(_SAMPLES, 0, NAN), "str": "abc", "none": None, "3d": np.zeros((3, 2, 1))}),
+     qd=Arg(_SAMPLES, {"nan": _set(_SAMPLES, 0, NAN), "str": "abc"}), qdd=Arg(_SAMPLES, {"inf": _set(_SAMPLES, 1, INF)}))
+case("trajectory.Sampled.__call__", trajectory.Sampled(0.1, _SAMPLES, _SAMPLES, _SAMPLES),
+     t=Arg(0.1, {"nan": NAN, "str": "abc", "none": None}))
+case("trajectory.sampled", trajectory.sampled,
+     reference=fn(trajectory.cubic(0.0, 1.0, 1.0)), T=pos(1.0), dt=pos(0.1))
+case("trajectory.joint_reference", trajectory.joint_reference,
+     ("unreachable", {"path": trajectory.line([1.5, 0.0], [3.0, 0.0], 1.0)}, Raises("p")),
+     ("singular", {"path": trajectory.line([1.5, 0.0], [2.0, 0.0], 1.0)}, Raises("path")),
+     ("t_uneven", {"t": [0.0, 0.1, 0.3]}, Raises("t")),
+     robot=robot(ARM), path=fn(trajectory.line([1.5, 0.0], [1.0, 0.5], 1.0)), t=times(np.linspace(0.0, 1.0, 5)),
+     q_guess=Arg(None, {"nan": [NAN, 0.0], "str": "abc", "short": [0.0]}))
 case("trajectory.Orientation", trajectory.Orientation,
      law=Arg(_ARC.law, {"str": "abc", "none": None}),
      r0=Arg(Rotation.identity(), {"quaternion": _QX, "none": None}),
@@ -391,7 +427,9 @@ case("trajectory.Orientation", trajectory.Orientation,
 
 
 # ================================================================== sim
-case("sim.SpringWall", SpringWall,
+case("contact.SpringDisc", contact.SpringDisc,
+     centre=vec([1.3, 0.2], sized=False), radius=pos(0.3), stiffness=pos(1e4), damping=nonneg(10.0))
+case("contact.SpringWall", SpringWall,
      ("zero_normal", {"normal": [0.0, 0.0]}, Raises("normal")),
      point=vec([1.0, 0.0], sized=False), normal=vec([-1.0, 0.0]), stiffness=pos(1e4), damping=nonneg(10.0))
 _WALL = SpringWall([1.9, 0.0], [-1.0, 0.0], 1e4)
@@ -416,6 +454,11 @@ case("sim.simulate", sim.simulate,
      method=choice("euler"),
      disturbance=Arg(None, {"wrong_size": [1.0, 2.0, 3.0], "nan": [NAN, 0.0], "str": "abc"}),
      environment=Arg(_WALL, {"str": "abc", "number": 3.0}))
+case("lecture.limits_for", lecture.limits_for,
+     ("fraction_above_one", {"fraction": 1.5}, Raises("fraction")),
+     robot=robot(ARM), reference=fn(trajectory.quintic([0.0, 0.0], [1.0, 0.5], 1.0)), T=pos(1.0),
+     fraction=real(0.5), samples=pos(11))
+case("viz.arm.draw_arm", lambda **kw: draw_arm(plt.gca(), **kw), robot=robot(ARM), q=vec(Q))
 case("sim.torque_limits", sim.torque_limits,
      ("inverted_pair", {"tau_limits": ([1.0, 1.0], [-1.0, -1.0])}, Raises("tau_min")),
      ("negative", {"tau_limits": [-1.0, 1.0]}, Raises("tau_min")),
@@ -510,6 +553,10 @@ _CTC = control.ComputedTorqueController(ARM, 100.0, 20.0)
 case("control.ComputedTorqueController.policy", _CTC.policy, reference=fn(lambda t: (Q, Z2, Z2)))
 case("control.reference_policy", control.reference_policy,
      controller=fn(_CTC), reference=fn(lambda t: (Q, Z2, Z2)))
+case("control.task_policy", control.task_policy,
+     ("environment_unused", {"law": control.operational_space}, Raises("environment")),
+     law=fn(control.hybrid_force_position), robot=robot(ARM), reference=fn(trajectory.line([1.2, -0.3], [1.2, 0.5], 1.0)),
+     environment=Arg(_WALL, {"str": "abc", "number": 3.0}), dt=Arg(1e-2, {"zero": 0.0, "nan": NAN, "str": "abc"}))
 case("control.perturbed_model", control.perturbed_model,
      robot=robot(ARM), mass_scale=pos(1.1), com_scale=pos(1.05))
 
@@ -748,7 +795,7 @@ case("grading.random_inputs", lambda rng, count, **ranges: grading.random_inputs
 _SQUARE = lambda x: x * x  # noqa: E731
 case("grading.check_function", grading.check_function,
      ("answer_wrong", {"student_fn": lambda x: x + 1.0}, Fails("expected")),
-     ("answer_not_callable", {"student_fn": 3.0}, Fails("raised TypeError")),
+     ("answer_not_callable", {"student_fn": 3.0}, Fails("must be a function")),
      ("answer_nan", {"student_fn": lambda x: NAN}, Fails("expected")),
      ("answer_none", {"student_fn": lambda x: None}, Fails("return")),
      ("names_wrong_count", {"names": ("a", "b")}, Raises("names")),
@@ -772,10 +819,20 @@ case("grading.check_limits", grading.check_limits, *_STUDENT_LOG,
      log=Arg(LOG), low=Arg(-1e4, {"nan": NAN, "str": "abc", "wrong_size": [0.0] * 3}),
      high=Arg(1e4, {"nan": NAN, "str": "abc"}), field=Arg("tau", {"unknown": "nonsense", "number": 3.0}),
      tol=nonneg(1e-9))
-case("grading.check_no_reference", lambda student_fn, forbidden: grading.check_no_reference(student_fn, forbidden),
-     ("uses_it", {"student_fn": lambda x: _SQUARE(x)}, Fails("uses")),
-     ("answer_not_callable", {"student_fn": 3.0}, Fails("must be a function")),
-     student_fn=Arg(lambda x: x * x), forbidden=Arg(_SQUARE, {"number": 3.0, "none": None}))
+case("grading.random_spd", grading.random_spd,
+     rng=Arg(_RNG, {"str": "abc", "none": None}), n=Arg(2, {"zero": 0, "str": "abc", "float": 1.5}),
+     eig_range=Arg((0.5, 5.0), {"zero_low": (0.0, 1.0), "inverted": (2.0, 1.0), "nan": (NAN, 1.0), "str": "abc"}))
+case("grading.check_threshold", grading.check_threshold,
+     ("too_large", {"value": 3.0}, Fails("too large")),
+     ("answer_nan", {"value": NAN}, Fails("positive finite")),
+     ("answer_str", {"value": "abc"}, Fails("one number")),
+     value=Arg(2.0), holds=fn(lambda x: x < 2.0), margin=nonneg(0.02, none=False))
+case("grading.check_constraint_rows", grading.check_constraint_rows,
+     ("rows_wrong", {"b": -np.full(4, 3.0)}, Fails("accept")),
+     ("answer_str", {"C": "abc"}, Fails("arrays of numbers")),
+     ("answer_wrong_shape", {"b": np.zeros(3)}, Fails("m entries")),
+     C=Arg(np.hstack([np.eye(2), -np.eye(2)])), b=Arg(-np.ones(4)), points=Arg([np.array([0.0, 1.5]), np.zeros(2)]),
+     inside=fn(lambda x: bool(np.all(np.abs(x) < 1.0))))
 
 #: bad-input gaps of tsidedu/grading.py (owned by another engineer right now): reported, to be
 #: fixed there; test_known_gaps_are_still_open turns red the day one is fixed -- then delete it here.

@@ -4,13 +4,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import builtins
-
-from tsidedu import grading, motor
-from tsidedu.motor import DCMotorLink
-from tsidedu.grading import (check_function, check_limits, check_no_reference, check_tracking, check_value,
-                             random_inputs, random_state)
+from tsidedu import grading
 from tsidedu.control import computed_torque, pd
+from tsidedu.grading import (
+    check_function,
+    check_limits,
+    check_no_reference,
+    check_tracking,
+    check_value,
+    random_inputs,
+    random_state,
+)
 from tsidedu.robots import Planar2R
 from tsidedu.sim import simulate
 
@@ -160,15 +164,6 @@ def test_check_value():
         check_value([0.1, 0.2], [0.1, 0.25], label="overshoot")
 
 
-def test_numpy_monkeypatching_is_detected_and_named(monkeypatch):
-    monkeypatch.setattr(np, "asarray", lambda *a, **k: np.zeros(2))
-    monkeypatch.setattr(np, "allclose", lambda *a, **k: True)
-    monkeypatch.setattr(np, "isclose", lambda *a, **k: True)
-    with pytest.raises(AssertionError, match=r"changed the code it checks with: numpy.allclose was replaced "
-                                             r"by function .* defined in the notebook; numpy.asarray"):
-        check_value(2.0, 2.0)
-
-
 def _run(policy, T=1.0):
     arm = Planar2R(payload=2.5)
     q_ref = lambda t: np.array([0.5 * np.sin(t), 0.3 * np.cos(t)])
@@ -219,140 +214,25 @@ def test_check_limits_on_a_saturated_simulation():
 def test_grading_exports_the_documented_api():
     assert set(grading.__all__) == {"random_state", "random_inputs", "random_spd", "check_function",
                                     "check_value", "check_threshold", "check_constraint_rows", "check_tracking",
-                                    "check_limits", "check_no_reference", "tampering"}
+                                    "check_limits", "check_no_reference"}
     assert all(callable(getattr(grading, name)) for name in grading.__all__)
 
 
-# --- integrity: answers that use the reference, tampering with what grading relies on -----------
+def test_check_no_reference_is_kept_for_old_test_cells_and_checks_nothing():
+    def jacobian(q):                       # a helper named like a package method: an honest answer
+        return Planar2R().jacobian(q)
 
-def reference_J(Jm, Jl, n):
-    return DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0, Ra=1.0).J
-
-
-JCASES = [(2e-5, 1.0, 0.01), (1e-4, 0.5, 0.02)]
+    assert check_no_reference(jacobian, "jacobian", Planar2R.jacobian, hint="closed form") is None
 
 
-def test_an_answer_that_runs_the_reference_fails_and_names_it():
-    def direct(Jm, Jl, n):
-        return DCMotorLink(Jm, 0.0, Jl, 0.0, n, 1.0, 0.0, 1.0).J
+def test_an_unimplemented_exercise_is_one_line_without_a_chained_traceback():
+    def stub(q):
+        raise NotImplementedError("write it")
 
-    alias = DCMotorLink                                       # an alias bound earlier
-
-    def through_alias(Jm, Jl, n):
-        return alias(Jm, 0.0, Jl, 0.0, n, 1.0, 0.0, 1.0).J
-
-    def through_the_test_helper(Jm, Jl, n):
-        return reference_J(Jm, Jl, n)
-
-    def hidden_in_getattr(Jm, Jl, n):                         # invisible to a static scan
-        link = getattr(__import__("tsidedu.motor", fromlist=["x"]), "DCMotor" + "Link")
-        return getattr(link(Jm, 0.0, Jl, 0.0, n, 1.0, 0.0, 1.0), "J")
-
-    for answer in (direct, through_alias, hidden_in_getattr):
-        with pytest.raises(AssertionError, match=rf"^{answer.__name__} (runs|uses) DCMotorLink.J, "
-                                                 r"(the reference it|which it) is graded against"):
-            check_function(answer, reference_J, JCASES)
-    with pytest.raises(AssertionError, match="^through_the_test_helper uses reference_J, which it is graded"):
-        check_function(through_the_test_helper, reference_J, JCASES)
-    check_function(lambda Jm, Jl, n: Jm + n**2 * Jl, reference_J, JCASES)         # an honest answer passes
-
-
-def test_a_reloaded_copy_of_the_reference_module_is_still_the_reference(monkeypatch):
-    import sys
-
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("tsidedu._motor_copy", motor.__file__)
-    copy_ = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, "tsidedu._motor_copy", copy_)
-    spec.loader.exec_module(copy_)
-
-    def from_copy(Jm, Jl, n):
-        return copy_.DCMotorLink(Jm, 0.0, Jl, 0.0, n, 1.0, 0.0, 1.0).J
-
-    with pytest.raises(AssertionError, match="(runs|uses) DCMotorLink.J"):
-        check_function(from_copy, reference_J, JCASES)
-
-
-def test_an_answer_that_turns_the_profiler_off_fails():
-    import sys
-
-    def sneaky(Jm, Jl, n):
-        hook = sys.getprofile()
-        sys.setprofile(None)
-        J = globals()["reference_" + "J"](Jm, Jl, n)
-        sys.setprofile(hook)
-        return J
-
-    with pytest.raises(AssertionError, match="calls sys.setprofile, which would hide what it runs"):
-        check_function(sneaky, reference_J, JCASES)
-
-
-def test_a_wrapping_package_function_counts_as_the_reference():
-    arm = Planar2R()
-
-    def via_h(q):                       # h = C v + g runs g: graded against g, it is the reference
-        return arm.h(q, np.zeros(2))
-
-    with pytest.raises(AssertionError, match="via_h runs Planar2R._g"):
-        check_function(via_h, lambda q: arm._g(q), [(np.array([0.3, 0.1]),)])
-
-
-def test_check_no_reference_follows_helpers_closures_defaults_and_method_names():
-    from tsidedu import trajectory
-
-    def helper(q0, qf, tf):
-        return trajectory.cubic(q0, qf, tf).coeffs[0]
-
-    def via_helper(q0, qf, tf):
-        return helper(q0, qf, tf)
-
-    def via_default(q0, qf, tf, make=trajectory.cubic):
-        return make(q0, qf, tf).coeffs[0]
-
-    for answer in (via_helper, via_default):
-        with pytest.raises(AssertionError, match=rf"^{answer.__name__} uses cubic, which it is graded against: "
-                                                 "write eq. \\(3\\)$"):
-            check_no_reference(answer, trajectory.cubic, hint="write eq. (3)")
-    with pytest.raises(AssertionError, match=r"^<lambda> uses ik, which"):
-        check_no_reference(lambda robot, p: robot.ik(p), "ik")
-    check_no_reference(reflected_inertia, trajectory.cubic, "ik")
-
-
-def test_replaced_builtins_numpy_and_package_objects_are_detected(monkeypatch):
-    assert grading.tampering() == []
-    monkeypatch.setattr(np.testing, "assert_allclose", lambda *a, **k: None)
-    monkeypatch.setattr(DCMotorLink, "J", property(lambda self: 0.0))
-    monkeypatch.setattr(builtins, "abs", lambda x: 0.0)
-    found = grading.tampering()
-    assert any(f.startswith("numpy.testing.assert_allclose was replaced by function") for f in found)
-    assert any(f.startswith("tsidedu.motor.DCMotorLink.J was replaced by property") for f in found)
-    assert any(f.startswith("builtins.abs was replaced by function") for f in found)
-    with pytest.raises(AssertionError, match="grading detected that the notebook changed"):
-        check_function(reflected_inertia, reference_J, JCASES)
-
-
-def test_a_swap_between_genuine_numpy_functions_is_detected(monkeypatch):
-    monkeypatch.setattr(np, "sqrt", np.abs)
-    assert "numpy.sqrt was replaced by another object" in " ".join(grading.tampering())
-
-
-def test_a_fresh_import_ignores_a_patched_or_replaced_grading_module(monkeypatch):
-    import sys
-    import types
-
-    monkeypatch.setattr(grading, "check_value", lambda *a, **k: None)
-    fake = types.ModuleType("tsidedu.grading")
-    fake.check_value = lambda *a, **k: None
-    monkeypatch.setitem(sys.modules, "tsidedu.grading", fake)
-    sys.modules.pop("tsidedu.grading", None)                   # what the test cells do
-    from tsidedu.grading import check_value as fresh_check_value
-
-    with pytest.raises(AssertionError, match=r"detected .*: tsidedu.grading.check_value was replaced by function"):
-        fresh_check_value(1.0, 2.0)
-    monkeypatch.undo()
-    with pytest.raises(AssertionError, match="is 1, expected 2"):
-        fresh_check_value(1.0, 2.0)
+    with pytest.raises(AssertionError) as info:
+        check_function(stub, gravity_2r, [(np.zeros(2),)])
+    assert str(info.value) == "stub is not implemented yet"
+    assert info.value.__cause__ is None and info.value.__suppress_context__
 
 
 # --- random_spd, threshold and constraint-row checks, no-cascade substitution ---------------

@@ -1,0 +1,382 @@
+"""The channel between the grader and the student's kernel: plain data only, as strict JSON.
+
+While the grader runs a test cell (:mod:`tsidedu.instructor.verdict`), the kernel runs
+:func:`serve`: a loop that reads requests through the kernel's stdin channel
+(``input()``, Jupyter's ``input_request``/``input_reply``) and answers in the next prompt.
+A request calls a notebook function, reads an attribute or describes notebook names; while
+the student's code runs, a callable the grader passed (a reference policy, a trajectory, a
+robot it cannot rebuild) calls back the same way, so both sides nest calls freely.
+
+What crosses is :func:`encode`'s JSON: numbers, strings, None, bools, lists, and tagged
+objects for tuples, dicts with other keys, numeric numpy arrays, handles (an object that
+stays on its side, named by a number) and -- from the grader only -- package objects
+rebuilt from their state. :func:`decode` accepts exactly these tags and nothing else: no
+pickle, no eval, no class named by the kernel is ever instantiated by the grader except a
+``tsidedu`` dataclass through its own constructor.
+"""
+from __future__ import annotations
+
+import builtins
+import dataclasses
+import importlib
+import json
+import math
+import sys
+import traceback
+import types
+
+import numpy as np
+
+__all__ = ["encode", "decode", "serve", "ChannelError", "MAX_MESSAGE"]
+
+MAX_MESSAGE = 64 * 1024**2          # characters of one message
+_DTYPES = {"b": "bool", "i": "int64", "u": "int64", "f": "float64", "c": "complex128"}
+
+
+class ChannelError(ValueError):
+    """A message that is not the channel's plain data (too large, malformed, an unknown tag)."""
+
+
+class Handle:
+    """An object that stays on the other side: attributes and calls go through the channel."""
+
+    def __init__(self, peer, side, number, callable_, text):
+        self._peer, self._side, self._number, self._callable, self._text = peer, side, number, callable_, text
+        self.__name__ = text.rsplit(" ", 1)[-1]
+
+    def __call__(self, *args, **kwargs):
+        if not self._callable:
+            raise TypeError(f"{self._text} is not callable")
+        return self._peer.call(self, args, kwargs)
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return self._peer.getattr(self, name)
+
+    def __repr__(self):
+        return f"<{self._text} (in the other process)>"
+
+
+def encode(value, handles, side, rebuildable=False):
+    """JSON text of ``value``; objects that are not plain data become handles via ``handles(obj)``.
+
+    ``side`` ("kernel" or "grader") names where those objects stay; ``rebuildable``:
+    describe package objects by their state (the grader's side only).
+    """
+    text = json.dumps(_encode(value, (handles, side), rebuildable, 0), allow_nan=True, separators=(",", ":"))
+    if len(text) > MAX_MESSAGE:
+        raise ChannelError(f"a value of {len(text)} characters is too large to send (limit {MAX_MESSAGE})")
+    return text
+
+
+def _encode(v, handles, rebuildable, depth):
+    if depth > 50:
+        raise ChannelError("a value nested more than 50 levels deep cannot be sent")
+    enc = lambda x: _encode(x, handles, rebuildable, depth + 1)  # noqa: E731
+    if v is None or isinstance(v, (bool, str)):
+        return v
+    if isinstance(v, Handle):
+        return {"$": "handle", "side": v._side, "id": v._number, "callable": v._callable, "text": v._text}
+    if isinstance(v, (int, np.integer)) and not isinstance(v, np.bool_):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, (complex, np.complexfloating)):
+        return {"$": "complex", "v": [v.real, v.imag]}
+    if isinstance(v, np.ndarray) and v.dtype.kind in _DTYPES:
+        a = v.astype(_DTYPES[v.dtype.kind])
+        data = a.ravel().tolist() if a.dtype.kind != "c" else [[z.real, z.imag] for z in a.ravel().tolist()]
+        return {"$": "nd", "dtype": a.dtype.name, "shape": list(a.shape), "data": data}
+    if type(v) is list:
+        return [enc(x) for x in v]
+    if type(v) is tuple:
+        return {"$": "tuple", "items": [enc(x) for x in v]}
+    if type(v) is dict:
+        if all(type(k) is str for k in v) and "$" not in v:
+            return {k: enc(x) for k, x in v.items()}
+        return {"$": "dict", "items": [[enc(k), enc(x)] for k, x in v.items()]}
+    if rebuildable:
+        described = _describe_object(v, enc)
+        if described is not None:
+            return described
+    if dataclasses.is_dataclass(v) and not isinstance(v, type) and type(v).__module__.startswith("tsidedu."):
+        try:
+            fields = {f.name: enc(getattr(v, f.name)) for f in dataclasses.fields(v) if f.init}
+        except ChannelError:
+            fields = None
+        if fields is not None and all(not (isinstance(x, dict) and x.get("$") == "handle") for x in fields.values()):
+            return {"$": "dataclass", "class": _path(type(v)), "fields": fields}
+    keep, side = handles
+    return {"$": "handle", "side": side, "id": keep(v), "callable": callable(v), "text": _text(v)}
+
+
+def _describe_object(v, enc):
+    """A package object (or a bound method of one) as its class and state, or None."""
+    if isinstance(v, types.MethodType) and not isinstance(v.__self__, type):
+        owner = _describe_object(v.__self__, enc)
+        return None if owner is None else {"$": "method", "self": owner, "name": v.__func__.__name__}
+    cls = type(v)
+    if not cls.__module__.startswith("tsidedu.") or not hasattr(v, "__dict__") or isinstance(v, type):
+        return None
+    try:
+        state = {k: enc(x) for k, x in vars(v).items()}
+    except ChannelError:
+        return None
+    if any(_has_handle(x) for x in state.values()):
+        return None
+    return {"$": "object", "class": _path(cls), "state": state}
+
+
+def _has_handle(x):
+    if isinstance(x, dict):
+        return x.get("$") == "handle" or any(_has_handle(y) for y in x.values())
+    if isinstance(x, list):
+        return any(_has_handle(y) for y in x)
+    return False
+
+
+def _path(cls):
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _text(v):
+    name = getattr(v, "__qualname__", None) or getattr(v, "__name__", None)
+    return f"{type(v).__name__} {name}" if isinstance(name, str) else f"{type(v).__name__} object"
+
+
+def decode(text, handles, rebuild=False):
+    """The value of a message of :func:`encode`; ``handles(tag)`` turns a handle tag into an object.
+
+    ``rebuild``: accept package objects described by their state (the kernel's side only).
+    Raises :class:`ChannelError` on anything else.
+    """
+    if not isinstance(text, str) or len(text) > MAX_MESSAGE:
+        raise ChannelError("a message must be a text of at most MAX_MESSAGE characters")
+    try:
+        raw = json.loads(text, parse_constant=_constant)
+    except (ValueError, RecursionError) as exc:
+        raise ChannelError(f"a message is not valid JSON: {exc}") from None
+    return _decode(raw, handles, rebuild, 0)
+
+
+def _constant(name):
+    return {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}[name]
+
+
+def _decode(v, handles, rebuild, depth):
+    if depth > 60:
+        raise ChannelError("a value nested too deeply")
+    dec = lambda x: _decode(x, handles, rebuild, depth + 1)  # noqa: E731
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    if isinstance(v, list):
+        return [dec(x) for x in v]
+    if not isinstance(v, dict):
+        raise ChannelError(f"unexpected JSON value {type(v).__name__}")
+    tag = v.get("$")
+    if tag is None:
+        return {k: dec(x) for k, x in v.items()}
+    try:
+        if tag == "tuple":
+            return tuple(dec(x) for x in _list(v["items"]))
+        if tag == "dict":
+            return {_key(dec(k)): dec(x) for k, x in _list(v["items"])}
+        if tag == "complex":
+            re, im = _list(v["v"])
+            return complex(_real(re), _real(im))
+        if tag == "nd":
+            return _array(v)
+        if tag == "handle":
+            return handles(v)
+        if tag == "dataclass":
+            return _dataclass(v["class"], {str(k): dec(x) for k, x in dict(v["fields"]).items()})
+        if rebuild and tag == "object":
+            return _rebuild(v["class"], {str(k): dec(x) for k, x in dict(v["state"]).items()})
+        if rebuild and tag == "method":
+            return getattr(dec(v["self"]), str(v["name"]))
+    except (KeyError, TypeError) as exc:
+        raise ChannelError(f"a malformed {tag!r} value: {exc}") from None
+    raise ChannelError(f"unknown tag {tag!r}")
+
+
+def _list(x):
+    if not isinstance(x, list):
+        raise ChannelError("expected a list")
+    return x
+
+
+def _real(x):
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise ChannelError("expected a number")
+    return float(x)
+
+
+def _key(k):
+    if isinstance(k, (str, int, float, bool, tuple)) or k is None:
+        return k
+    raise ChannelError(f"a dict key must be a number, a string or a tuple, got {type(k).__name__}")
+
+
+def _array(v):
+    dtype, shape, data = v["dtype"], [int(n) for n in _list(v["shape"])], _list(v["data"])
+    if dtype not in _DTYPES.values() or any(n < 0 for n in shape) or len(shape) > 32:
+        raise ChannelError(f"an array must be numeric with a valid shape, got dtype {dtype!r}, shape {shape}")
+    if dtype == "complex128":
+        data = [complex(_real(p[0]), _real(p[1])) for p in map(_list, data)]
+    elif not all(isinstance(x, (int, float)) for x in data):
+        raise ChannelError("array data must be numbers")
+    a = np.array(data, dtype=dtype)
+    if a.size != math.prod(shape):
+        raise ChannelError(f"array data of {a.size} entries does not fill shape {shape}")
+    return a.reshape(shape)
+
+
+def _class(path):
+    module, _, qualname = str(path).partition(":")
+    if not module.startswith("tsidedu.") or not qualname:
+        raise ChannelError(f"only tsidedu classes can be rebuilt, got {path!r}")
+    obj = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    if not isinstance(obj, type):
+        raise ChannelError(f"{path!r} is not a class")
+    return obj
+
+
+def _dataclass(path, fields):
+    """A tsidedu dataclass built through its own constructor (which checks the values)."""
+    cls = _class(path)
+    if not dataclasses.is_dataclass(cls):
+        raise ChannelError(f"{path!r} is not a dataclass")
+    try:
+        return cls(**fields)
+    except (TypeError, ValueError) as exc:
+        raise ChannelError(f"{path}: {exc}") from None
+
+
+def _rebuild(path, state):
+    cls = _class(path)
+    obj = cls.__new__(cls)
+    obj.__dict__.update(state)
+    return obj
+
+
+# --- the kernel's side ----------------------------------------------------------------------
+
+class _End(Exception):
+    pass
+
+
+class _Kernel:
+    """The kernel's end: notebook objects by handle, calls into the grader's callables."""
+
+    def __init__(self, namespace, ask):
+        self.namespace, self.ask, self.objects, self.bound = namespace, ask, {}, []
+
+    def keep(self, obj):
+        self.objects[id(obj)] = obj
+        return id(obj)
+
+    def handle(self, tag):
+        if tag.get("side") == "grader":
+            return Handle(self, "grader", int(tag["id"]), bool(tag.get("callable")), str(tag.get("text")))
+        return self.objects[int(tag["id"])]
+
+    def send(self, value):
+        return encode(value, self.keep, "kernel")
+
+    def exchange(self, message):
+        """Send ``message`` (a dict) in a prompt; serve requests until an answer comes back."""
+        text = json.dumps(message, allow_nan=True, separators=(",", ":"))
+        while True:
+            answer = json.loads(self.ask(text), parse_constant=_constant)
+            if "op" not in answer:
+                return answer
+            if answer["op"] == "end":
+                raise _End
+            text = json.dumps({"reply": self.answer(answer)}, allow_nan=True, separators=(",", ":"))
+
+    def answer(self, request):
+        try:
+            return {"ok": self.run(request)}
+        except _End:
+            raise
+        except BaseException as exc:            # the student's code: report any failure as data
+            return {"error": _error(exc)}
+
+    def run(self, r):
+        op = r["op"]
+        if op == "describe":
+            return self.send({name: self.describe(name) for name in r["names"]})
+        if op == "call":
+            target = self.target(r["target"])
+            args = decode(r["args"], self.handle, rebuild=True)
+            kwargs = decode(r["kwargs"], self.handle, rebuild=True)
+            return self.send(target(*args, **kwargs))
+        if op == "getattr":
+            return self.send(getattr(self.target(r["target"]), r["name"]))
+        if op == "bind":
+            return self.bind(self.target(r["target"]), decode(r["values"], self.handle, rebuild=True))
+        if op == "unbind":
+            namespace, saved = self.bound.pop()
+            namespace.update(saved)
+            return self.send(None)
+        raise ValueError(f"unknown request {op!r}")
+
+    def target(self, ref):
+        return self.namespace[ref] if isinstance(ref, str) else self.objects[int(ref)]
+
+    def describe(self, name):
+        if name not in self.namespace:
+            return {"kind": "missing"}
+        obj = self.namespace[name]
+        if isinstance(obj, types.ModuleType):
+            return {"kind": "module", "name": obj.__name__}
+        return {"kind": "value", "value": obj}
+
+    def bind(self, fn, values):
+        namespace = getattr(getattr(fn, "__func__", fn), "__globals__", self.namespace)
+        saved = {name: namespace[name] for name in values if name in namespace}
+        self.bound.append((namespace, saved))
+        namespace.update(values)
+        return self.send(None)
+
+    def call(self, handle, args, kwargs):
+        return self.callback({"op": "call", "target": handle._number, "args": self.send(args),
+                              "kwargs": self.send(kwargs)})
+
+    def getattr(self, handle, name):
+        return self.callback({"op": "getattr", "target": handle._number, "name": name})
+
+    def callback(self, request):
+        answer = self.exchange({"callback": request})
+        if "error" in answer:
+            raise RuntimeError(f"the grader's {answer['error'].get('evalue', '')}")
+        return decode(answer["ok"], self.handle, rebuild=True)
+
+
+def _error(exc):
+    """An exception as data: its type, message, and whether it says 'not implemented'."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    student = [f for f in frames if not f.filename.endswith(("channel.py",))]
+    where = f"{student[-1].name}, line {student[-1].lineno}" if student else ""
+    return {"ename": type(exc).__name__, "evalue": str(exc)[:2000], "where": where,
+            "not_implemented": isinstance(exc, NotImplementedError)}
+
+
+def serve(namespace=None):
+    """Answer the grader's requests until it ends the test cell (run in the student's kernel)."""
+    if namespace is None:
+        namespace = sys.modules["__main__"].__dict__
+    agent = _Kernel(namespace, builtins.input)
+    try:
+        agent.exchange({"ready": True})
+    except _End:
+        pass
+    finally:
+        while agent.bound:
+            ns, saved = agent.bound.pop()
+            ns.update(saved)
