@@ -33,7 +33,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tsidedu import contact, control, grading, lecture, lyapunov, motor, qp, response, sim, trajectory, viz
+from tsidedu import contact, control, grading, lecture, lyapunov, motor, plants, qp, response, sim, trajectory, viz
 from tsidedu.qp import QPInfeasible
 from tsidedu.robots import PinRobot, Planar2R
 from tsidedu.sim import SimulationDiverged, SpringWall
@@ -42,7 +42,7 @@ from tsidedu.viz import NullViewer, RecordingWindow, Viewer
 from tsidedu.viz import server as viz_server
 from tsidedu.viz import widgets as viz_widgets
 
-MODULES = ("robots", "trajectory", "sim", "contact", "lecture", "motor", "response", "control", "lyapunov", "qp",
+MODULES = ("robots", "trajectory", "sim", "contact", "plants", "lecture", "motor", "response", "control", "lyapunov", "qp",
            "viz", "viz.arm", "viz.meshcat_viewer", "viz.plots", "viz.scene", "viz.server", "viz.widgets", "grading")
 NAN, INF = float("nan"), float("inf")
 #: a fast path may compute with a NaN/inf (and warn) before its checked fallback names the argument
@@ -284,6 +284,11 @@ UNCHECKED = {
     "contact.SpringDisc.penetration": "contact.SpringDisc (called by the simulator every step)",
     "contact.SpringDisc.normal": "contact.SpringDisc (called by the controller every step)",
     "robots.Planar2R.dynamics": "robots.Planar2R.M and .h (the fast tier of per-step loops)",
+    "robots.Planar2R.rnea": "robots.Planar2R.inverse_dynamics (the fast tier of per-step loops)",
+    "robots.Planar2R.aba": "robots.Planar2R.forward_dynamics (the fast tier of per-step loops)",
+    "robots.PinRobot.rnea": "robots.PinRobot.inverse_dynamics (the fast tier of per-step loops)",
+    "robots.PinRobot.aba": "robots.PinRobot.forward_dynamics (the fast tier of per-step loops)",
+    "plants.MassSpring.aba": "plants.MassSpring.forward_dynamics (the simulator's per-step call)",
     "robots.PinRobot.dynamics": "robots.PinRobot.M and .h (the fast tier of per-step loops)",
 }
 
@@ -593,10 +598,10 @@ case("control.hybrid_force_position", control.hybrid_force_position, *_POSTURE, 
      Kp=gain(100.0, 2), Kd=gain(20.0, 2), Kpf=gain(50.0, 2), Kvf=gain(10.0, 2), K_e=gain(1000.0, 2),
      R=Arg(None, {"not_rotation": 2.0 * I2, "reflection": np.diag([1.0, -1.0]), "nan": [[NAN, 0.0], [0.0, 1.0]],
                   "str": "abc"}))
-case("control.MassSpring", control.MassSpring, m=pos(2.0), K_e=pos(1000.0))
-_PLANT = control.MassSpring(2.0, 1000.0)
-case("control.MassSpring.forward_dynamics", _PLANT.forward_dynamics, q=vec([0.01]), v=vec([0.0]), tau=vec([30.0]))
-case("control.MassSpring.force", _PLANT.force, q=Arg([0.01], {"nan": [NAN], "inf": INF, "str": "abc", "none": None}))
+case("plants.MassSpring", plants.MassSpring, m=pos(2.0), K_e=pos(1000.0))
+_PLANT = plants.MassSpring(2.0, 1000.0)
+case("plants.MassSpring.forward_dynamics", _PLANT.forward_dynamics, q=vec([0.01]), v=vec([0.0]), tau=vec([30.0]))
+case("plants.MassSpring.force", _PLANT.force, q=Arg([0.01], {"nan": [NAN], "inf": INF, "str": "abc", "none": None}))
 case("control.force_control", control.force_control,
      ("Kif_without_e_int", {"Kif": 1.0}, Raises("e_int")),
      ("Kif_negative", {"Kif": -1.0, "e_int": [0.0]}, Raises("Kif")),

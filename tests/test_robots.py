@@ -70,12 +70,12 @@ def test_gravity_is_gradient_of_potential(rng, arm2r):
 def test_kinematics_vs_finite_differences(rng, robot_name, request):
     robot = request.getfixturevalue(robot_name)
     for q, v, _ in random_states(rng, 5, robot.nq):
-        J = robot.position_jacobian(q)
+        J = robot.jacobian(q)
         J_fd = np.column_stack([(robot.fk(q + EPS * e) - robot.fk(q - EPS * e)) / (2 * EPS)
                                 for e in np.eye(robot.nq)])
         np.testing.assert_allclose(J, J_fd, atol=1e-7)
-        Jdot = (robot.position_jacobian(q + EPS * v) - robot.position_jacobian(q - EPS * v)) / (2 * EPS)
-        np.testing.assert_allclose(robot.position_dJv(q, v), Jdot @ v, atol=1e-6)
+        Jdot = (robot.jacobian(q + EPS * v) - robot.jacobian(q - EPS * v)) / (2 * EPS)
+        np.testing.assert_allclose(robot.dJv(q, v), Jdot @ v, atol=1e-6)
 
 
 def test_ur5_angular_jacobian_and_pose(rng, ur5):
@@ -85,8 +85,11 @@ def test_ur5_angular_jacobian_and_pose(rng, ur5):
     R1 = ur5.pose(q + EPS * v)[:3, :3]
     W = (R1 - R0) / EPS @ R0.T                   # skew(omega) to first order
     omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
-    np.testing.assert_allclose(ur5.jacobian(q)[3:] @ v, omega, atol=1e-5)
+    np.testing.assert_allclose(ur5.frame_jacobian(q)[3:] @ v, omega, atol=1e-5)
+    np.testing.assert_allclose(ur5.frame_jacobian(q)[:3], ur5.jacobian(q), atol=1e-14)
     np.testing.assert_allclose(ur5.fk(q), ur5.pose(q)[:3, 3])
+    Jdot = (ur5.frame_jacobian(q + EPS * v) - ur5.frame_jacobian(q - EPS * v)) / (2 * EPS)
+    np.testing.assert_allclose(ur5.frame_dJv(q, v), Jdot @ v, atol=1e-6)
 
 
 def test_ur5_limits_from_urdf(ur5):

@@ -11,16 +11,19 @@ hybrid laws is the force the tip exerts *on the environment* (seed 003), i.e. -f
 """
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from ._checks import (as_array, as_finite_scalar, as_gain, as_inertia, as_matrix, as_positive, as_robot,
                       as_vector)
 from .qp import IDQPController, TSIDController, diff_ik, id_qp, tsid_qp  # the QP laws (seeds 000, 001)
+from .plants import MassSpring
 from .robots import PinRobot, Planar2R
 
 __all__ = ["pd", "pd_gravity", "computed_torque", "feedforward", "PID",
-           "ComputedTorqueController", "reference_policy", "perturbed_model", "model_uncertainty",
+           "ComputedTorqueController", "reference_policy", "task_policy", "perturbed_model", "model_uncertainty",
            "jacobian_transpose", "task_inverse_dynamics", "task_inertia", "operational_space",
            "MassSpring", "force_control", "hybrid_force_position", "impedance",
            "diff_ik", "id_qp", "tsid_qp", "IDQPController", "TSIDController"]
@@ -208,7 +211,7 @@ class ComputedTorqueController:
     """Computed torque on a robot model, the fast path (seed 000 eqs. (3)-(4), seed 004 eq. (8.57)).
 
     Gains are validated once here and stored as vectors when diagonal. A call does
-    a handful of numpy operations and one ``robot._rnea(q, v, a)`` (= M a + h; one
+    a handful of numpy operations and one ``robot.rnea(q, v, a)`` (= M a + h; one
     ``pin.rnea`` for a :class:`~tsidedu.robots.PinRobot`)::
 
         inner: tau = rnea(q, v, a_ref - Kd e' - Kp e)        (eq. (3))
@@ -229,12 +232,12 @@ class ComputedTorqueController:
     def __init__(self, robot, Kp, Kd, variant="inner"):
         if variant not in ("inner", "outer"):
             raise ValueError(f"variant must be 'inner' (eq. 3) or 'outer' (eq. 4), got {variant!r}")
-        n = as_robot(robot, needs=("nv", "_rnea")).nv
+        n = as_robot(robot, needs=("nv", "rnea")).nv
         self.robot, self.variant = robot, variant
         self.Kp, self.Kd = _diagonal_gain(Kp, "Kp", n), _diagonal_gain(Kd, "Kd", n)
         self._mul_p = np.multiply if self.Kp.ndim == 1 else np.matmul
         self._mul_d = np.multiply if self.Kd.ndim == 1 else np.matmul
-        self._rnea = robot._rnea
+        self._rnea = robot.rnea
         self._inner = variant == "inner"
 
     def __call__(self, q, v, q_ref, v_ref, a_ref):
@@ -271,6 +274,68 @@ def reference_policy(controller, reference):
     def policy(t, q, v):
         q_ref, v_ref, a_ref = reference(t)
         return controller(q, v, q_ref, v_ref, a_ref)
+
+    return policy
+
+
+def task_policy(law, robot, reference, *args, environment=None, dt=None, **kwargs):
+    """Turn a task-space law and a tip trajectory into ``policy(t, q, v)``, the twin of
+    :func:`reference_policy` for :func:`task_inverse_dynamics`, :func:`operational_space`,
+    :func:`impedance` and :func:`hybrid_force_position` (Module 7, model-based Cartesian control)::
+
+        policy(t, q, v) = law(M(q), h(q, v), J(q), J'(q, v) v, fk(q), J v,
+                              x_ref(t), xdot_ref(t), xddot_ref(t), *args, **kwargs)
+
+    with the model terms of ``robot`` (the controller's model, e.g. a
+    :meth:`~tsidedu.robots.Planar2R.perturbed` estimate; the simulator may integrate
+    another) and ``reference(t) -> (x_ref, xdot_ref, xddot_ref)``, sampled once on the
+    grid when ``dt`` (the simulation step) is given and ``reference`` has a ``duration``.
+    ``environment`` (a :class:`~tsidedu.contact.SpringWall`, :class:`~tsidedu.contact.SpringDisc`)
+    is the force sensor: its force on the tip at (x, xdot) is passed as the law's ``f``
+    argument negated (force on the environment, :func:`hybrid_force_position`) or as its
+    ``f_ext`` (:func:`impedance`). With ``q_posture`` in ``kwargs`` the law also gets q and v.
+
+    >>> from tsidedu.trajectory import line
+    >>> arm = Planar2R()
+    >>> ref = line([1.2, 0.3], [1.2, 0.8], 1.0, law="quintic")      # starts at rest
+    >>> policy = task_policy(task_inverse_dynamics, arm, ref, Kp=100.0, Kd=20.0)
+    >>> q = arm.ik(ref(0.0)[0])
+    >>> bool(np.allclose(policy(0.0, q, np.zeros(2)), arm.g(q)))     # on the reference, at rest
+    True
+    """
+    if not callable(law):
+        raise ValueError(f"law must be a task-space control law such as operational_space, got {type(law).__name__}")
+    as_robot(robot, needs=("nq", "nv", "M", "h", "fk", "jacobian", "dJv"))
+    if not callable(reference):
+        raise ValueError(f"reference must be callable t -> (x, xdot, xddot), got {type(reference).__name__}")
+    if dt is not None and getattr(reference, "duration", None) is not None:
+        from .trajectory import sampled
+
+        reference = sampled(reference, reference.duration, dt)
+    sensor = None
+    if environment is not None:
+        from .contact import Environment
+
+        if not isinstance(environment, Environment):
+            raise ValueError(f"environment must be a contact environment (SpringWall, SpringDisc), "
+                             f"got {type(environment).__name__}")
+        params = inspect.signature(law).parameters
+        sensor = "f" if "f" in params else "f_ext" if "f_ext" in params else None
+        if sensor is None:
+            raise ValueError(f"environment needs a law with a measured-force argument (f or f_ext); "
+                             f"{getattr(law, '__name__', law)} has none")
+    state = kwargs.get("q_posture") is not None
+
+    def policy(t, q, v):
+        x_ref, xdot_ref, xddot_ref = reference(t)
+        J = robot.jacobian(q)
+        x, xdot = robot.fk(q), J @ v
+        extra = dict(q=q, v=v) if state else {}
+        if sensor is not None:
+            f_tip = environment.force(x[: environment.dim], xdot[: environment.dim])
+            extra[sensor] = -f_tip if sensor == "f" else f_tip
+        return law(robot.M(q), robot.h(q, v), J, robot.dJv(q, v), x, xdot, x_ref, xdot_ref, xddot_ref,
+                   *args, **kwargs, **extra)
 
     return policy
 
@@ -461,41 +526,6 @@ def operational_space(M, h, J, dJv, x, xdot, x_ref, xdot_ref, xddot_ref, Kp, Kd,
     task = _TaskSpace(M, h, J, dJv)
     a_x = _desired_acceleration(x, xdot, x_ref, xdot_ref, xddot_ref, Kp, Kd, _TASK, task.m)
     return task.torque(a_x, a0=_posture_acceleration(q, v, q_posture, Kp_posture, Kd_posture, task.n))
-
-
-class MassSpring:
-    """A mass m pushing on an environment spring K_e (seed 003, Fig. 24, "force control of a single mass"):
-
-        f = m x'' + K_e x + f_dist,        f_e = K_e x  (force on the environment)
-
-    Robot-like, so that :func:`tsidedu.sim.simulate` integrates it: q = [x], v = [x'],
-    tau = [f]; pass ``disturbance=[-f_dist]``.
-
-    >>> plant = MassSpring(m=2.0, K_e=1000.0)
-    >>> plant.forward_dynamics([0.01], [0.0], [30.0])        # (30 - 1000 * 0.01) / 2
-    array([10.])
-    """
-
-    nq = nv = 1
-
-    def __init__(self, m, K_e):
-        self.m, self.K_e = as_positive(m, "m"), as_positive(K_e, "K_e")
-        self.tau_max, self.v_max = np.array([np.inf]), np.array([np.inf])
-        self.q_min, self.q_max = np.array([-np.inf]), np.array([np.inf])
-
-    def __repr__(self):
-        return f"MassSpring(m={self.m}, K_e={self.K_e})"
-
-    def _aba(self, q, v, tau):
-        return (tau - self.K_e * q) / self.m
-
-    def forward_dynamics(self, q, v, tau):
-        """x'' = (f - K_e x) / m."""
-        return self._aba(as_vector(q, "q", 1), as_vector(v, "v", 1), as_vector(tau, "tau", 1))
-
-    def force(self, q):
-        """Force on the environment f_e = K_e x (N), vectorised over an array of positions."""
-        return self.K_e * as_array(q, "q")
 
 
 def force_control(f_e, f_ref, xdot, m, K_e, Kpf, Kvf, Kif=0.0, e_int=None):

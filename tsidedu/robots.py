@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import as_positive, as_vector
+from ._checks import as_matrix, as_positive, as_vector
+from ._deprecation import warn_renamed
 
 __all__ = ["Planar2R", "PinRobot"]
 
@@ -84,6 +85,33 @@ class Planar2R(_RobotChecks):
                 f"m1={self.m1}, m2={self.m2}, I1={self.I1}, I2={self.I2}, "
                 f"payload={self.payload}, g={self.gravity})")
 
+    visual_model = None           # drawn as links and joints (tsidedu.viz), no meshes
+
+    def perturbed(self, mass_scale=1.1, com_scale=1.05):
+        """An estimated model: link masses x ``mass_scale``, centre-of-mass distances x ``com_scale``.
+
+        The defaults are the model error of the Module 7 2R simulation study ("10 % error
+        in m_i and 5 % error in r_i"); inertias about the CoM, lengths and the payload are
+        kept. The robot itself is not modified.
+
+        >>> est = Planar2R().perturbed()
+        >>> round(est.m1, 4), round(est.r1, 5)
+        (13.7016, 0.81165)
+        """
+        ms, cs = as_positive(mass_scale, "mass_scale"), as_positive(com_scale, "com_scale")
+        return Planar2R(self.l1, self.l2, self.r1 * cs, self.r2 * cs, self.m1 * ms, self.m2 * ms,
+                        self.I1, self.I2, self.payload, self.gravity)
+
+    def with_payload(self, mass):
+        """The arm carrying ``mass`` (kg) more as a point mass at the tip.
+
+        >>> Planar2R(payload=1.0).with_payload(1.5).payload
+        2.5
+        """
+        mass = as_positive(mass, "mass", strict=False)
+        return Planar2R(self.l1, self.l2, self.r1, self.r2, self.m1, self.m2, self.I1, self.I2,
+                        self.payload + mass, self.gravity)
+
     # unchecked math on float arrays (used by the simulator's inner loop)
     def _M(self, q):
         c2 = np.cos(q[1])
@@ -101,14 +129,18 @@ class Planar2R(_RobotChecks):
     def _h(self, q, v):
         return self._C(q, v) @ v + self._g(q)
 
-    def _rnea(self, q, v, a):
+    def rnea(self, q, v, a):
+        """tau = M(q) a + h(q, v), unchecked: the fast tier (float arrays of ``nv``)."""
         return self._M(q) @ a + self._h(q, v)
 
-    def _aba(self, q, v, tau):
+    def aba(self, q, v, tau):
+        """a = M(q)^-1 (tau - h(q, v)), unchecked: the fast tier (float arrays of ``nv``)."""
         return np.linalg.solve(self._M(q), tau - self._h(q, v))
 
+    _rnea, _aba = rnea, aba       # the former private names, kept for code written against them
+
     def dynamics(self, q, v):
-        """(M(q), h(q, v)) without argument checks: the fast tier of per-step loops."""
+        """(M(q), h(q, v)), unchecked: the fast tier of per-step loops (float arrays of ``nv``)."""
         return self._M(q), self._h(q, v)
 
     def M(self, q):
@@ -133,11 +165,11 @@ class Planar2R(_RobotChecks):
 
     def inverse_dynamics(self, q, v, a):
         """tau = M(q) a + h(q, v) (seed 000 eq. (1))."""
-        return self._rnea(self._q(q), self._v(v), self._v(a, "a"))
+        return self.rnea(self._q(q), self._v(v), self._v(a, "a"))
 
     def forward_dynamics(self, q, v, tau):
         """a = M(q)^-1 (tau - h(q, v)) (seed 000 eq. (1))."""
-        return self._aba(self._q(q), self._v(v), self._v(tau, "tau"))
+        return self.aba(self._q(q), self._v(v), self._v(tau, "tau"))
 
     def energy(self, q, v):
         """Mechanical energy 1/2 v^T M v + U(q), U = k1 sin q1 + k2 sin(q1 + q2) (seed 003, Lyapunov).
@@ -165,7 +197,10 @@ class Planar2R(_RobotChecks):
         return np.array([[-self.l1 * s1 - self.l2 * s12, -self.l2 * s12],
                          [self.l1 * c1 + self.l2 * c12, self.l2 * c12]])
 
-    position_jacobian = jacobian
+    def position_jacobian(self, q):
+        """Deprecated alias of :meth:`jacobian`."""
+        warn_renamed("Planar2R.position_jacobian", "Planar2R.jacobian")
+        return self.jacobian(q)
 
     def dJv(self, q, v):
         """Tip acceleration bias J'(q, v) v, so that x'' = J a + J' v."""
@@ -175,17 +210,25 @@ class Planar2R(_RobotChecks):
         return np.array([-self.l1 * np.cos(q1) * w1 - self.l2 * np.cos(q1 + q2) * w12,
                          -self.l1 * np.sin(q1) * w1 - self.l2 * np.sin(q1 + q2) * w12])
 
-    position_dJv = dJv
+    def position_dJv(self, q, v):
+        """Deprecated alias of :meth:`dJv`."""
+        warn_renamed("Planar2R.position_dJv", "Planar2R.dJv")
+        return self.dJv(q, v)
 
-    def ik(self, p, elbow_up=True):
+    def ik(self, p, elbow_up=True, q_guess=None):
         """Joint angles reaching the tip position ``p`` (law of cosines).
 
         ``elbow_up=True`` picks q2 <= 0 (elbow above the line base-tip for a tip
         to the right of the base), ``False`` the mirror solution q2 >= 0.
+        With ``q_guess`` each angle is shifted by a multiple of 2 pi to the one nearest
+        the guess, so that a path sampled with the previous solution as guess stays
+        continuous across the +-pi branch cut of ``arctan2``.
         Raises ``ValueError`` if ``p`` is outside the annulus |l1 - l2| <= |p| <= l1 + l2.
 
         >>> np.round(Planar2R().ik([1.0, 1.0], elbow_up=False), 6)
         array([0.      , 1.570796])
+        >>> np.round(Planar2R().ik([-2.0, -1e-9], q_guess=[3.1, 0.0]), 6) + 0.0
+        array([3.141593, 0.      ])
         """
         x, y = as_vector(p, "p", 2)
         r2 = x * x + y * y
@@ -198,7 +241,24 @@ class Planar2R(_RobotChecks):
         if elbow_up:
             q2 = -q2
         q1 = np.arctan2(y, x) - np.arctan2(self.l2 * np.sin(q2), self.l1 + self.l2 * np.cos(q2))
-        return np.array([q1, q2])
+        q = np.array([q1, q2])
+        if q_guess is not None:
+            guess = as_vector(q_guess, "q_guess", 2)
+            q = q + 2.0 * np.pi * np.round((guess - q) / (2.0 * np.pi))
+        return q
+
+    def joint_positions(self, q):
+        """Base, elbow and tip as the rows of a 3 x 3 array (z = 0), for stick drawings.
+
+        >>> Planar2R().joint_positions([0.0, np.pi / 2]).round(12) + 0.0
+        array([[0., 0., 0.],
+               [1., 0., 0.],
+               [1., 1., 0.]])
+        """
+        q1, q2 = self._q(q)
+        elbow = [self.l1 * np.cos(q1), self.l1 * np.sin(q1), 0.0]
+        tip = [elbow[0] + self.l2 * np.cos(q1 + q2), elbow[1] + self.l2 * np.sin(q1 + q2), 0.0]
+        return np.array([[0.0, 0.0, 0.0], elbow, tip])
 
 
 class PinRobot(_RobotChecks):
@@ -214,7 +274,7 @@ class PinRobot(_RobotChecks):
     True
     """
 
-    def __init__(self, model, frame, visual_model=None, collision_model=None, name=None):
+    def __init__(self, model, frame, visual_model=None, collision_model=None, name=None, payload=0.0):
         import pinocchio as pin
 
         if not isinstance(model, pin.Model):
@@ -234,6 +294,7 @@ class PinRobot(_RobotChecks):
         self.frame_id = model.getFrameId(frame)
         self.visual_model, self.collision_model = visual_model, collision_model
         self.name = name or model.name
+        self.payload = as_positive(payload, "payload", strict=False)   # kg at the tip, part of model
         self.nq, self.nv = model.nq, model.nv
         self.tau_max = np.array(model.effortLimit, dtype=float)
         self.v_max = np.array(model.velocityLimit, dtype=float)
@@ -267,15 +328,12 @@ class PinRobot(_RobotChecks):
             body = pin.Inertia(m, np.array([r, 0.0, 0.0]), np.diag([inertia, inertia, inertia]))
             model.appendBodyToJoint(parent, body, pin.SE3.Identity())
         tip = pin.SE3(np.eye(3), np.array([ref.l2, 0.0, 0.0]))
-        if ref.payload > 0.0:
-            model.appendBodyToJoint(parent, pin.Inertia(ref.payload, tip.translation, np.zeros((3, 3))),
-                                    pin.SE3.Identity())
         model.addFrame(pin.Frame("tip", parent, tip, pin.FrameType.OP_FRAME))
         model.gravity.linear = np.array([0.0, -ref.gravity, 0.0])
         n = model.nv
         model.effortLimit, model.velocityLimit = np.full(n, np.inf), np.full(n, np.inf)
         model.lowerPositionLimit, model.upperPositionLimit = np.full(n, -np.inf), np.full(n, np.inf)
-        return cls(model, "tip", name="planar2r")
+        return cls(model, "tip", name="planar2r").with_payload(ref.payload)
 
     @classmethod
     def ur5(cls, frame="tool0"):
@@ -284,6 +342,44 @@ class PinRobot(_RobotChecks):
 
         robot = example_robot_data.load("ur5")
         return cls(robot.model, frame, robot.visual_model, robot.collision_model, name="ur5")
+
+    # -- model variants -------------------------------------------------------
+    def _tip_mass(self, mass):
+        """A point mass at the tip frame, as the inertia of the frame's parent joint."""
+        frame = self.model.frames[self.frame_id]
+        return frame.parentJoint, self._pin.Inertia(mass, frame.placement.translation, np.zeros((3, 3)))
+
+    def _variant(self, model, payload, name=None):
+        return PinRobot(model, self.frame, self.visual_model, self.collision_model, name=name or self.name,
+                        payload=payload)
+
+    def with_payload(self, mass):
+        """The robot carrying ``mass`` (kg) more as a point mass at its tip frame.
+
+        >>> arm = PinRobot.planar2r().with_payload(2.5)
+        >>> bool(np.allclose(arm.M([0.3, -0.7]), Planar2R(payload=2.5).M([0.3, -0.7]), atol=1e-10))
+        True
+        """
+        mass = as_positive(mass, "mass", strict=False)
+        model = self.model.copy()
+        joint, point = self._tip_mass(mass)
+        model.inertias[joint] = model.inertias[joint] + point
+        return self._variant(model, self.payload + mass)
+
+    def perturbed(self, mass_scale=1.1, com_scale=1.05):
+        """An estimated model: every body's mass x ``mass_scale`` and CoM lever x ``com_scale``
+        (rotational inertias about the CoM kept), the payload kept as it is -- the model error
+        of the Module 7 2R simulation study, as :meth:`Planar2R.perturbed`.
+        """
+        ms, cs = as_positive(mass_scale, "mass_scale"), as_positive(com_scale, "com_scale")
+        pin = self._pin
+        model = self.model.copy()
+        joint, point = self._tip_mass(self.payload)
+        model.inertias[joint] = model.inertias[joint] - point
+        for i, body in enumerate(model.inertias):
+            model.inertias[i] = pin.Inertia(body.mass * ms, body.lever * cs, body.inertia)
+        model.inertias[joint] = model.inertias[joint] + point
+        return self._variant(model, self.payload, name=f"{self.name} (estimate)")
 
     # -- dynamics -------------------------------------------------------------
     def M(self, q):
@@ -303,15 +399,19 @@ class PinRobot(_RobotChecks):
         """Nonlinear effects C(q, v) v + g(q), ``pin.nonLinearEffects``."""
         return self._pin.nonLinearEffects(self.model, self.data, self._q(q), self._v(v)).copy()
 
-    def _rnea(self, q, v, a):
+    def rnea(self, q, v, a):
+        """tau = M a + h, ``pin.rnea``, unchecked: the fast tier (float arrays of ``nv``)."""
         return self._pin.rnea(self.model, self.data, q, v, a)
 
-    def _aba(self, q, v, tau):
+    def aba(self, q, v, tau):
+        """a = M^-1 (tau - h), ``pin.aba``, unchecked: the fast tier (float arrays of ``nv``)."""
         return self._pin.aba(self.model, self.data, q, v, tau)
 
+    _rnea, _aba = rnea, aba       # the former private names, kept for code written against them
+
     def dynamics(self, q, v):
-        """(M(q), h(q, v)) without argument checks: ``pin.crba`` (full matrix) and
-        ``pin.nonLinearEffects``, the fast tier of per-step loops."""
+        """(M(q), h(q, v)), unchecked: ``pin.crba`` (full matrix) and ``pin.nonLinearEffects``,
+        the fast tier of per-step loops (float arrays of ``nv``)."""
         pin = self._pin
         return pin.crba(self.model, self.data, q), pin.nonLinearEffects(self.model, self.data, q, v)
 
@@ -338,24 +438,72 @@ class PinRobot(_RobotChecks):
         """Tip frame position in the world (3-vector)."""
         return self.pose(q)[:3, 3]
 
-    def jacobian(self, q):
-        """6 x n tip Jacobian (linear; angular) in the world-aligned frame."""
+    def frame_jacobian(self, q):
+        """6 x n tip frame Jacobian (linear; angular) in the world-aligned frame,
+        ``pin.computeFrameJacobian(..., pin.LOCAL_WORLD_ALIGNED)``."""
         pin = self._pin
         return pin.computeFrameJacobian(self.model, self.data, self._q(q), self.frame_id,
                                         pin.LOCAL_WORLD_ALIGNED).copy()
 
-    def position_jacobian(self, q):
-        """3 x n Jacobian of the tip position ``fk``."""
-        return self.jacobian(q)[:3]
-
-    def dJv(self, q, v):
-        """6-vector J'(q, v) v: the tip's classical acceleration when a = 0."""
+    def frame_dJv(self, q, v):
+        """6-vector J'(q, v) v of :meth:`frame_jacobian`: the tip's classical acceleration
+        (linear; angular) when a = 0, ``pin.getFrameClassicalAcceleration``."""
         pin = self._pin
         pin.forwardKinematics(self.model, self.data, self._q(q), self._v(v), self._zero)
         acc = pin.getFrameClassicalAcceleration(self.model, self.data, self.frame_id,
                                                 pin.LOCAL_WORLD_ALIGNED)
         return acc.vector.copy()
 
-    def position_dJv(self, q, v):
+    def jacobian(self, q):
+        """3 x n Jacobian of the tip position :meth:`fk` (the linear rows of :meth:`frame_jacobian`)."""
+        return self.frame_jacobian(q)[:3]
+
+    def dJv(self, q, v):
         """3-vector J'v of the tip position, so that p'' = J a + J' v."""
-        return self.dJv(q, v)[:3]
+        return self.frame_dJv(q, v)[:3]
+
+    def position_jacobian(self, q):
+        """Deprecated alias of :meth:`jacobian`."""
+        warn_renamed("PinRobot.position_jacobian", "PinRobot.jacobian")
+        return self.jacobian(q)
+
+    def position_dJv(self, q, v):
+        """Deprecated alias of :meth:`dJv`."""
+        warn_renamed("PinRobot.position_dJv", "PinRobot.dJv")
+        return self.dJv(q, v)
+
+    def joint_positions(self, q):
+        """Base (if apart from the first joint), joint origins and tip: a (k + 1) x 3 array."""
+        pin = self._pin
+        pin.framesForwardKinematics(self.model, self.data, self._q(q))
+        points = [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
+        points.append(self.data.oMf[self.frame_id].translation)
+        if np.linalg.norm(points[0]) > 1e-12:
+            points.insert(0, np.zeros(3))
+        return np.array(points)
+
+    def ik(self, x, q_guess=None, rotation=None, iterations=50, tol=1e-10):
+        """Joint angles placing the tip at position ``x`` (and, if given, orientation ``rotation``).
+
+        Newton steps on the tip error, q <- q + J^+ e, from ``q_guess`` (default the
+        model's neutral configuration): e = x - fk(q) with the 3 x n position Jacobian, or
+        with ``rotation`` (3 x 3) e = (x - p, log3(R_d R^T)) with :meth:`frame_jacobian`
+        (the pseudo-inverse: the least-norm step of a redundant arm). Raises
+        ``ValueError`` if the error is not below ``tol`` after ``iterations`` steps.
+        """
+        pin = self._pin
+        x = as_vector(x, "x", 3)
+        R = None if rotation is None else as_matrix(rotation, "rotation", (3, 3))
+        q = pin.neutral(self.model) if q_guess is None else as_vector(q_guess, "q_guess", self.nq).copy()
+        for _ in range(iterations):
+            T = self.pose(q)
+            err = x - T[:3, 3]
+            if R is not None:
+                err = np.concatenate([err, pin.log3(R @ T[:3, :3].T)])
+            if np.linalg.norm(err) < tol:
+                return q
+            J = self.frame_jacobian(q)[: err.size]
+            q = q + np.linalg.lstsq(J, err, rcond=None)[0]
+        raise ValueError(f"ik did not reach x={x} in {iterations} Newton steps: tip error "
+                         f"{np.linalg.norm(err):.3g}, expected < tol={tol} (is x out of reach? try another q_guess)")
+

@@ -3,8 +3,8 @@
 The controller is digital: ``policy(t, q, v) -> tau`` is sampled once per step and
 held over it (zero-order hold). The plant is integrated with semi-implicit
 (symplectic) Euler, ``v += dt a; q += dt v``, or with classical RK4 on the held torque.
-An optional :class:`SpringWall` gives the contact force of a stiff environment
-(seed 003, force control: f = K_e (x_e - x)).
+An optional contact environment (:mod:`tsidedu.contact`: a :class:`SpringWall` or a
+:class:`SpringDisc`) adds the joint torque J^T f of its force on the tip.
 """
 from __future__ import annotations
 
@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import as_positive, as_robot, as_vector
+from .contact import Environment, SpringDisc, SpringWall
 
-__all__ = ["SimLog", "SpringWall", "SimulationDiverged", "simulate", "torque_limits"]
+__all__ = ["SimLog", "SpringWall", "SpringDisc", "SimulationDiverged", "simulate", "torque_limits"]
 
 
 class SimulationDiverged(ValueError):
@@ -36,53 +37,6 @@ class SimLog:
 
     def __len__(self):
         return len(self.t)
-
-
-class SpringWall:
-    """A unilateral spring(-damper) plane: the environment of the force-control lectures.
-
-    The wall passes through ``point`` with outward unit ``normal`` (pointing to free
-    space). When the tip p penetrates by d = n . (point - p) > 0 it pushes back with
-    f = max(0, K_e d - D_e n . p') n (seed 003, "force control": f = K_e (x - x_e)).
-
-    >>> wall = SpringWall(point=[1.0, 0.0], normal=[-1.0, 0.0], stiffness=1e4)
-    >>> wall.force(np.array([1.01, 0.3]), np.zeros(2))
-    array([-100.,    0.])
-    """
-
-    def __init__(self, point, normal, stiffness, damping=0.0):
-        self.point = as_vector(point, "point")
-        n = as_vector(normal, "normal", self.point.size)
-        norm = np.linalg.norm(n)
-        if norm == 0.0:
-            raise ValueError("normal must be a non-zero vector")
-        self.normal = n / norm
-        self.stiffness = as_positive(stiffness, "stiffness")
-        self.damping = as_positive(damping, "damping", strict=False)
-
-    def __repr__(self):
-        return (f"SpringWall(point={self.point.tolist()}, normal={self.normal.tolist()}, "
-                f"stiffness={self.stiffness}, damping={self.damping})")
-
-    def penetration(self, p):
-        """Depth of the tip behind the wall (> 0 in contact).
-
-        Unchecked (the simulator calls it every step): ``p`` must be a float array of
-        ``normal.size`` entries.
-        """
-        return float(self.normal @ (self.point - p))
-
-    def force(self, p, pdot):
-        """Contact force on the tip (zero out of contact, never pulling).
-
-        Unchecked (the simulator calls it every step): ``p``, ``pdot`` must be float arrays
-        of ``normal.size`` entries.
-        """
-        depth = self.penetration(p)
-        if depth <= 0.0:
-            return np.zeros_like(self.normal)
-        push = self.stiffness * depth - self.damping * float(self.normal @ pdot)
-        return max(push, 0.0) * self.normal
 
 
 def torque_limits(robot, tau_limits):
@@ -116,8 +70,8 @@ def torque_limits(robot, tau_limits):
 
 def _tip_force_torque(robot, environment, q, v):
     """Contact force of ``environment`` on the tip and its joint torque J^T f."""
-    J = robot.position_jacobian(q)[: environment.normal.size]
-    p = robot.fk(q)[: environment.normal.size]
+    J = robot.jacobian(q)[: environment.dim]
+    p = robot.fk(q)[: environment.dim]
     f = environment.force(p, J @ v)
     return f, J.T @ f
 
@@ -136,7 +90,8 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
     tau_limits : None (no saturation), ``"robot"``, a vector or ``(tau_min, tau_max)``:
         the commanded torque is clipped to it, the log records the clipped torque.
     disturbance : None, a constant torque vector, or ``d(t, q, v) -> tau`` added to tau.
-    environment : a :class:`SpringWall` acting on the tip position ``robot.fk``.
+    environment : a contact environment (:class:`~tsidedu.contact.Environment`: a
+        :class:`SpringWall`, a :class:`SpringDisc`) acting on the tip position ``robot.fk``.
 
     Returns
     -------
@@ -149,7 +104,7 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
     >>> log.q.shape, bool(np.allclose(log.q[-1], [0.3, 0.2]))
     ((501, 2), True)
     """
-    n = as_robot(robot, needs=("nq", "nv", "_aba")).nv
+    n = as_robot(robot, needs=("nq", "nv", "aba")).nv
     q = as_vector(q0, "q0", robot.nq).copy()
     v = as_vector(v0, "v0", n).copy()
     T = as_positive(T, "T")
@@ -160,13 +115,13 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
         raise ValueError(f"method must be 'euler' or 'rk4', got {method!r}")
     if not callable(policy):
         raise ValueError(f"policy must be callable (t, q, v) -> tau, got {type(policy).__name__}")
-    if environment is not None and not (hasattr(environment, "normal") and hasattr(environment, "force")):
-        raise ValueError(f"environment must be None or a SpringWall (with normal and force), "
-                         f"got {type(environment).__name__}")
+    if environment is not None and not isinstance(environment, Environment):
+        raise ValueError(f"environment must be None or a contact environment (SpringWall, SpringDisc: "
+                         f"dim and force(p, pdot)), got {type(environment).__name__}")
     lo, hi = (None, None) if tau_limits is None else torque_limits(robot, tau_limits)
     dist = _disturbance(disturbance, n)
     steps = int(round(T / dt))
-    dim = 0 if environment is None else environment.normal.size
+    dim = 0 if environment is None else environment.dim
     t_log = np.arange(steps + 1) * dt
     q_log, v_log = np.empty((steps + 1, robot.nq)), np.empty((steps + 1, n))
     tau_log, f_log = np.empty((steps + 1, n)), np.zeros((steps + 1, dim))
@@ -175,9 +130,9 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
         """Plant acceleration with disturbance and contact (and the contact force)."""
         u = tau if dist is None else tau + dist(t, q, v)
         if environment is None:
-            return robot._aba(q, v, u), None
+            return robot.aba(q, v, u), None
         f, tau_f = _tip_force_torque(robot, environment, q, v)
-        return robot._aba(q, v, u + tau_f), f
+        return robot.aba(q, v, u + tau_f), f
 
     plain = dist is None and environment is None
     times = t_log.tolist()             # policies get Python floats (numpy scalars are slower)
@@ -194,7 +149,7 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
                     f_log[k] = _tip_force_torque(robot, environment, q, v)[0]
                 break
             if method == "euler":
-                a, f = (robot._aba(q, v, tau), None) if plain else accel(t, q, v, tau)
+                a, f = (robot.aba(q, v, tau), None) if plain else accel(t, q, v, tau)
                 v = v + dt * a
                 q = q + dt * v
             else:

@@ -26,10 +26,11 @@ from scipy.sparse import lil_array
 from scipy.sparse.linalg import spsolve
 from scipy.spatial.transform import Rotation, Slerp
 
-from ._checks import as_array, as_finite_scalar, as_matrix, as_positive, as_vector
+from ._checks import as_array, as_finite_scalar, as_matrix, as_positive, as_robot, as_vector
 
-__all__ = ["PiecewisePolynomial", "TimeLawPath", "CircleArc", "Orientation",
-           "piecewise_linear", "cubic", "quintic", "via_points", "line", "circle_arc", "slerp"]
+__all__ = ["PiecewisePolynomial", "TimeLawPath", "CircleArc", "Orientation", "Sampled",
+           "piecewise_linear", "cubic", "quintic", "via_points", "line", "circle_arc", "slerp",
+           "sampled", "joint_reference"]
 
 
 class PiecewisePolynomial:
@@ -396,6 +397,126 @@ def _points(times, positions):
     return times, q
 
 
+def _samples(x, name, shape):
+    """``x`` as a float array of ``shape`` (the samples of one derivative)."""
+    a = as_array(x, name)
+    if a.size != np.prod(shape):
+        raise ValueError(f"{name} must have shape {shape} (one row per sample), got {a.shape}")
+    return a.reshape(shape)
+
+
 def _per_joint(x, q):
     """Reshape a per-segment array so it broadcasts against rows of q."""
     return x.reshape((-1,) + (1,) * (q.ndim - 1))
+
+
+# ---------------------------------------------------------------- sampled references
+class Sampled:
+    """A reference sampled on the simulation grid t_k = k dt: ``ref(t) -> (q, qd, qdd)``.
+
+    The simulator calls a policy at exactly the grid times, so a reference evaluated
+    once there turns every per-step call into a lookup. A time between samples gets
+    the nearest sample; before the first and after the last sample the reference
+    *holds* (first or last q, zero qd and qdd), like the trajectories above.
+    Vectorised over ``t`` like them. Unpacks as its arrays: ``Q, V, A = ref``.
+
+    >>> ref = Sampled(0.5, [[0.0], [1.0], [2.0]], [[2.0], [2.0], [2.0]], [[0.0], [0.0], [0.0]])
+    >>> ref(0.5)
+    (array([1.]), array([2.]), array([0.]))
+    >>> ref(9.0)                            # after the last sample: hold
+    (array([2.]), array([0.]), array([0.]))
+    >>> ref(np.array([0.0, 1.0]))[0]
+    array([[0.],
+           [2.]])
+    """
+
+    def __init__(self, dt, q, qd, qdd):
+        self.dt = as_positive(dt, "dt")
+        self.q = as_array(q, "q")
+        if self.q.ndim == 1:
+            self.q = self.q[:, None]
+        if self.q.ndim != 2 or self.q.shape[0] < 1:
+            raise ValueError(f"q must have shape (n_samples, n), got {self.q.shape}")
+        self.qd, self.qdd = _samples(qd, "qd", self.q.shape), _samples(qdd, "qdd", self.q.shape)
+        self.t = np.arange(self.q.shape[0]) * self.dt
+        self._last = self.q.shape[0] - 1
+        self._zero = np.zeros(self.q.shape[1])
+
+    @property
+    def duration(self):
+        return float(self.t[-1])
+
+    def __iter__(self):
+        return iter((self.q, self.qd, self.qdd))
+
+    def __call__(self, t):
+        if isinstance(t, float):               # the simulator's scalar call: a lookup
+            x = t / self.dt + 0.5
+            if 0.5 <= x < self._last + 1.0:              # 0 <= t < (last + 1/2) dt
+                k = int(x)
+                return self.q[k], self.qd[k], self.qdd[k]
+            end = self.q[0] if as_finite_scalar(t, "t") < 0.0 else self.q[-1]
+            return end, self._zero, self._zero
+        t = as_array(t, "t")
+        k = np.rint(t / self.dt).astype(int)
+        inside = ((k >= 0) & (k <= self._last))[..., None]
+        k = np.clip(k, 0, self._last)
+        return self.q[k], np.where(inside, self.qd[k], 0.0), np.where(inside, self.qdd[k], 0.0)
+
+
+def sampled(reference, T, dt=1e-3):
+    """``reference(t) -> (q, qd, qdd)`` evaluated once at t = 0, dt, ..., T: a :class:`Sampled`.
+
+    >>> ref = sampled(cubic([0.0, 0.0], [1.0, 2.0], 1.0), T=1.0, dt=0.01)
+    >>> bool(np.allclose(ref(0.37)[0], cubic([0.0, 0.0], [1.0, 2.0], 1.0)(0.37)[0]))
+    True
+    """
+    if not callable(reference):
+        raise ValueError(f"reference must be callable t -> (q, qd, qdd), got {type(reference).__name__}")
+    dt, T = as_positive(dt, "dt"), as_positive(T, "T")
+    t = np.arange(int(round(T / dt)) + 1) * dt
+    q, qd, qdd = (np.asarray(x, dtype=float).reshape(t.size, -1) for x in reference(t))
+    return Sampled(dt, q, qd, qdd)
+
+
+def joint_reference(robot, path, t, q_guess=None, **ik_options):
+    """Joint reference of a tip path (Module 7, the 2R simulation study: "desired theta_i(t) and
+    derivatives obtained using inverse kinematics")::
+
+        q_k = robot.ik(p(t_k), q_guess=q_{k-1}),   qd = J^-1 p',   qdd = J^-1 (p'' - J' qd)
+
+    ``path(t) -> (p, p', p'')`` is a Cartesian trajectory, ``t`` a uniform grid starting
+    at 0 (e.g. ``np.arange(N + 1) * dt``). ``J`` is ``robot.jacobian`` when it is square;
+    for a tip position of a 6-joint arm it is the 6 x 6 ``robot.frame_jacobian`` with zero
+    angular velocity and acceleration (the orientation the IK holds, ``ik_options``).
+    Returns a :class:`Sampled` reference (``Q, V, A = joint_reference(...)`` unpacks it).
+
+    >>> from tsidedu.robots import Planar2R
+    >>> arm = Planar2R()
+    >>> ref = joint_reference(arm, line([1.5, 0.0], [0.5, 1.0], 1.0), np.linspace(0.0, 1.0, 101))
+    >>> bool(np.allclose(arm.fk(ref(0.5)[0]), line([1.5, 0.0], [0.5, 1.0], 1.0)(0.5)[0]))
+    True
+    """
+    as_robot(robot, needs=("nq", "nv", "ik", "jacobian", "dJv"))
+    if not callable(path):
+        raise ValueError(f"path must be callable t -> (p, pd, pdd), got {type(path).__name__}")
+    t = as_vector(t, "t")
+    if (t.size < 2 or abs(t[0]) > 1e-12 or t[1] <= t[0]
+            or not np.allclose(np.diff(t), t[1] - t[0], rtol=1e-9, atol=0.0)):
+        raise ValueError("t must be a uniform grid from 0 with at least 2 points, e.g. np.arange(N + 1) * dt")
+    p, pd, pdd = (np.asarray(x, dtype=float).reshape(t.size, -1) for x in path(t))
+    square = robot.jacobian(robot.ik(p[0], q_guess=q_guess, **ik_options)).shape[0] == robot.nv
+    jac, bias = (robot.jacobian, robot.dJv) if square else (robot.frame_jacobian, robot.frame_dJv)
+    pad = np.zeros(robot.nv - p.shape[1])
+    q, qd, qdd = (np.empty((t.size, robot.nv)) for _ in range(3))
+    guess = q_guess
+    for k in range(t.size):
+        q[k] = guess = robot.ik(p[k], q_guess=guess, **ik_options)
+        J = jac(q[k])
+        try:
+            qd[k] = np.linalg.solve(J, np.concatenate([pd[k], pad]))
+        except np.linalg.LinAlgError:
+            raise ValueError(f"path: the tip p(t={t[k]:.4g}) = {p[k]} is at a singular configuration "
+                             f"q = {q[k]}; expected a path that keeps J invertible") from None
+        qdd[k] = np.linalg.solve(J, np.concatenate([pdd[k], pad]) - bias(q[k], qd[k]))
+    return Sampled(t[1] - t[0], q, qd, qdd)
