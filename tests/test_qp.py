@@ -3,16 +3,20 @@
 Independent references: the robots' inverse dynamics (closed form / RNEA) for the
 unbounded program; an enumerated active set (2R) and scipy's bounded-variable least
 squares on the torque as unknown (a = M^-1 (tau - h) turns torque limits into a box)
-for the bounded one; closed forms for boxes on a; scipy for the diff-IK QP.
+for the bounded one; closed forms for boxes on a; scipy for the diff-IK QP.  Equal
+bounds (a passive, a locked, a held joint): the same least squares with the pinned
+torques substituted, a direct numpy solve of the KKT system when only equalities are
+left, and for programs infeasible by construction the exact range of an acceleration
+over the torque box and scipy's LP feasibility test (linprog).
 """
 import itertools
 
 import numpy as np
 import pytest
-from scipy.optimize import lsq_linear
+import quadprog
+from scipy.optimize import linprog, lsq_linear
 
-from tsidedu.qp import (BOUNDS, IDQPController, QPInfeasible, TSIDController, diff_ik, id_qp,
-                        tsid_qp)
+from tsidedu.qp import BOUNDS, IDQPController, QPInfeasible, TSIDController, diff_ik, id_qp, tsid_qp
 from tsidedu.robots import Planar2R
 from tsidedu.sim import simulate
 from tsidedu.trajectory import line, quintic
@@ -32,7 +36,7 @@ def bvls_torque(M, h, rows, target, lo, hi):
 
 @pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
 def test_unbounded_id_qp_is_computed_torque(robot_name, request, rng):
-    """Seed 000 eq. (8): without limits the program's torque is M a_des + h."""
+    """Del Prete, Joint-Space Control, eq. (8): without limits the program's torque is M a_des + h."""
     robot = request.getfixturevalue(robot_name)
     for _ in range(10):
         q, v = random_state(robot, rng)
@@ -58,8 +62,9 @@ def enumerated_active_set(M, h, a_des, lo, hi):
         sol = np.linalg.solve(K, np.concatenate([a_des, bound - h[rows]]))
         a, mu = sol[:n], sol[n:]
         tau = M @ a + h
-        sign = np.array([1.0 if S[j] == "max" else -1.0 for j in rows])   # a - a_des = -A^T mu:
-        if np.all(tau >= lo - 1e-9) and np.all(tau <= hi + 1e-9) and np.all(sign * mu >= -1e-9):  # mu >= 0 on an upper, <= 0 on a lower bound
+        # a - a_des = -A^T mu: mu >= 0 on an upper, <= 0 on a lower bound
+        sign = np.array([1.0 if S[j] == "max" else -1.0 for j in rows])
+        if np.all(tau >= lo - 1e-9) and np.all(tau <= hi + 1e-9) and np.all(sign * mu >= -1e-9):
             assert best is None, "a strictly convex program has one KKT point"
             best = a, S
     return best
@@ -102,7 +107,8 @@ def test_torque_limits_on_ur5_match_bounded_least_squares(ur5, rng):
 
 
 def test_current_limits_bind_through_k_tau(arm2r, rng):
-    """Seed 000 eqs. (11)-(12): i = k_tau tau; current limits tighter than torque limits."""
+    """Del Prete, Joint-Space Control, eqs. (11)-(12): i = k_tau tau, current limits tighter than
+    torque limits."""
     k_tau = np.array([0.05, 0.2])                     # A per N m
     i_max = np.array([5.0, 8.0])                       # -> |tau| <= [100, 40] N m
     tau_max = np.array([150.0, 150.0])
@@ -125,7 +131,8 @@ def test_current_limits_bind_through_k_tau(arm2r, rng):
 
 
 def test_velocity_limits_bound_the_next_velocity(ur5, rng):
-    """Seed 000 eqs. (13)-(14): v + dt a within [v_min, v_max]; alone they clip a to a box."""
+    """Del Prete, Joint-Space Control, eqs. (13)-(14): v + dt a within [v_min, v_max]; alone they
+    clip a to a box."""
     dt, n = 1e-3, ur5.nv
     for _ in range(10):
         q, v = random_state(ur5, rng, speed=3.0)
@@ -141,8 +148,8 @@ def test_velocity_limits_bound_the_next_velocity(ur5, rng):
 
 
 def test_naive_position_limits_make_the_program_infeasible(arm2r):
-    """Seed 000 eq. (15): at the limit and moving towards it, stopping in one step needs
-    a <= -2 v / dt = -1000 rad/s^2, which 50 N m cannot give: infeasible."""
+    """Del Prete, Joint-Space Control, eq. (15): at the limit and moving towards it, stopping in
+    one step needs a <= -2 v / dt = -1000 rad/s^2, which 50 N m cannot give: infeasible."""
     q, v, dt = np.array([0.3, 1.0]), np.array([0.0, 0.5]), 1e-3
     M, h = arm2r.M(q), arm2r.h(q, v)
     limits = dict(q=q, v=v, q_min=[-3.0, -2.0], q_max=[3.0, 1.0], dt=dt)
@@ -226,7 +233,7 @@ def test_tsid_on_square_jacobian_is_task_space_inverse_dynamics(arm2r, rng):
 def test_tsid_on_redundant_ur5_meets_the_task(ur5, rng):
     for _ in range(10):
         q, v = random_state(ur5, rng)
-        J, dJv = ur5.position_jacobian(q), ur5.position_dJv(q, v)
+        J, dJv = ur5.jacobian(q), ur5.dJv(q, v)
         if np.linalg.svd(J, compute_uv=False)[-1] < 0.05:
             continue
         xdd = rng.normal(0, 3, 3)
@@ -240,7 +247,7 @@ def test_tsid_with_torque_limits_matches_bounded_least_squares(ur5, rng):
     w_t, w_p, binding = 1.0, 1e-2, 0
     for _ in range(15):
         q, v = random_state(ur5, rng)
-        J, dJv = ur5.position_jacobian(q), ur5.position_dJv(q, v)
+        J, dJv = ur5.jacobian(q), ur5.dJv(q, v)
         xdd, a_p = rng.normal(0, 30, 3), rng.normal(0, 5, ur5.nv)
         M, h = ur5.M(q), ur5.h(q, v)
         res = tsid_qp(M, h, J, dJv, xdd, a_p, -ur5.tau_max, ur5.tau_max, w_task=w_t, w_posture=w_p)
@@ -278,7 +285,7 @@ def test_tsid_tracks_a_cartesian_line_on_the_ur5(ur5):
 
 def test_diff_ik_pinv_dls_and_qp(ur5, rng):
     q = np.array([0.3, -1.0, 1.4, -1.5, -1.2, 0.4])
-    J = ur5.position_jacobian(q)
+    J = ur5.jacobian(q)
     xdot = np.array([0.2, -0.1, 0.3])
     u = diff_ik(J, xdot)
     np.testing.assert_allclose(u, np.linalg.pinv(J) @ xdot, atol=1e-12)
@@ -306,7 +313,7 @@ def test_diff_ik_qp_respects_velocity_and_position_limits(ur5, rng):
     dt = 0.01
     for _ in range(10):
         q = rng.uniform(-1, 1, 6)
-        J = ur5.position_jacobian(q)
+        J = ur5.jacobian(q)
         xdot = rng.normal(0, 1.0, 3)
         v_max = np.full(6, 0.5)
         q_min, q_max = q - rng.uniform(0, 0.01, 6), q + rng.uniform(0, 0.01, 6)
@@ -374,3 +381,338 @@ def test_controllers_check_their_input(arm2r, ur5):
     tsid = TSIDController(arm2r)
     with pytest.raises(ValueError, match="xddot_des"):
         tsid([0.1, 0.2], [0.0, 0.0], [1.0, 2.0, 3.0])
+
+
+# -- equal bounds: equalities, never a false "infeasible" --------------------------------------
+def test_passive_joint_repro_is_feasible_with_its_analytic_solution():
+    """Planar2R(), q = (1.88, 2.48), v = (0.43, 0.92), joint 0 passive (tau_0 = 0), a_des = (1, 1).
+
+    a = (-(M01 + h0) / M00, 1) gives tau_0 = 0 (a feasible point); the optimum is the
+    projection of a_des on the line M_0 a = -h_0: a_des - M_0^T (M_0 a_des + h_0) / |M_0|^2.
+    """
+    arm = Planar2R()
+    q, v = np.array([1.88, 2.48]), np.array([0.43, 0.92])
+    M, h = arm.M(q), arm.h(q, v)
+    witness = np.array([-(M[0, 1] + h[0]) / M[0, 0], 1.0])
+    assert abs(M[0] @ witness + h[0]) < 1e-12
+    res = id_qp(M, h, [1, 1], tau_min=[0, -np.inf], tau_max=[0, np.inf])
+    assert res.status == "optimal"
+    a_star = np.ones(2) - M[0] * (M[0] @ np.ones(2) + h[0]) / (M[0] @ M[0])
+    np.testing.assert_allclose(res.dv, a_star, rtol=0, atol=1e-12)
+    assert abs(res.tau[0]) < 1e-12
+    assert res.cost <= np.sum((witness - 1.0) ** 2)
+    assert res.active["tau_min"][0] and res.active["tau_max"][0] and not res.active["tau_min"][1]
+    assert res.kkt_residual < 1e-10
+
+
+def torque_space_reference(M, h, R, t, tau_pin, box, a_pin):
+    """min ||R a - t||^2 subject to tau_S = tau_pin, lo <= tau_B <= hi (box: j -> (lo, hi)), a_T = a_pin.
+
+    Independent of quadprog: when |S| + |B| = n - |T| and M[S+B, F] is invertible (F the
+    joints not in T), a_F is an affine function of tau_{S+B}; the pinned torques are
+    substituted and scipy's bounded-variable least squares solves for tau_B.
+    """
+    n = M.shape[0]
+    T = sorted(a_pin)
+    F = [j for j in range(n) if j not in a_pin]
+    S, B = sorted(tau_pin), sorted(box)
+    SB = S + B
+    a_T = np.array([a_pin[j] for j in T])
+    Ainv = np.linalg.inv(M[np.ix_(SB, F)])
+    E, e = np.zeros((n, len(SB))), np.zeros(n)         # a = E tau_SB + e
+    E[F] = Ainv
+    e[F] = -Ainv @ (h[SB] + M[np.ix_(SB, T)] @ a_T)
+    e[T] = a_T
+    RE, r0 = R @ E, t - R @ e
+    tau_S = np.array([tau_pin[j] for j in S])
+    rhs = r0 - RE[:, : len(S)] @ tau_S
+    if B:
+        lo, hi = np.array([box[j][0] for j in B]), np.array([box[j][1] for j in B])
+        tau_B = lsq_linear(RE[:, len(S):], rhs, bounds=(lo, hi), method="bvls", tol=1e-14).x
+    else:
+        tau_B = np.zeros(0)
+    return E @ np.concatenate([tau_S, tau_B]) + e
+
+
+def random_pinned_program(robot, rng, dt=1e-3):
+    """A state, a feasible point a* and limits built around it (so feasible by construction).
+
+    Some joints have their torque pinned at tau*_j (tau_min = tau_max or i_min = i_max),
+    some their acceleration (v_min = v_max = v + dt a*_j, or q_min = q_max at q + dt v +
+    dt^2/2 a*_j), some a torque box that contains tau*_j, often with tau*_j on an edge.
+    Returns the id_qp keyword arguments and (tau_pin, box, a_pin) for the reference.
+    """
+    n = robot.nv
+    while True:
+        q, v = random_state(robot, rng)
+        M, h = robot.dynamics(q, v)
+        a_star = rng.normal(0, 10, n)
+        tau_star = M @ a_star + h
+        perm, SB = rng.permutation(n), rng.permutation(n)
+        cut = rng.integers(0, n)
+        T, F, SB = perm[:cut], np.sort(perm[cut:]), SB[: n - cut]
+        if np.linalg.cond(M[np.ix_(SB, F)]) < 1e6:
+            break
+    S, B = np.split(SB, [rng.integers(1, SB.size + 1)])
+    k_tau = rng.uniform(0.05, 0.5, n)
+    lim = {name: np.full(n, -np.inf if name.endswith("min") else np.inf) for name in BOUNDS}
+    tau_pin, box, a_pin = {}, {}, {}
+    for j in S:
+        kind = rng.choice(["tau", "i"])
+        value = tau_star[j] * (k_tau[j] if kind == "i" else 1.0)
+        lim[f"{kind}_min"][j] = lim[f"{kind}_max"][j] = value
+        tau_pin[j] = value / (k_tau[j] if kind == "i" else 1.0)
+    for j in B:
+        below, above = rng.permutation([rng.choice([0.0, 5.0, 50.0]), rng.choice([5.0, 50.0])])
+        lo, hi = tau_star[j] - below, tau_star[j] + above
+        lim["tau_min"][j], lim["tau_max"][j] = lo, hi
+        box[j] = lo, hi
+    for j in T:
+        if rng.random() < 0.5:
+            lim["v_min"][j] = lim["v_max"][j] = v[j] + dt * a_star[j]
+            a_pin[j] = (lim["v_max"][j] - v[j]) / dt
+        else:
+            lim["q_min"][j] = lim["q_max"][j] = q[j] + dt * v[j] + dt**2 / 2 * a_star[j]
+            a_pin[j] = (lim["q_max"][j] - q[j] - dt * v[j]) * 2 / dt**2
+    kw = dict(lim, k_tau=k_tau, v=v, q=q, dt=dt)
+    return q, v, M, h, a_star, kw, (tau_pin, box, a_pin)
+
+
+@pytest.mark.parametrize("robot_name, count", [("arm2r", 800), ("ur5", 300)])
+def test_random_equal_bounds_match_torque_space_least_squares(robot_name, count, request, rng):
+    """Thousands of programs with pinned torques, currents, velocities, positions (feasible by
+    construction): id_qp is optimal and equals scipy's BVLS on the torques; the pins hold."""
+    robot = request.getfixturevalue(robot_name)
+    n, binding = robot.nv, 0
+    for _ in range(count):
+        q, v, M, h, a_star, kw, pins = random_pinned_program(robot, rng)
+        a_des = a_star + rng.normal(0, 30, n)
+        res = id_qp(M, h, a_des, **kw)
+        assert res.status == "optimal"
+        ref = torque_space_reference(M, h, np.eye(n), a_des, *pins)
+        scale = 1.0 + np.abs(ref).max()
+        np.testing.assert_allclose(res.dv, ref, rtol=0, atol=1e-6 * scale)
+        tau_pin, box, a_pin = pins
+        S, T, B = list(tau_pin), list(a_pin), list(box)
+        np.testing.assert_allclose(res.tau[S], list(tau_pin.values()), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(res.dv[T], list(a_pin.values()), rtol=1e-9, atol=1e-6)
+        binding += bool(res.active["tau_min"][B].any() or res.active["tau_max"][B].any())
+    assert binding >= count // 10, "the boxes must bind in a good share of the programs"
+
+
+def test_random_equal_bounds_in_tsid_match_torque_space_least_squares(ur5, arm2r, rng):
+    w_t, w_p = 1.0, 1e-2
+    for robot, count in ((ur5, 200), (arm2r, 100)):
+        n = robot.nv
+        for _ in range(count):
+            q, v, M, h, a_star, kw, pins = random_pinned_program(robot, rng)
+            J, dJv = robot.jacobian(q), robot.dJv(q, v)
+            xdd, a_p = J @ a_star + dJv + rng.normal(0, 20, J.shape[0]), rng.normal(0, 5, n)
+            res = tsid_qp(M, h, J, dJv, xdd, a_p, w_task=w_t, w_posture=w_p, **kw)
+            assert res.status == "optimal"
+            R = np.vstack([np.sqrt(w_t) * J, np.sqrt(w_p) * np.eye(n)])
+            t = np.concatenate([np.sqrt(w_t) * (xdd - dJv), np.sqrt(w_p) * a_p])
+            ref = torque_space_reference(M, h, R, t, *pins)
+            np.testing.assert_allclose(res.dv, ref, rtol=0, atol=1e-6 * (1.0 + np.abs(ref).max()))
+
+
+def kkt_equality(H, g, A, r):
+    """min 1/2 x^T H x - g^T x subject to A x = r: one linear solve of the KKT system (numpy)."""
+    k = A.shape[0]
+    K = np.block([[H, A.T], [A, np.zeros((k, k))]])
+    return np.linalg.solve(K, np.concatenate([g, r]))[: H.shape[0]]
+
+
+@pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
+def test_equalities_alone_match_the_kkt_solution(robot_name, request, rng):
+    """Fewer pins than joints and no other limit: the KKT system, solved directly."""
+    robot = request.getfixturevalue(robot_name)
+    n, dt = robot.nv, 1e-3
+    for _ in range(150):
+        q, v = random_state(robot, rng)
+        M, h = robot.dynamics(q, v)
+        S = rng.choice(n, rng.integers(1, n + 1), replace=False)
+        T = rng.choice(np.setdiff1d(np.arange(n), S), rng.integers(0, n - S.size + 1), replace=False)
+        tau_b, v_b = rng.normal(0, 50, S.size), v[T] + dt * rng.normal(0, 10, T.size)
+        tau_min, tau_max, v_min, v_max = (np.full(n, s * np.inf) for s in (-1, 1, -1, 1))
+        tau_min[S] = tau_max[S] = tau_b
+        v_min[T] = v_max[T] = v_b
+        a_des = rng.normal(0, 30, n)
+        res = id_qp(M, h, a_des, tau_min, tau_max, v=v, v_min=v_min, v_max=v_max, dt=dt)
+        A = np.vstack([M[S], np.eye(n)[T]])
+        ref = kkt_equality(np.eye(n), a_des, A, np.concatenate([tau_b - h[S], (v_b - v[T]) / dt]))
+        assert res.status == "optimal"
+        np.testing.assert_allclose(res.dv, ref, rtol=0, atol=1e-8 * (1.0 + np.abs(ref).max()))
+        assert res.kkt_residual < 1e-6
+        assert res.active["tau_min"][S].all() and res.active["v_max"][T].all()
+
+
+def test_passive_joint_in_the_loop_keeps_zero_torque(arm2r, ur5):
+    """A passive joint (tau_min = tau_max = 0) through IDQPController.policy and simulate."""
+    for robot, j in ((arm2r, 1), (ur5, 4)):
+        n = robot.nv
+        tau_min, tau_max = -np.asarray(robot.tau_max, float), np.asarray(robot.tau_max, float).copy()
+        tau_min[j] = tau_max[j] = 0.0
+        ctrl = IDQPController(robot, tau_min, tau_max)
+        q0 = np.full(n, 0.3)
+        policy = ctrl.policy(q0 + 0.2, 100.0, 20.0, record=True)
+        log = simulate(robot, policy, q0, np.zeros(n), T=0.3)
+        assert np.abs(log.tau[:, j]).max() < 1e-9
+        assert all(res.status == "optimal" and res.active["tau_min"][j] for _, res in policy.results)
+        M, h = robot.M(log.q[100]), robot.h(log.q[100], log.v[100])
+        _, res = policy.results[100]
+        np.testing.assert_allclose(res.tau, id_qp(M, h, res.dv, tau_min, tau_max).tau, atol=1e-9)
+
+
+def test_locked_joint_in_the_loop_does_not_move(arm2r, ur5):
+    """A locked joint (v_min = v_max = 0) under torque limits: its velocity stays 0."""
+    dt = 1e-3
+    for robot, j in ((arm2r, 0), (ur5, 2)):
+        n = robot.nv
+        v_lock = np.where(np.arange(n) == j, 0.0, np.inf)
+        ctrl = IDQPController(robot, -robot.tau_max, robot.tau_max, v_min=-v_lock, v_max=v_lock, dt=dt)
+        q0 = np.full(n, -0.4)
+        log = simulate(robot, ctrl.policy(q0 + 0.3, 100.0, 20.0), q0, np.zeros(n), T=0.3, dt=dt)
+        assert np.abs(log.v[:, j]).max() < 1e-9 and np.ptp(log.q[:, j]) < 1e-9
+        others = np.arange(n) != j
+        assert np.ptp(log.q[:, others], axis=0).min() > 0.05, "the other joints move"
+
+
+def test_diff_ik_with_held_joints_matches_bounded_least_squares(ur5, rng):
+    """v_max = 0 on some joints (and q limits that pin others) in diff_ik('qp'): never a raw error."""
+    dt, lam = 0.01, 0.05
+    for _ in range(1000):
+        q = rng.uniform(-1, 1, 6)
+        J, xdot = ur5.jacobian(q), rng.normal(0, 1.0, 3)
+        v_max = rng.uniform(0.2, 1.0, 6)
+        v_max[rng.choice(6, rng.integers(1, 4), replace=False)] = 0.0
+        q_min, q_max = q - rng.uniform(0, 0.01, 6), q + rng.uniform(0, 0.01, 6)
+        pin_q = rng.choice(6)
+        q_min[pin_q] = q_max[pin_q] = q[pin_q] + dt * rng.uniform(-v_max[pin_q], v_max[pin_q])
+        u = diff_ik(J, xdot, "qp", damping=lam, q=q, q_min=q_min, q_max=q_max, v_max=v_max, dt=dt)
+        lo, hi = np.maximum(-v_max, (q_min - q) / dt), np.minimum(v_max, (q_max - q) / dt)
+        fixed = lo == hi
+        A = np.vstack([J, lam * np.eye(6)])
+        rhs = np.concatenate([xdot, np.zeros(6)]) - A[:, fixed] @ lo[fixed]
+        ref = lo.copy()
+        ref[~fixed] = lsq_linear(A[:, ~fixed], rhs, bounds=(lo[~fixed], hi[~fixed]), method="bvls",
+                                 tol=1e-14).x
+        np.testing.assert_allclose(u, ref, rtol=0, atol=1e-7)
+        np.testing.assert_array_equal(u[fixed], lo[fixed])          # held exactly
+
+
+# -- infeasible by construction -----------------------------------------------------------------
+def acceleration_range(M, h, lo, hi, j):
+    """The interval of a_j = (M^-1 (tau - h))_j over the torque box lo <= tau <= hi (exact)."""
+    row = np.linalg.inv(M)[j]
+    return row @ np.where(row > 0, lo, hi) - row @ h, row @ np.where(row > 0, hi, lo) - row @ h
+
+
+@pytest.mark.parametrize("robot_name, tau_max", [("arm2r", [400.0, 150.0]), ("ur5", None)])
+def test_pins_beyond_the_torque_box_are_infeasible_and_agree_with_an_lp(robot_name, tau_max, request, rng):
+    """A joint's acceleration pinned outside what the torque box can give: infeasible, by construction
+    (the exact range of a_j over the box) and by scipy's LP feasibility test; inside: optimal."""
+    robot = request.getfixturevalue(robot_name)
+    n, dt = robot.nv, 1e-3
+    tau_max = np.asarray(robot.tau_max if tau_max is None else tau_max, float)
+    outcomes = {True: 0, False: 0}
+    for _ in range(100):
+        q, v = random_state(robot, rng)
+        M, h = robot.M(q), robot.h(q, v)
+        j = rng.integers(n)
+        a_lo, a_hi = acceleration_range(M, h, -tau_max, tau_max, j)
+        inside = rng.random() < 0.5
+        width = a_hi - a_lo
+        a_pin = rng.uniform(a_lo + 0.01 * width, a_hi - 0.01 * width) if inside else \
+            rng.choice([a_lo - 0.01 * width, a_hi + 0.01 * width])
+        v_b = np.full(n, np.inf)
+        v_b[j] = v[j] + dt * a_pin
+        kw = dict(v=v, v_min=np.where(np.isinf(v_b), -np.inf, v_b), v_max=v_b, dt=dt)
+        lp = linprog(np.zeros(n), A_ub=np.vstack([M, -M]), b_ub=np.concatenate([tau_max - h, tau_max + h]),
+                     A_eq=np.eye(n)[[j]], b_eq=[(v_b[j] - v[j]) / dt], bounds=(None, None), method="highs")
+        assert (lp.status == 0) == inside
+        for res in (id_qp(M, h, rng.normal(0, 30, n), -tau_max, tau_max, **kw),
+                    tsid_qp(M, h, robot.jacobian(q), robot.dJv(q, v), rng.normal(0, 3, robot.jacobian(q).shape[0]),
+                            None, -tau_max, tau_max, **kw)):
+            assert res.status == ("optimal" if inside else "infeasible")
+            assert (res.tau is None) == (not inside)
+        outcomes[inside] += 1
+        if not inside:
+            with pytest.raises(QPInfeasible):
+                id_qp(M, h, np.zeros(n), -tau_max, tau_max, raise_on_infeasible=True, **kw)
+    assert min(outcomes.values()) >= 30
+
+
+def test_inconsistent_pins_are_infeasible_never_a_raw_solver_error(arm2r, ur5, rng):
+    """Every torque pinned and one acceleration pinned elsewhere; current above torque; the controllers."""
+    dt = 1e-3
+    for robot in (arm2r, ur5):
+        n = robot.nv
+        for _ in range(50):
+            q, v = random_state(robot, rng)
+            M, h = robot.M(q), robot.h(q, v)
+            tau = rng.normal(0, 20, n)
+            a = np.linalg.solve(M, tau - h)
+            v_b = v + dt * (a + rng.choice([-1.0, 1.0], n) * rng.uniform(1.0, 10.0, n))
+            kw = dict(v=v, v_min=v_b, v_max=v_b, dt=dt)
+            assert id_qp(M, h, np.zeros(n), tau, tau, **kw).status == "infeasible"
+            assert id_qp(M, h, np.zeros(n), tau, tau, v=v, v_min=v + dt * a, v_max=v + dt * a,
+                         dt=dt).status == "optimal"                  # the consistent pins
+            # current limits above the torque limits on one joint: tau_j >= 10 and tau_j <= 5
+            k_tau, j = np.full(n, 0.1), rng.integers(n)
+            i_min = np.where(np.arange(n) == j, 1.0, -np.inf)
+            tau_max = np.where(np.arange(n) == j, 5.0, np.inf)
+            assert id_qp(M, h, np.zeros(n), None, tau_max, k_tau=k_tau, i_min=i_min).status == "infeasible"
+        ctrl = IDQPController(robot, tau, tau, v_min=v_b, v_max=v_b, dt=dt)
+        assert ctrl(q, v, np.zeros(n)).status == "infeasible"
+        with pytest.raises(QPInfeasible, match="admit no acceleration"):
+            simulate(robot, ctrl.policy(q, 10.0, 5.0), q, v, T=0.01, dt=dt)
+        tsid = TSIDController(robot, tau, tau, v_min=v_b, v_max=v_b, dt=dt, raise_on_infeasible=True)
+        with pytest.raises(QPInfeasible):
+            tsid(q, v, np.zeros(robot.jacobian(q).shape[0]))
+
+
+def test_velocity_and_position_bounds_meeting_on_one_joint(ur5, rng):
+    """v_min and q_max give the same bound on a_j from opposite sides: a_j is pinned through two
+    different limits at this state; the program is optimal with a_j at that value."""
+    dt, n = 1e-3, ur5.nv
+    for _ in range(200):
+        q, v = random_state(ur5, rng)
+        M, h = ur5.dynamics(q, v)
+        j, a_b = rng.integers(n), rng.normal(0, 50)
+        v_min, q_max = np.full(n, -np.inf), np.full(n, np.inf)
+        v_min[j], q_max[j] = v[j] + dt * a_b, q[j] + dt * v[j] + dt**2 / 2 * a_b
+        a_des = rng.normal(0, 100, n)
+        res = id_qp(M, h, a_des, v=v, v_min=v_min, q=q, q_max=q_max, dt=dt)
+        assert res.status == "optimal"
+        expected = a_des.copy()
+        expected[j] = a_b                                  # G = I: the other joints keep a_des
+        np.testing.assert_allclose(res.dv, expected, rtol=1e-9, atol=1e-6)
+
+
+def test_skipping_the_qp_when_a_des_meets_every_limit_gives_the_qp_answer(ur5, rng):
+    """When M a_des + h is within the limits the program returns it without quadprog
+    (iterations 0); quadprog itself, called on the same program built here, agrees."""
+    tau_max, dt = np.asarray(ur5.tau_max, float), 1e-3
+    ctrl = IDQPController(ur5, -tau_max, tau_max, v_min=-ur5.v_max, v_max=ur5.v_max, dt=dt)
+    skipped = solved = 0
+    for _ in range(200):
+        q, v = random_state(ur5, rng)
+        M, h = ur5.dynamics(q, v)
+        a_des = rng.normal(0, rng.choice([5.0, 200.0]), 6)
+        res = ctrl(q, v, a_des)
+        CT = np.vstack([M, -M, np.eye(6), -np.eye(6)])      # tau >= -tau_max, -tau >= -tau_max, v box
+        b = np.concatenate([-tau_max - h, -tau_max + h, (-ur5.v_max - v) / dt, (v - ur5.v_max) / dt])
+        x, f, *_ = quadprog.solve_qp(np.eye(6), a_des, CT.T, b)
+        np.testing.assert_allclose(res.dv, x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.tau, M @ x + h, rtol=0, atol=1e-8)
+        assert res.cost == pytest.approx(2 * f + a_des @ a_des, abs=1e-8)
+        feasible = bool(np.all(CT @ a_des >= b))
+        assert (res.iterations == 0) == feasible
+        if feasible:
+            np.testing.assert_array_equal(res.dv, a_des)
+            assert res.cost == 0.0 and res.kkt_residual == 0.0
+            assert not any(res.active[name].any() for name in BOUNDS)
+        skipped += feasible
+        solved += not feasible
+    assert skipped >= 50 and solved >= 50
