@@ -1,12 +1,12 @@
 """nbgrader configuration of the tsidedu course; this folder is the course root.
 
-Layout (SPEC section 2), paths relative to this folder:
+Layout, paths relative to this folder:
   ../solutions/NN_name/NN_name.ipynb   instructor sources (nbgrader "source")
   ../lectures/NN_name/NN_name.ipynb    student release (nbgrader "release", committed)
-  submitted/<student>/NN_name/NN_name.ipynb   submissions (here: the bundled sample class)
+  submitted/<student>/NN_name/NN_name.ipynb   submissions (`make samples` writes a sample class; git-ignored)
   autograded/, feedback/, gradebook.db, grades.csv   grading outputs (git-ignored)
 
-`make release|grade|validate` drive nbgrader through tsidedu.course with this file;
+`make release|grade|validate` drive nbgrader through tsidedu.instructor with this file;
 plain nbgrader commands work too when run from this folder, e.g.
 `nbgrader generate_assignment 01_dc_motor --force` (the venv's bin/ must be on PATH:
 nbgrader calls the `alembic` executable when it opens the gradebook).
@@ -27,39 +27,54 @@ c.CourseDirectory.feedback_directory = "feedback"
 c.CourseDirectory.db_url = f"sqlite:///{HERE / 'gradebook.db'}"
 
 # The assignments: every ../solutions/NN_name/NN_name.ipynb (01_dc_motor, 04_computed_torque, ...).
-# tsidedu.course releases, grades and validates exactly this list.
+# tsidedu.instructor releases, grades and validates exactly this list.
 c.TsideduCourse.assignments = sorted(
     nb.parent.name for nb in (HERE / c.CourseDirectory.source_directory).glob("[0-9][0-9]_*/*.ipynb")
     if nb.stem == nb.parent.name)
 
-# Execution (autograde, validate): the python3 kernel of the environment nbgrader runs in.
-# Every lecture runs top to bottom in < 60 s (SPEC section 3); a cell still busy after
-# 120 s is a student's infinite loop: nbgrader interrupts it, the cell scores 0, the next ones run.
+# Execution (grade, validate): the python3 kernel of the environment, each kernel sandboxed
+# (tsidedu/instructor/sandbox.py: bubblewrap, user tsidedu-grader, no network, hard limits).
+# Every lecture runs top to bottom in < 60 s; a cell still busy after 120 s is interrupted and
+# scores 0 (one that ignores the interrupt is killed with its kernel), the next ones run.
 c.Execute.kernel_name = "python3"
 c.Execute.timeout = 120
 c.Execute.startup_timeout = 120
 c.Execute.interrupt_on_timeout = True
+c.Execute.iopub_timeout = 10           # s after an interrupt before the kernel counts as unresponsive
 c.Execute.error_on_timeout = {
     "ename": "CellTimeoutError",
     "evalue": "the cell was still running after the time limit (an infinite loop?) and was interrupted",
     "traceback": ["CellTimeoutError: the cell was still running after the time limit (an infinite loop?) "
                   "and was interrupted; the cells after it ran"]}
-# Each kernel limits its address space (a MemoryError in the cell, not the machine's OOM killer;
-# TSIDEDU_KERNEL_MEMORY bytes, 4 GiB by default) and imports tsidedu.grading before any student code.
-c.Execute.extra_arguments = ["--HistoryManager.hist_file=:memory:",
-                             "--IPKernelApp.exec_lines=from tsidedu._sandbox import limit_kernel; limit_kernel()"]
+# The kernel imports tsidedu.grading before any student code runs.
+c.Execute.extra_arguments = ["--HistoryManager.hist_file=:memory:", "--IPKernelApp.exec_lines=import tsidedu.grading"]
+# Hard limits of each grading kernel (the student cannot raise them).
+c.SandboxedKernelManager.memory = 4 * 1024**3          # bytes of address space (a MemoryError in the cell)
+c.SandboxedKernelManager.processes = 512               # processes and threads of the grading user
+c.SandboxedKernelManager.file_size = 64 * 1024**2      # bytes per file written
+c.SandboxedKernelManager.cpu_seconds = 900             # CPU seconds per kernel
+c.SandboxedKernelManager.tmp_size = 256 * 1024**2      # bytes of the private /tmp
+c.LimitOutput.max_lines = 1000          # lines of one cell's output kept in the autograded notebook,
+c.CapOutput.max_chars = 20000           # characters of one text output,
+c.CapOutput.max_bytes = 2 * 1024**2     # bytes of one image or other output
+c.OverwriteCells.add_missing_cells = True      # a deleted test cell is put back from the gradebook
 
-# Autograde that survives hostile submissions (tsidedu/_sandbox.py, README "Grading integrity"):
-# nbgrader's preprocessors, with RobustExecute (a cell that kills the kernel -- os._exit, a
-# segfault -- scores 0 and the next cells run in a fresh kernel) and CapOutput (characters per output).
+# Plain `nbgrader autograde` (run from this folder) executes with the same sandboxed kernels;
+# `tsidedu grade` runs the sanitize and record steps itself around its jobs.
 from nbconvert.preprocessors import ClearMetadataPreprocessor  # noqa: E402
-from nbgrader.preprocessors import (AssignLatePenalties, CheckCellMetadata, IgnorePattern,  # noqa: E402
-                                    LimitOutput, SaveAutoGrades)
+from nbgrader.preprocessors import AssignLatePenalties, CheckCellMetadata, IgnorePattern, LimitOutput, SaveAutoGrades  # noqa: E402
 
-from tsidedu._sandbox import CapOutput, RobustExecute  # noqa: E402
+from tsidedu.instructor.execute import CapOutput, RobustExecute  # noqa: E402
 
 c.Autograde.autograde_preprocessors = [RobustExecute, IgnorePattern, ClearMetadataPreprocessor, LimitOutput,
                                        CapOutput, SaveAutoGrades, AssignLatePenalties, CheckCellMetadata]
-c.LimitOutput.max_lines = 1000          # lines of one cell's output kept in the autograded notebook,
-c.CapOutput.max_chars = 20000           # and characters of one output
-c.OverwriteCells.add_missing_cells = True      # a deleted test cell is put back from the gradebook
+
+# Instructor-only cells (e.g. the answers to a lecture's "What to try", tagged "instructor")
+# stay in ../solutions: the release drops them before nbgrader's own preprocessors run.
+from nbconvert.preprocessors import TagRemovePreprocessor  # noqa: E402
+from nbgrader.converters import GenerateAssignment  # noqa: E402
+
+c.GenerateAssignment.preprocessors = [TagRemovePreprocessor,
+                                      *GenerateAssignment.class_traits()["preprocessors"].default()]
+c.TagRemovePreprocessor.enabled = True
+c.TagRemovePreprocessor.remove_cell_tags = {"instructor"}

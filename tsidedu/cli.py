@@ -1,52 +1,135 @@
-"""Command line: ``tsidedu demo NAME``, ``tsidedu release``, ``tsidedu grade``, ``tsidedu validate``.
+"""tsidedu command line: lecture demos, and the instructor's release, validate, grade, samples and student edition.
 
-Also ``python -m tsidedu ...``. Each sub-command lives in the module named after it
-holds: demos in :mod:`tsidedu.demos`, the nbgrader pipeline in :mod:`tsidedu.course`.
+Also ``python -m tsidedu ...``; ``tsidedu COMMAND --help`` lists each command's arguments,
+choices and defaults. Demos live in :mod:`tsidedu.demos`, the instructor commands in
+:mod:`tsidedu.instructor` (not part of the student edition).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+DESCRIPTION = "tsidedu: lecture demos, and the instructor's release, validate, grade, samples and student edition."
+EPILOG = """examples:
+  tsidedu demo ur5-circle
+  tsidedu release 01_dc_motor
+  tsidedu validate 01_dc_motor 04_computed_torque
+  tsidedu grade 01_dc_motor --student alice --student bob
+  tsidedu student --out build"""
 
 
 def _demo(args):
     from . import demos
 
-    return demos.run(**vars(args))
+    return demos.run(args.name, out=args.out)
 
 
-def _course(action):
+def _lectures():
+    """Lecture names of the course in the current folder (the choices of release/validate/grade)."""
+    try:
+        from .instructor.course import load
+
+        return load("course").assignments
+    except (ImportError, ValueError):
+        return []
+
+
+def _instructor(action):
     def run(args):
-        from . import course
-
-        return getattr(course, action)(**vars(args))
-
+        try:
+            from .instructor import course, grade, samples
+        except ImportError:
+            sys.exit(f"tsidedu {action}: the instructor commands are not part of the student edition")
+        if action == "grade":
+            return grade.grade(args.course, args.lectures, args.student, workers=args.workers,
+                               scheduler=args.scheduler, unsafe_no_sandbox=args.unsafe_no_sandbox)
+        if action == "samples":
+            for path in samples.make_samples(args.course):
+                print(course.rel(path))
+            return 0
+        return getattr(course, action)(args.course, args.lectures)
     return run
 
 
+def _student(args):
+    try:
+        from .instructor import edition
+    except ImportError:
+        sys.exit("tsidedu student: the instructor commands are not part of the student edition")
+    return edition.main(args.out)
+
+
+class _Lectures(argparse.Action):
+    """Lecture names, checked against the course's (an unknown one is an argparse error)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        known = _lectures()
+        wrong = [v for v in values if known and v not in known]
+        if wrong:
+            parser.error(f"unknown lecture {wrong[0]!r} (choose from {', '.join(known)})")
+        setattr(namespace, self.dest, values)
+
+
 def build_parser():
-    """The argument parser (sub-commands demo, release, grade, validate)."""
-    parser = argparse.ArgumentParser(prog="tsidedu", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run a lecture demo (headless-safe)")
-    demo.add_argument("name", nargs="?", default="2r-computed-torque")
-    demo.add_argument("--out", default="build", help="folder for the PNG/HTML outputs")
+    """The argument parser: demo, release, validate, grade, samples, student."""
+    from .demos import DEMOS
+
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(prog="tsidedu", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    demo = sub.add_parser("demo", help="run a lecture demo (headless-safe)", formatter_class=fmt,
+                          description="Simulate a demo, show it in meshcat, write OUT/NAME.html and OUT/NAME.png.")
+    demo.add_argument("name", nargs="?", default="2r-computed-torque", choices=sorted(DEMOS),
+                      help="the demo (default: 2r-computed-torque): "
+                           + "; ".join(f"{d.name}: {d.summary}" for d in DEMOS.values()))
+    demo.add_argument("--out", default="build", help="folder for the PNG/HTML outputs (default: build)")
     demo.set_defaults(func=_demo)
-    for action, text in [("release", "generate lectures/ from solutions/ with nbgrader"),
-                         ("grade", "autograde course/submitted, feedback, grades.csv"),
-                         ("validate", "solutions pass, the release fails every graded test")]:
-        p = sub.add_parser(action, help=text)
-        p.add_argument("--course", default="course", help="nbgrader course root")
-        p.set_defaults(func=_course(action))
+    lectures = ", ".join(_lectures()) or "every solutions/NN_name"
+    for action, text in [("release", "generate lectures/NN_name from solutions/NN_name with nbgrader"),
+                         ("validate", "solutions pass every graded test, the release fails every one"),
+                         ("grade", "autograde course/submitted in the sandbox: feedback, grades.csv, score table")]:
+        p = sub.add_parser(action, help=text, description=text, formatter_class=fmt)
+        p.add_argument("lectures", nargs="*", metavar="LECTURE", action=_Lectures,
+                       help=f"lectures to {action} (default: all): {lectures}")
+        p.add_argument("--course", default="course", help="nbgrader course root (default: course)")
+        p.set_defaults(func=_instructor(action))
+    grade = sub.choices["grade"]
+    grade.add_argument("--student", action="append", default=[], metavar="ID",
+                       help="grade only this student (repeatable; default: every folder of course/submitted)")
+    grade.add_argument("--workers", type=_positive, default=1,
+                       help=f"parallel workers (default: 1; this machine has {os.cpu_count()} cores)")
+    grade.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="a Dask scheduler, e.g. tcp://HOST:8786 (default: this machine)")
+    grade.add_argument("--unsafe-no-sandbox", action="store_true",
+                       help="run kernels without the bubblewrap sandbox (a trusted class only; said in the "
+                            "report; default: sandboxed, and grade refuses to run without bubblewrap)")
+    samples = sub.add_parser("samples", help="write the sample class into course/submitted", formatter_class=fmt,
+                             description="Write course/submitted/<student>/NN_name for the sample students "
+                                         "(corrupt, import_error, perfect, two_wrong, untouched).")
+    samples.add_argument("--course", default="course", help="nbgrader course root (default: course)")
+    samples.set_defaults(func=_instructor("samples"))
+    student = sub.add_parser("student", help="write the student edition (no solutions) and its zip",
+                             formatter_class=fmt,
+                             description="Write OUT/tsidedu-student/ (lectures/, the package without instructor "
+                                         "parts, environment.txt, README.md, Makefile) and OUT/tsidedu-student.zip.")
+    student.add_argument("--out", default="build", help="folder the edition and its zip go to (default: build)")
+    student.set_defaults(func=_student)
     return parser
+
+
+def _positive(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive number of workers, got {text}")
+    return value
 
 
 def main(argv=None):
     """Entry point of the ``tsidedu`` console script."""
     args = build_parser().parse_args(argv)
-    func = args.__dict__.pop("func")
-    args.__dict__.pop("command")
-    return func(args) or 0
+    return args.func(args) or 0
 
 
 if __name__ == "__main__":

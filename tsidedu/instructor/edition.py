@@ -1,0 +1,125 @@
+"""The student edition (``tsidedu student --out DIR``, ``make student``) and the package grading kernels import.
+
+:func:`student_edition` writes ``DIR/tsidedu-student/`` and ``DIR/tsidedu-student.zip`` (for an
+LMS) holding what students get and nothing else:
+
+- ``lectures/`` -- the released notebooks (solutions replaced by stubs, hidden tests removed);
+- ``tsidedu/`` -- the package without its instructor-only parts (:data:`INSTRUCTOR_ONLY`:
+  this subpackage, the ``tsidedu.course`` facade);
+- ``environment.txt``, ``README.md`` (how to work and check), ``Makefile`` (``make lab``,
+  ``make test`` = ``nbgrader validate`` of the lectures, the Validate button's check).
+
+Never ``solutions/``, hidden tests, ``course/`` (submissions, gradebook, grades). The kernels of
+a grading run import the same package files (:func:`kernel_package`), as a read-only copy.
+"""
+from __future__ import annotations
+
+import shutil
+import zipfile
+from pathlib import Path
+
+import tsidedu
+
+from .execute import package_archive
+
+__all__ = ["student_edition", "package_files", "kernel_package", "INSTRUCTOR_ONLY"]
+
+PACKAGE = Path(tsidedu.__file__).resolve().parent
+REPO = PACKAGE.parent
+INSTRUCTOR_ONLY = ("instructor", "course.py")
+EDITION = "tsidedu-student"
+
+README = """\
+# tsidedu — robot motion control: the student edition
+
+The lectures of the course as notebooks, and the `tsidedu` package they use.
+
+1. `make lab` (the first run creates `.venv` and installs `environment.txt`, Python 3.11) starts
+   JupyterLab on 127.0.0.1; open the `http://127.0.0.1:8888/lab?token=…` link it prints.
+2. Open `lectures/01_dc_motor/01_dc_motor.ipynb` (or any lecture) and run it top to bottom.
+3. In each exercise cell replace `raise NotImplementedError()` with your code, then run the test
+   cell below it: a failing test says what is wrong and where.
+4. Before you submit, press **Validate** in the notebook toolbar, or run
+   `make test LECTURE=01_dc_motor` (all lectures: `make test`): it runs the notebook the way the
+   grader does and lists the tests that still fail. At grading, hidden tests check your
+   functions again on fresh random inputs.
+5. Don't edit or delete the read-only cells, keep the file name, and submit the `.ipynb`.
+"""
+
+MAKEFILE = """\
+# tsidedu student edition: `make lab` to work, `make test` to check a lecture before submitting.
+PYTHON  ?= python3
+VENV    := .venv
+STAMP   := $(VENV)/.installed
+LECTURE ?= *
+
+.PHONY: lab test
+
+$(STAMP): environment.txt
+\ttest -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+\t$(VENV)/bin/python -m pip install -q -r environment.txt
+\ttouch $@
+
+lab: $(STAMP)   ## JupyterLab on 127.0.0.1 in this folder
+\tPYTHONPATH=$(CURDIR) $(VENV)/bin/jupyter lab --ip=127.0.0.1 --no-browser --ServerApp.root_dir=$(CURDIR)
+
+test: $(STAMP)  ## run your notebooks as the grader does; LECTURE=01_dc_motor checks one
+\tPYTHONPATH=$(CURDIR) $(VENV)/bin/nbgrader validate lectures/$(LECTURE)/$(LECTURE).ipynb
+"""
+
+
+def package_files(package=None):
+    """``{"tsidedu/<path>": bytes}`` of the package (``PACKAGE``) without :data:`INSTRUCTOR_ONLY` parts or caches."""
+    package = PACKAGE if package is None else package
+    files = {}
+    for path in sorted(Path(package).rglob("*")):
+        rel = path.relative_to(package)
+        if not path.is_file() or rel.parts[0] in INSTRUCTOR_ONLY or "__pycache__" in rel.parts \
+                or path.suffix in (".pyc", ".pyo"):
+            continue
+        files[f"tsidedu/{rel.as_posix()}"] = path.read_bytes()
+    return files
+
+
+def kernel_package():
+    """The package a grading kernel imports, as a :func:`~tsidedu.instructor.execute.package_archive`."""
+    return package_archive(package_files())
+
+
+def student_edition(out, repo=REPO):
+    """Write ``out/tsidedu-student/`` and ``out/tsidedu-student.zip``; return the folder.
+
+    Requires ``repo/lectures/`` to hold every lecture (``make release``). Replaces a previous edition.
+    """
+    repo, out = Path(repo).resolve(), Path(out).resolve()
+    lectures = sorted(p for p in (repo / "lectures").glob("[0-9][0-9]_*/*.ipynb") if p.stem == p.parent.name)
+    if not lectures:
+        raise ValueError(f"no released lectures in {repo / 'lectures'}: run `make release` first")
+    folder = out / EDITION
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    for nb in lectures:
+        (folder / "lectures" / nb.parent.name).mkdir(parents=True)
+        shutil.copy2(nb, folder / "lectures" / nb.parent.name / nb.name)
+    for name, data in package_files(repo / "tsidedu").items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_bytes(data)
+    shutil.copy2(repo / "environment.txt", folder / "environment.txt")
+    (folder / "README.md").write_text(README, encoding="utf-8")
+    (folder / "Makefile").write_text(MAKEFILE, encoding="utf-8")
+    with zipfile.ZipFile(out / f"{EDITION}.zip", "w", zipfile.ZIP_DEFLATED) as z:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                z.write(path, path.relative_to(out))
+    return folder
+
+
+def main(out="build", repo=REPO):
+    """``tsidedu student``: write the edition and print what it holds."""
+    folder = student_edition(out, repo)
+    files = [p for p in folder.rglob("*") if p.is_file()]
+    print(f"student edition: {folder} ({len(files)} files: "
+          f"{len(list(folder.glob('lectures/*/*.ipynb')))} lectures, the tsidedu package, environment.txt, "
+          f"README.md, Makefile) and {folder.parent / (EDITION + '.zip')}")
+    return 0

@@ -1,0 +1,262 @@
+"""Executing one submission: a job in, the executed notebook and its cell scores out.
+
+The expensive step of grading -- running a student's notebook -- is :func:`execute_submission`,
+a function of plain data that needs neither the course folder nor the gradebook, so that it
+can run in this process, a worker process or on a Dask worker:
+
+- :class:`Job` -- ``assignment``, ``student``, ``notebook`` (bytes of the sanitized notebook:
+  nbgrader's test cells restored, kernelspec reset, outputs cleared), ``files`` (the other files
+  of the submission folder, ``{relative path: bytes}``), ``package`` (a zip of the ``tsidedu``
+  package the kernel imports, unpacked read-only per job), ``config`` (a plain dict of traitlets
+  sections: ``Execute``, ``LimitOutput``, ``CapOutput``, ``SandboxedKernelManager``),
+  ``preprocessors`` (dotted class names, run in order), ``sandbox`` and ``max_notebook_bytes``;
+- :class:`Result` -- ``assignment``, ``student``, ``notebook`` (bytes of the executed notebook,
+  outputs capped), ``scores`` (``((grade_id, score, points), ...)``, nbgrader's
+  ``determine_grade``), ``seconds`` and ``why`` (why it was not executed, "" when it was).
+
+:func:`run_jobs` is the one place where the list of jobs of a grading run is executed (serially
+here; ``workers``/``scheduler`` are handed to ``tsidedu.instructor.jobs.run_jobs`` when that
+module exists). The gradebook is never touched here: the parent records the results.
+
+Preprocessors:
+
+- :class:`RobustExecute` -- nbgrader's ``Execute`` with the kernels of
+  :class:`~tsidedu.instructor.sandbox.SandboxedKernelManager`. A cell that kills its kernel
+  (``os._exit``, a segfault, the memory limit) or that is still busy after the interrupt that
+  follows the cell timeout (SIGINT ignored, a loop in C) gets an error output saying so and
+  scores 0; the kernel is killed with everything it started, and the next cells run in a fresh
+  kernel. Subclass it to change how cells run; the sandbox comes with the kernel manager.
+- :class:`CapOutput` -- every text output cut to ``max_chars`` characters and every other
+  output (images, HTML) dropped above ``max_bytes`` (nbgrader's ``LimitOutput`` counts lines).
+"""
+from __future__ import annotations
+
+import importlib
+import io
+import os
+import stat
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+import nbformat
+from nbclient.exceptions import CellTimeoutError, DeadKernelError
+from nbformat.v4 import new_output
+from nbgrader.preprocessors import Execute, NbGraderPreprocessor
+from nbgrader.utils import determine_grade, setenv
+from traitlets import Integer
+from traitlets.config import Config
+
+from .sandbox import SandboxedKernelManager
+
+__all__ = ["Job", "Result", "execute_submission", "run_jobs", "RobustExecute", "CapOutput",
+           "EXECUTE_PREPROCESSORS", "cell_scores", "package_archive"]
+
+DEAD_KERNEL = ("the kernel died while running this cell (os._exit, a crash, or memory exhaustion); "
+               "the cells after it ran in a fresh kernel, without what this notebook defined before")
+UNRESPONSIVE = ("the cell was still running after the time limit and ignored the interrupt (SIGINT "
+                "ignored, or a loop in C): its kernel was killed with everything it started; the cells "
+                "after it ran in a fresh kernel, without what this notebook defined before")
+EXECUTE_PREPROCESSORS = ("tsidedu.instructor.execute.RobustExecute", "nbgrader.preprocessors.IgnorePattern",
+                         "nbgrader.preprocessors.LimitOutput", "tsidedu.instructor.execute.CapOutput")
+MAX_NOTEBOOK_BYTES = 8 * 1024**2
+
+
+@dataclass
+class Job:
+    """One submission to execute (plain data; see the module docstring)."""
+
+    assignment: str
+    student: str
+    notebook: bytes
+    files: dict = field(default_factory=dict)
+    package: bytes = b""
+    config: dict = field(default_factory=dict)
+    preprocessors: tuple = EXECUTE_PREPROCESSORS
+    sandbox: bool = True
+    max_notebook_bytes: int = MAX_NOTEBOOK_BYTES
+
+
+@dataclass
+class Result:
+    """What comes back from one :class:`Job` (plain data; see the module docstring)."""
+
+    assignment: str
+    student: str
+    notebook: bytes = b""
+    scores: tuple = ()
+    seconds: float = 0.0
+    why: str = ""
+
+
+def execute_submission(job):
+    """Execute ``job.notebook`` in a fresh working folder, each kernel sandboxed; return a :class:`Result`.
+
+    Only the executed notebook (kernel messages, never files of the sandbox) comes back,
+    refused above ``job.max_notebook_bytes``.
+    """
+    start = time.perf_counter()
+    result = Result(job.assignment, job.student)
+    with tempfile.TemporaryDirectory(prefix="tsidedu-job-") as tmp:
+        work = Path(tmp) / "work" / job.assignment
+        work.mkdir(parents=True)
+        for name, data in job.files.items():
+            target = work / _relative(name)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+        config = Config(job.config)
+        config.SandboxedKernelManager.sandbox = job.sandbox
+        if job.package:
+            package = _unpack_read_only(job.package, Path(tmp) / "package") / "tsidedu"
+            config.SandboxedKernelManager.package = str(package)
+        try:
+            nb = nbformat.reads(job.notebook.decode("utf-8"), as_version=4)
+            resources = {"metadata": {"path": str(work)}}
+            with setenv(NBGRADER_EXECUTION="autograde"):
+                for name in job.preprocessors:
+                    nb, resources = _import(name)(config=config).preprocess(nb, resources)
+        except Exception as error:       # the submission is reported not graded, never lost
+            result.why = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"[:300]
+            result.seconds = time.perf_counter() - start
+            return result
+    text = (nbformat.writes(nb) + "\n").encode("utf-8")
+    result.seconds = time.perf_counter() - start
+    if len(text) > job.max_notebook_bytes:
+        result.why = (f"the executed notebook is {len(text) / 2**20:.1f} MiB, over the cap of "
+                      f"{job.max_notebook_bytes / 2**20:.1f} MiB")
+        return result
+    result.notebook, result.scores = text, cell_scores(nb)
+    return result
+
+
+def run_jobs(jobs, on_result=None, workers=1, scheduler=None):
+    """Execute ``jobs``; call ``on_result(job, result)`` in this process as each finishes; return the results.
+
+    The one call site of a grading run. Serial here; with ``workers != 1`` or a ``scheduler``
+    address the jobs go to ``tsidedu.instructor.jobs.run_jobs(jobs, on_result, workers, scheduler)``.
+    """
+    if workers != 1 or scheduler:
+        try:
+            from . import jobs as parallel
+        except ImportError:
+            raise ValueError("--workers/--scheduler need tsidedu.instructor.jobs (parallel grading), "
+                             "which this installation does not have; grade with --workers 1") from None
+        return parallel.run_jobs(jobs, on_result=on_result, workers=workers, scheduler=scheduler)
+    results = []
+    for job in jobs:
+        results.append(execute_submission(job))
+        if on_result is not None:
+            on_result(job, results[-1])
+    return results
+
+
+def cell_scores(nb):
+    """``((grade_id, score, points), ...)`` of the autograded test cells, nbgrader's ``determine_grade``."""
+    return tuple((cell.metadata.nbgrader.get("grade_id", "?"), *map(float, determine_grade(cell)))
+                 for cell in nb.cells if is_test(cell))
+
+
+def is_test(cell):
+    """An autograded test cell (graded, not an answer)."""
+    meta = cell.get("metadata", {}).get("nbgrader", {})
+    return cell.cell_type == "code" and meta.get("grade", False) and not meta.get("solution", False)
+
+
+def package_archive(files):
+    """Zip ``{"tsidedu/...": bytes}`` (the package a kernel imports) into bytes for :attr:`Job.package`."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
+        for name in sorted(files):
+            z.writestr(name, files[name])
+    return buffer.getvalue()
+
+
+def _unpack_read_only(archive, folder):
+    """Unpack a :func:`package_archive` into ``folder``, everything read-only; return ``folder``."""
+    with zipfile.ZipFile(io.BytesIO(archive)) as z:
+        for name in z.namelist():
+            target = folder / _relative(name)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(z.read(name))
+    for root, _dirs, files in os.walk(folder, topdown=False):
+        for name in files:
+            os.chmod(os.path.join(root, name), stat.S_IRUSR | stat.S_IRGRP | stat.S_IROTH)
+        os.chmod(root, 0o555)
+    return folder
+
+
+def _relative(name):
+    path = PurePosixPath(name)
+    if path.is_absolute() or ".." in path.parts or not path.parts:
+        raise ValueError(f"a job file must have a relative path inside the working folder, got {name!r}")
+    return Path(*path.parts)
+
+
+def _import(dotted):
+    module, _, name = dotted.rpartition(".")
+    return getattr(importlib.import_module(module), name)
+
+
+class RobustExecute(Execute):
+    """nbgrader's Execute on sandboxed kernels, killing and restarting a kernel a cell broke."""
+
+    def __init__(self, **kwargs):
+        kwargs.setdefault("kernel_manager_class", SandboxedKernelManager)
+        super().__init__(**kwargs)
+
+    def preprocess_cell(self, cell, resources, index):
+        try:
+            return super().preprocess_cell(cell, resources, index)
+        except DeadKernelError:
+            self.log.warning("cell %d killed the kernel: restarting it", index)
+            self._record(cell, "DeadKernelError", DEAD_KERNEL)
+        except CellTimeoutError:
+            self.log.warning("cell %d ignored the interrupt: killing its kernel", index)
+            self._record(cell, "CellTimeoutError", UNRESPONSIVE)
+        self._restart()
+        return cell, self.resources
+
+    @staticmethod
+    def _record(cell, ename, evalue):
+        cell.outputs.append(new_output("error", ename=ename, evalue=evalue, traceback=[f"{ename}: {evalue}"]))
+
+    def _restart(self):
+        """Kill the kernel (its whole sandbox) and start a fresh one with a new client."""
+        from jupyter_core.utils import run_sync
+
+        if self.kc is not None:
+            self.kc.stop_channels()
+        run_sync(self.km.restart_kernel)(now=True)
+        run_sync(self.async_start_new_kernel_client)()
+
+
+class CapOutput(NbGraderPreprocessor):
+    """Cut each text output to ``max_chars`` characters; drop other outputs above ``max_bytes``."""
+
+    max_chars = Integer(20000, help="maximum characters of one text output (-1: no limit)").tag(config=True)
+    max_bytes = Integer(2 * 1024**2, help="maximum size of one image/HTML output (-1: no limit)").tag(config=True)
+
+    def preprocess_cell(self, cell, resources, index):
+        if cell.cell_type != "code":
+            return cell, resources
+        for out in cell.get("outputs", []):
+            if out.get("output_type") == "stream":
+                out["text"] = self._cut(out.get("text", ""))
+            for mime, value in list(out.get("data", {}).items()):
+                if not isinstance(value, str):
+                    continue
+                if mime.startswith("text/"):
+                    out["data"][mime] = self._cut(value)
+                elif self.max_bytes >= 0 and len(value) > self.max_bytes:
+                    del out["data"][mime]
+                    out["data"].setdefault("text/plain", f"[{mime} output of {len(value)} bytes not kept, "
+                                                         f"the limit is {self.max_bytes}]")
+        return cell, resources
+
+    def _cut(self, text):
+        if self.max_chars < 0 or len(text) <= self.max_chars:
+            return text
+        return (text[: self.max_chars] + f"\n... [output cut: {len(text) - self.max_chars} more characters "
+                f"not kept, the limit is {self.max_chars}]\n")

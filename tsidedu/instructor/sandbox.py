@@ -1,0 +1,251 @@
+"""The grading kernel's sandbox: bubblewrap, an unprivileged user, hard resource limits.
+
+:class:`SandboxedKernelManager` is a jupyter_client kernel manager: every kernel an execute
+preprocessor starts through it (nbclient's ``kernel_manager_class``; :class:`RobustExecute
+<tsidedu.instructor.execute.RobustExecute>` and its subclasses use it by default) runs as
+
+    bwrap --unshare-all --die-with-parent --new-session  (mounts below)
+      prlimit --as=M:M --nproc=P:P --fsize=F:F --cpu=C:C --core=0:0
+        setpriv --reuid=tsidedu-grader --regid=tsidedu-grader --clear-groups
+                --inh-caps=-all --bounding-set=-all --no-new-privs
+          python -m ipykernel_launcher -f CONNECTION_FILE
+
+- **Files.** Read-only: ``/usr`` (and the ``/bin``, ``/lib``, ``/lib64``, ``/etc`` system
+  folders), the Python installation and the virtual environment, and the package the kernel
+  imports -- a read-only copy (``package``, put first on ``PYTHONPATH``), never the repository.
+  Writable: the notebook's working folder (``cwd``) and a private ``/tmp`` (a tmpfs of
+  ``tmp_size`` bytes). Nothing else exists in the sandbox: not the repository, ``solutions/``,
+  the gradebook, ``submitted/``, other students' folders, ``/root`` or ``/home``.
+- **Processes.** Its own PID namespace and a fresh ``/proc`` (the grader's processes are
+  invisible); ``--die-with-parent``: when the kernel manager kills the kernel (shutdown,
+  restart) every process the notebook started dies with it, ``setsid`` or not.
+- **Network.** Its own network namespace (loopback only). The kernel talks to the grader
+  over ZMQ's ``ipc`` transport, unix sockets in a private folder bound into the sandbox, so
+  no TCP port is opened and ipykernel's "running over TCP without encryption" warning is moot.
+- **Limits.** Hard = soft, set before the user switch, so the notebook cannot raise them:
+  address space ``memory`` bytes, ``processes`` (threads count; per user), ``file_size``
+  bytes per file, ``cpu_seconds`` of CPU time, no core dumps.
+- **User.** ``user`` (a system account without login, created by :func:`grader_user` when
+  missing and run as root). Without root, bwrap maps the caller's own user in a user namespace.
+
+Interrupts go over the control channel (``interrupt_request``): bwrap does not forward SIGINT.
+With ``sandbox = False`` (``tsidedu grade --unsafe-no-sandbox``, a trusted class) the kernel
+keeps the limits but runs as the grader's user with the grader's files in reach.
+"""
+from __future__ import annotations
+
+import os
+import pwd
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from jupyter_client.manager import AsyncKernelManager
+from traitlets import Bool, Integer, Unicode
+
+__all__ = ["SandboxedKernelManager", "GRADER_USER", "SandboxUnavailable", "check", "grader_user",
+           "INSTALL_HELP"]
+
+GRADER_USER = "tsidedu-grader"
+BWRAP = "/usr/bin/bwrap"
+INSTALL_HELP = ("install bubblewrap (Debian/Ubuntu: `apt-get install bubblewrap`) and grade as root, "
+                f"which creates the system user {GRADER_USER!r} on first use (or create it: "
+                f"`useradd --system --user-group --no-create-home --shell /usr/sbin/nologin {GRADER_USER}`); "
+                "for a trusted class only: `tsidedu grade --unsafe-no-sandbox`")
+SANDBOX_HOME = "/tmp"          # HOME, IPython and matplotlib folders live in the private /tmp
+PACKAGE_MOUNT = "/opt/tsidedu"  # the read-only package copy, first on PYTHONPATH
+SYSTEM = ("/usr", "/etc", "/bin", "/lib", "/lib64", "/sbin")
+
+
+class SandboxUnavailable(RuntimeError):
+    """The kernel sandbox cannot run on this machine; the message says how to install it."""
+
+
+def grader_user(name=GRADER_USER, create=True):
+    """``(uid, gid)`` of the grading user, created as a system account if missing (root only)."""
+    try:
+        entry = pwd.getpwnam(name)
+    except KeyError:
+        if not create or os.geteuid() != 0:
+            raise SandboxUnavailable(f"the grading user {name!r} does not exist; {INSTALL_HELP}") from None
+        subprocess.run(["useradd", "--system", "--user-group", "--no-create-home", "--home-dir", "/nonexistent",
+                        "--shell", "/usr/sbin/nologin", name], check=True, capture_output=True)
+        print(f"created the system user {name!r} that grading kernels run as", flush=True)
+        entry = pwd.getpwnam(name)
+    if entry.pw_uid == 0:
+        raise SandboxUnavailable(f"the grading user {name!r} must not be root")
+    return entry.pw_uid, entry.pw_gid
+
+
+def check(user=GRADER_USER):
+    """Raise :class:`SandboxUnavailable` unless a sandboxed process can start here.
+
+    Runs ``/bin/true`` through the same bwrap/prlimit/setpriv chain as a kernel.
+    """
+    if not os.access(BWRAP, os.X_OK):
+        raise SandboxUnavailable(f"the grading sandbox needs {BWRAP}: {INSTALL_HELP}")
+    for tool in ("prlimit", "setpriv"):
+        if shutil.which(tool) is None:
+            raise SandboxUnavailable(f"the grading sandbox needs `{tool}` (util-linux): {INSTALL_HELP}")
+    ids = grader_user(user) if os.geteuid() == 0 else None
+    with tempfile.TemporaryDirectory(prefix="tsidedu-check-") as tmp:
+        cmd = sandbox_command(["/bin/true"], cwd=tmp, binds=[], package=None, ids=ids,
+                              limits=dict(memory=2**30, processes=64, file_size=2**20, cpu_seconds=10),
+                              tmp_size=2**20)
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode:
+        raise SandboxUnavailable(f"bubblewrap cannot start a sandbox here ({proc.stderr.strip()[:200]}): "
+                                 f"{INSTALL_HELP}")
+
+
+def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size):
+    """The bwrap/prlimit/setpriv command line that runs ``cmd`` sandboxed (see the module docstring).
+
+    ``package``: the ``tsidedu`` folder the kernel imports (bound read-only), or None;
+    ``binds``: extra folders bound writable at the same path (the ipc socket folder);
+    ``ids``: ``(uid, gid)`` to switch to, or None (not root: bwrap's user namespace).
+    """
+    # every namespace; as root not the user namespace, in which the grading user would not exist
+    spaces = ["--unshare-all"] if ids is None else ["--unshare-ipc", "--unshare-pid", "--unshare-net",
+                                                    "--unshare-uts", "--unshare-cgroup-try"]
+    args = [BWRAP, *spaces, "--die-with-parent", "--new-session", "--proc", "/proc", "--dev", "/dev"]
+    for path in SYSTEM:
+        if os.path.islink(path):
+            args += ["--symlink", os.readlink(path), path]
+        elif os.path.isdir(path):
+            args += ["--ro-bind", path, path]
+    prefixes = sorted(p for p in {sys.base_prefix, sys.prefix, *_python_roots()}
+                      if not any(p.startswith(s + "/") for s in SYSTEM))
+    args += _parents(prefixes)
+    for prefix in prefixes:
+        args += ["--ro-bind", prefix, prefix]
+    args += ["--perms", "01777", "--size", str(tmp_size), "--tmpfs", "/tmp"]
+    args += ["--setenv", "JPY_PARENT_PID", "1"]   # its parent is bwrap's init: no parent poller, no banner
+    mounts = [str(p) for p in [*binds, cwd]]
+    args += _parents([*mounts, *([f"{PACKAGE_MOUNT}/tsidedu"] if package is not None else [])])
+    if package is not None:
+        args += ["--ro-bind", str(package), f"{PACKAGE_MOUNT}/tsidedu"]
+    for path in mounts:
+        args += ["--bind", path, path]
+    args += ["--chdir", str(cwd), "--"]
+    args += ["prlimit", f"--as={limits['memory']}:{limits['memory']}",
+             f"--nproc={limits['processes']}:{limits['processes']}",
+             f"--fsize={limits['file_size']}:{limits['file_size']}",
+             f"--cpu={limits['cpu_seconds']}:{limits['cpu_seconds']}", "--core=0:0", "--"]
+    if ids is not None:
+        args += ["setpriv", f"--reuid={ids[0]}", f"--regid={ids[1]}", "--clear-groups",
+                 "--inh-caps=-all", "--bounding-set=-all", "--no-new-privs", "--"]
+    return args + list(cmd)
+
+
+def _parents(paths):
+    """``--dir`` arguments for the parents of mount points, mode 0755 (bwrap would copy a host 0700)."""
+    parents = sorted({str(q) for p in paths for q in Path(p).parents if str(q) not in ("/", "/tmp")}, key=len)
+    return [arg for parent in parents for arg in ("--perms", "0755", "--dir", parent)]
+
+
+def _python_roots():
+    """Folders the interpreter resolves through symlinks (``.venv/bin/python`` -> a pyenv build)."""
+    real = Path(os.path.realpath(sys.executable)).parent.parent
+    return [str(real)]
+
+
+def limits_command(cmd, limits):
+    """``prlimit`` alone around ``cmd`` (the unsafe mode keeps the hard limits)."""
+    return ["prlimit", f"--as={limits['memory']}:{limits['memory']}",
+            f"--nproc={limits['processes']}:{limits['processes']}",
+            f"--fsize={limits['file_size']}:{limits['file_size']}",
+            f"--cpu={limits['cpu_seconds']}:{limits['cpu_seconds']}", "--core=0:0", "--", *cmd]
+
+
+class SandboxedKernelManager(AsyncKernelManager):
+    """A kernel manager whose kernels run in the bubblewrap sandbox of this module.
+
+    Configurable (``c.SandboxedKernelManager.*``): ``sandbox``, ``package``, ``user``,
+    ``memory``, ``processes``, ``file_size``, ``cpu_seconds``, ``tmp_size``.
+    """
+
+    sandbox = Bool(True, help="run kernels in the bubblewrap sandbox (False: only the limits)").tag(config=True)
+    package = Unicode("", help="the copy of the tsidedu package folder the kernel imports, bound read-only "
+                               "('': the installed package, bound read-only)").tag(config=True)
+    user = Unicode(GRADER_USER, help="the unprivileged user kernels run as (when the grader is root)").tag(config=True)
+    memory = Integer(4 * 1024**3, help="bytes of address space per kernel (hard limit)").tag(config=True)
+    processes = Integer(512, help="processes and threads of the grading user (hard limit)").tag(config=True)
+    file_size = Integer(64 * 1024**2, help="bytes per file the kernel writes (hard limit)").tag(config=True)
+    cpu_seconds = Integer(900, help="CPU seconds per kernel (hard limit)").tag(config=True)
+    tmp_size = Integer(256 * 1024**2, help="bytes of the kernel's private /tmp").tag(config=True)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.transport = "ipc"
+        self._socket_dir = None
+
+    def _limits(self):
+        return dict(memory=self.memory, processes=self.processes, file_size=self.file_size,
+                    cpu_seconds=self.cpu_seconds)
+
+    async def _async_pre_start_kernel(self, **kw):
+        ids = grader_user(self.user) if self.sandbox and os.geteuid() == 0 else None
+        if self._socket_dir is None:            # one folder per manager, kept across restarts
+            self._socket_dir = tempfile.mkdtemp(prefix="tsidedu-kernel-")
+            if ids is not None:
+                os.chown(self._socket_dir, *ids)
+            self.ip = os.path.join(self._socket_dir, "kernel")
+            self.connection_file = os.path.join(self._socket_dir, "connection.json")
+        cwd = os.path.realpath(kw.get("cwd") or os.getcwd())
+        kw["env"] = self._kernel_env(kw.get("env") or os.environ)
+        cmd, kw = await super()._async_pre_start_kernel(**kw)
+        if ids is not None:
+            os.chown(self.connection_file, *ids)
+            _give(cwd, ids)
+        if self.sandbox:
+            cmd = sandbox_command(cmd, cwd, [self._socket_dir], self.package or _installed_package(), ids,
+                                  self._limits(), self.tmp_size)
+        else:
+            cmd = limits_command(cmd, self._limits())
+        return cmd, kw
+
+    def _kernel_env(self, env):
+        """The kernel's environment: in the sandbox nothing of the grader's but what a kernel needs."""
+        if self.sandbox:
+            python_path = [PACKAGE_MOUNT]
+        else:
+            python_path = [str(Path(self.package).parent)] if self.package else []
+        if not self.sandbox:
+            return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg"}
+        keep = {k: env[k] for k in ("LANG", "LC_ALL", "TZ", "NBGRADER_EXECUTION", "TSIDEDU_HEADLESS") if k in env}
+        path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
+        return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "PYTHONPATH": os.pathsep.join(python_path),
+                "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg", "MPLCONFIGDIR": f"{SANDBOX_HOME}/matplotlib",
+                "IPYTHONDIR": f"{SANDBOX_HOME}/ipython"}
+
+    async def _async_interrupt_kernel(self):
+        """Interrupt over the control channel (a signal would reach bwrap, not the kernel)."""
+        if self.has_kernel:
+            self._connect_control_socket()
+            self.session.send(self._control_socket, self.session.msg("interrupt_request", content={}))
+        else:
+            await super()._async_interrupt_kernel()
+
+    async def _async_cleanup_resources(self, restart=False):
+        await super()._async_cleanup_resources(restart=restart)
+        if not restart and self._socket_dir is not None:
+            shutil.rmtree(self._socket_dir, ignore_errors=True)
+            self._socket_dir = None
+
+
+def _installed_package():
+    """The folder of the installed ``tsidedu`` package (bound read-only when no copy is given)."""
+    import tsidedu
+
+    return Path(tsidedu.__file__).resolve().parent
+
+
+def _give(folder, ids):
+    """Make the working folder (and what it holds) the grading user's."""
+    for root, _dirs, files in os.walk(folder):
+        os.chown(root, *ids)
+        for name in files:
+            os.chown(os.path.join(root, name), *ids)
