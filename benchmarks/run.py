@@ -5,7 +5,8 @@
 (1) UR5 computed torque (control.ComputedTorqueController) inside tsidedu.sim.simulate,
     per step, vs the bare pin.rnea + pin.aba calls in a Python loop      target <= 2.5x
 (2) IDQPController.solve with active torque limits vs quadprog.solve_qp alone on the
-    same arrays (G, a_des, C, b), per call                               target <= 1.3x
+    same arrays, called as the controller calls it (G, a_des, C, b, meq, factorized),
+    per call                                                             target <= 1.3x
 (3) the ID-QP-controlled simulation loop vs the computed-torque loop    target <= 2x
 
 Each timing is the median of several repeats (time.perf_counter); the two sides of a
@@ -13,8 +14,11 @@ ratio are measured alternately so that machine load hits both alike.  The refere
 1 s quintic of all six joints) is sampled once on the time grid and looked up by both
 loops, so neither pays for evaluating polynomials.  In (3) each joint's torque limit is
 its gravity torque along the motion plus half the rest of its computed-torque peak: the
-arm can still hold itself, and some limit binds in most steps (the share is printed).
-A breakdown of (1) follows the table.
+arm can still hold itself, and some limit binds in most steps (the share is printed,
+with the share of steps that needed quadprog at all: the controller returns computed
+torque without it when a_des meets every limit).  A breakdown of (1) follows the table,
+then the peer QP solvers of benchmarks/qp_peers.py on the programs of (2) and (3), and
+loop (3) with daqp in place of quadprog.
 """
 from __future__ import annotations
 
@@ -28,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+import qp_peers
 import quadprog
 
 from tsidedu.control import ComputedTorqueController
@@ -57,14 +62,14 @@ def machine():
             ("pinocchio", pin.__version__), ("quadprog", version("quadprog"))]
 
 
-def alternate(a, b, repeats):
-    """Median per-unit time (us) of a() and b(), each returning (seconds, units), run alternately."""
-    ta, tb = [], []
+def alternate(*runs, repeats):
+    """Median per-unit time (us) of each run() -> (seconds, units), the runs taken in turn."""
+    times = [[] for _ in runs]
     for _ in range(repeats):
-        for f, out in ((a, ta), (b, tb)):
+        for f, out in zip(runs, times):
             seconds, units = f()
             out.append(seconds / units * 1e6)
-    return statistics.median(ta), statistics.median(tb)
+    return [statistics.median(t) for t in times]
 
 
 def timed(fn, units):
@@ -105,28 +110,28 @@ def bench_ct_sim(robot, q0, ref, T, repeats):
             tau = pin.rnea(model, data, ref.Q[k], ref.V[k], ref.A[k])
             pin.aba(model, data, ref.Q[k], ref.V[k], tau)
     sim = timed(lambda: simulate(robot, policy, q0, np.zeros(6), T, DT), steps)
-    return (*alternate(sim, timed(bare, steps), repeats), policy)
+    return (*alternate(sim, timed(bare, steps), repeats=repeats), policy)
 
 
 def qp_problems(robot, count, rng):
     """UR5 states whose desired accelerations overrun the URDF torque limits."""
-    model, data = robot.model, robot.data
     out = []
     for _ in range(count):
         q, v = rng.uniform(-np.pi, np.pi, 6), rng.uniform(-1, 1, 6)
-        out.append((pin.crba(model, data, q), pin.nonLinearEffects(model, data, q, v),
-                    rng.normal(0.0, 150.0, 6)))
+        out.append((*robot.dynamics(q, v), rng.normal(0.0, 150.0, 6)))
     return out
 
 
 def bench_qp(robot, repeats, count, rng):
     """(2): IDQPController.solve vs quadprog.solve_qp on the arrays the controller built."""
     ctrl = IDQPController(robot, -robot.tau_max, robot.tau_max)
+    meq = ctrl._solver.program.meq
     problems = qp_problems(robot, count, rng)
-    arrays, active = [], 0
+    arrays, active, needed = [], 0, 0
     for M, h, a in problems:
         res = ctrl.solve(M, h, a)
         active += any(res.active[name].any() for name in ("tau_min", "tau_max"))
+        needed += res.iterations > 0
         arrays.append((ctrl.G, a, ctrl.C.copy(), ctrl.b.copy()))
 
     def controller():
@@ -135,26 +140,41 @@ def bench_qp(robot, repeats, count, rng):
 
     def bare():
         for G, a, C, b in arrays:
-            quadprog.solve_qp(G, a, C, b)
-    t_ctrl, t_bare = alternate(timed(controller, count), timed(bare, count), repeats)
-    return t_ctrl, t_bare, active / count
+            quadprog.solve_qp(G, a, C, b, meq, True)
+    t_ctrl, t_bare = alternate(timed(controller, count), timed(bare, count), repeats=repeats)
+    peers = [(M, -robot.tau_max - h, robot.tau_max - h, a) for M, h, a in problems]
+    return t_ctrl, t_bare, active / count, needed / count, peers
+
+
+def qp_limits(robot, ref, ct_policy, q0):
+    """Torque limits of (3): gravity along the motion plus half the rest of the computed-torque peak."""
+    peak = np.abs(simulate(robot, ct_policy, q0, np.zeros(6), TF, DT).tau).max(axis=0)
+    hold = np.abs([robot.g(q) for q in ref.Q]).max(axis=0)
+    return hold + 0.5 * (peak - hold)
 
 
 def bench_qp_sim(robot, q0, ref, T, repeats, ct_policy):
-    """(3): the ID-QP policy in simulate vs the computed-torque policy."""
+    """(3): the ID-QP policy in simulate vs the computed-torque policy, and the same loop with daqp."""
     steps = int(round(T / DT))
-    peak = np.abs(simulate(robot, ct_policy, q0, np.zeros(6), TF, DT).tau).max(axis=0)
-    hold = np.abs([robot.g(q) for q in ref.Q]).max(axis=0)
-    limit = hold + 0.5 * (peak - hold)
-    ctrl = IDQPController(robot, -limit, limit)
-    policy = ctrl.policy(ref, KP, KD)
-    qp_sim = timed(lambda: simulate(robot, policy, q0, np.zeros(6), T, DT), steps)
-    ct_sim = timed(lambda: simulate(robot, ct_policy, q0, np.zeros(6), T, DT), steps)
-    t_qp, t_ct = alternate(qp_sim, ct_sim, repeats)
+    limit = qp_limits(robot, ref, ct_policy, q0)
+    policy = IDQPController(robot, -limit, limit).policy(ref, KP, KD)
+    runs = [timed(lambda: simulate(robot, policy, q0, np.zeros(6), T, DT), steps),
+            timed(lambda: simulate(robot, ct_policy, q0, np.zeros(6), T, DT), steps)]
+    daqp = qp_peers.daqp_policy(robot, -limit, limit, ref, KP, KD)
+    if daqp is not None:
+        runs.append(timed(lambda: simulate(robot, daqp, q0, np.zeros(6), T, DT), steps))
+    times = alternate(*runs, repeats=repeats) + [None]
     recorded = IDQPController(robot, -limit, limit).policy(ref, KP, KD, record=True)
-    simulate(robot, recorded, q0, np.zeros(6), T, DT)
-    share = np.mean([any(r.active[n].any() for n in ("tau_min", "tau_max")) for _, r in recorded.results])
-    return t_qp, t_ct, share
+    log = simulate(robot, recorded, q0, np.zeros(6), T, DT)
+    results = [r for _, r in recorded.results]
+    share = np.mean([any(r.active[n].any() for n in ("tau_min", "tau_max")) for r in results])
+    needed = np.mean([r.iterations > 0 for r in results])
+    peers = []
+    for t, q, v in zip(log.t, log.q, log.v):
+        M, h = robot.dynamics(q, v)
+        q_r, v_r, a_r = ref(t)
+        peers.append((M, -limit - h, limit - h, a_r - KD * (v - v_r) - KP * (q - q_r)))
+    return times[0], times[1], times[2], share, needed, peers
 
 
 def breakdown(robot, q0, ref, T, repeats, ct_policy):
@@ -167,14 +187,26 @@ def breakdown(robot, q0, ref, T, repeats, ct_policy):
     policy = timed(lambda: [ct_policy(ref.t[k], ref.Q[k], ref.V[k]) for k in range(steps)], steps)
     aba = timed(lambda: [pin.aba(model, data, ref.Q[k], ref.V[k], tau0) for k in range(steps)], steps)
     rnea = timed(lambda: [pin.rnea(model, data, ref.Q[k], ref.V[k], ref.A[k]) for k in range(steps)], steps)
-    t_hold, t_policy = alternate(hold, policy, repeats)
-    t_aba, t_rnea = alternate(aba, rnea, repeats)
+    t_hold, t_policy = alternate(hold, policy, repeats=repeats)
+    t_aba, t_rnea = alternate(aba, rnea, repeats=repeats)
     rows.append(("simulate, constant-torque policy (integration, logging, aba)", t_hold))
     rows.append(("  of which simulate's own loop (the above less pin.aba)", t_hold - t_aba))
     rows.append(("ComputedTorqueController policy call alone (PD + rnea)", t_policy))
     rows.append(("pin.aba alone", t_aba))
     rows.append(("pin.rnea alone", t_rnea))
     return rows
+
+
+def print_peers(title, problems, repeats):
+    print(f"\n{title}")
+    rows = qp_peers.compare(problems, repeats)
+    base = rows[0][2]
+    for name, ver, us, dev in rows:
+        if us is None:
+            print(f"  {name:<30} not installed")
+        else:
+            print(f"  {name + ' ' + ver:<30} {us:8.2f} us  {us / base:5.2f}x quadprog  "
+                  f"max |a - a_quadprog| {dev:.1e}")
 
 
 def main(argv=None):
@@ -186,15 +218,18 @@ def main(argv=None):
     robot, q0, ref = setup()
 
     t_sim, t_bare, ct_policy = bench_ct_sim(robot, q0, ref, T, repeats)
-    t_ctrl, t_qp, active = bench_qp(robot, repeats, count, rng)
-    t_qpsim, t_ctsim, share = bench_qp_sim(robot, q0, ref, T, repeats, ct_policy)
+    t_ctrl, t_qp, active, needed, problems2 = bench_qp(robot, repeats, count, rng)
+    t_qpsim, t_ctsim, t_daqpsim, share, needed3, problems3 = bench_qp_sim(robot, q0, ref, T, repeats, ct_policy)
     rows = [
         ("(1) UR5 computed torque + simulate, per step", t_sim, "bare pin.rnea + pin.aba loop", t_bare, 2.5, ""),
         ("(2) IDQPController.solve, active torque limits", t_ctrl, "quadprog.solve_qp, same arrays", t_qp, 1.3,
-         f"limits active in {active:.0%} of the problems"),
+         f"limits active in {active:.0%} of the problems, quadprog needed in {needed:.0%}"),
         ("(3) ID-QP policy + simulate, per step", t_qpsim, "computed torque + simulate", t_ctsim, 2.0,
-         f"limits active in {share:.0%} of the steps"),
+         f"limits active in {share:.0%} of the steps, quadprog needed in {needed3:.0%}"),
     ]
+    if t_daqpsim is not None:
+        rows.append(("    the same loop, daqp instead of quadprog", t_daqpsim, "computed torque + simulate",
+                     t_ctsim, 2.0, "benchmark only: benchmarks/qp_peers.py"))
     print("machine")
     for key, value in machine():
         print(f"  {key:<10} {value}")
@@ -211,6 +246,8 @@ def main(argv=None):
     print("\nbreakdown of (1), microseconds per step")
     for name, t in breakdown(robot, q0, ref, T, repeats, ct_policy):
         print(f"  {name:<64} {t:8.2f}")
+    print_peers("peer QP solvers on the programs of (2), per QP (benchmarks/qp_peers.py)", problems2, repeats)
+    print_peers("peer QP solvers on the programs of (3), per QP", problems3, repeats)
 
 
 if __name__ == "__main__":
