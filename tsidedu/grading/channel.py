@@ -27,7 +27,7 @@ import types
 
 import numpy as np
 
-__all__ = ["encode", "decode", "serve", "ChannelError", "MAX_MESSAGE"]
+__all__ = ["encode", "decode", "serve", "withheld", "Withheld", "ChannelError", "MAX_MESSAGE"]
 
 MAX_MESSAGE = 64 * 1024**2          # characters of one message
 _DTYPES = {"b": "bool", "i": "int64", "u": "int64", "f": "float64", "c": "complex128"}
@@ -35,6 +35,29 @@ _DTYPES = {"b": "bool", "i": "int64", "u": "int64", "f": "float64", "c": "comple
 
 class ChannelError(ValueError):
     """A message that is not the channel's plain data (too large, malformed, an unknown tag)."""
+
+
+class Withheld(RuntimeError):
+    """A reference implementation called while its lecture is graded (it is not in the kernel)."""
+
+
+_ACTIVE = []            # the kernel's agent while the grader runs a test cell
+
+
+def withheld(name, lecture, arguments):
+    """What a withheld reference does (its body in the grading kernel's package copy).
+
+    During a test cell the grader may compute it on its side -- when that test is not graded
+    against it (a worked step an exercise invites); otherwise :class:`Withheld`.
+    """
+    message = f"{name} is not available while grading {lecture}: write it yourself"
+    if not _ACTIVE:
+        raise Withheld(message)
+    answer = _ACTIVE[-1].exchange({"callback": {"op": "reference", "name": name,
+                                                "arguments": _ACTIVE[-1].send(dict(arguments))}})
+    if "error" in answer:
+        raise Withheld(message)
+    return decode(answer["ok"], _ACTIVE[-1].handle, rebuild=True)
 
 
 class Handle:
@@ -367,16 +390,61 @@ def _error(exc):
             "not_implemented": isinstance(exc, NotImplementedError)}
 
 
-def serve(namespace=None):
-    """Answer the grader's requests until it ends the test cell (run in the student's kernel)."""
+def send_frame(sock, text):
+    """One message on a stream socket: its length (8 bytes, big-endian), then UTF-8 text."""
+    data = text.encode("utf-8")
+    sock.sendall(len(data).to_bytes(8, "big") + data)
+
+
+def recv_frame(sock):
+    """The next message of :func:`send_frame`; ChannelError on a closed socket or an oversized frame."""
+    size = int.from_bytes(_recv_exactly(sock, 8), "big")
+    if size > 4 * MAX_MESSAGE:
+        raise ChannelError(f"a message of {size} bytes is too large (limit {4 * MAX_MESSAGE})")
+    return _recv_exactly(sock, size).decode("utf-8")
+
+
+def _recv_exactly(sock, n):
+    chunks, left = [], n
+    while left:
+        chunk = sock.recv(min(left, 1 << 20))
+        if not chunk:
+            raise ChannelError("the other side closed the channel")
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def serve(path=None, namespace=None):
+    """Answer the grader's requests until it ends the test cell (run in the student's kernel).
+
+    ``path``: the grader's unix socket (fast: one frame each way per call); without it the
+    kernel's stdin channel (``input()``) carries the messages.
+    """
     if namespace is None:
         namespace = sys.modules["__main__"].__dict__
-    agent = _Kernel(namespace, builtins.input)
+    sock = None
+    if path is not None:
+        import socket
+
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        sock.connect(path)
+
+        def ask(text):
+            send_frame(sock, text)
+            return recv_frame(sock)
+    else:
+        ask = builtins.input
+    agent = _Kernel(namespace, ask)
+    _ACTIVE.append(agent)
     try:
         agent.exchange({"ready": True})
     except _End:
         pass
     finally:
+        _ACTIVE.remove(agent)
         while agent.bound:
             ns, saved = agent.bound.pop()
             ns.update(saved)
+        if sock is not None:
+            sock.close()

@@ -1,0 +1,496 @@
+"""Verdicts the student's code cannot reach: test cells run in the grader, not in the kernel.
+
+:class:`VerdictExecute` is the autograde execute preprocessor (``course/nbgrader_config.py``).
+Answer cells and worked examples run in the student's (sandboxed) kernel as before. A test
+cell (nbgrader ``grade=True, solution=False``) runs here, in the grader's own process:
+
+- the names the cell uses without defining or importing them (read off its code with
+  :mod:`symtable`) are looked up in the kernel; a module becomes the grader's own import of
+  the same installed module (``np``), plain data is copied, a ``tsidedu`` dataclass (the
+  notebook's ``motor``) is rebuilt through its constructor, and anything else -- the
+  student's functions, classes, objects -- is a proxy that calls into the kernel;
+- only plain data crosses (:mod:`tsidedu.grading.channel`: numbers, numeric arrays,
+  strings, tuples/lists/dicts of those, strict JSON). A package object the test passes to
+  the student (a robot, a trajectory) is rebuilt in the kernel from its state; a callable
+  the test passes (a reference policy, a callable C(q, v)) stays here and is called back.
+  What the student returns that is not plain data (a policy) stays in the kernel and is
+  called through the channel, so a closed-loop simulation runs here and asks the kernel
+  for one torque per step;
+- expected values, the hidden inputs drawn after the call, the tolerances and the
+  comparison never exist in the kernel, so nothing the student's code does there (an
+  input transformer, an import hook, a thread, an object that inspects the call stack)
+  can reach them;
+- the cell's outputs are what nbgrader expects of an executed cell: the kernel's text
+  written during the test and the test's own prints as ``stdout`` (a warning of the
+  student's numpy is not the test's stderr), an ``error`` output with ``ename``, ``evalue``
+  and a one-line ``traceback`` when the test fails, an ``execute_result`` for a last
+  expression -- so ``SaveAutoGrades`` scores it unchanged.
+
+The student's Validate in the lab runs the same test cells in the kernel (nbgrader's own
+Execute): the same grading functions, the same messages.
+"""
+from __future__ import annotations
+
+import builtins
+import contextlib
+import importlib
+import importlib.util
+import io
+import json
+import os
+import symtable
+import sys
+import tempfile
+import time
+
+import zmq
+from jupyter_client.blocking import BlockingKernelClient
+from nbformat.v4 import new_output
+
+from tsidedu.grading.channel import ChannelError, Handle, _constant, _error, decode, encode, recv_frame, send_frame
+
+try:                                              # where the sandbox helper keeps it
+    from tsidedu.instructor.execute import RobustExecute
+except ImportError:                               # pragma: no cover - before the move
+    from tsidedu._sandbox import RobustExecute
+
+__all__ = ["VerdictExecute", "KernelPeer", "free_names", "is_test_cell", "KernelError"]
+
+SERVE = "__import__('tsidedu.grading.channel', fromlist=['serve']).serve({path!r})"
+_TRUSTED_ROOTS = tuple(os.path.realpath(p) + os.sep for p in {sys.prefix, sys.base_prefix, sys.exec_prefix})
+_PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.realpath(__file__))) + os.sep
+
+
+def is_test_cell(cell):
+    meta = cell.get("metadata", {}).get("nbgrader", {})
+    return cell.get("cell_type") == "code" and bool(meta.get("grade")) and not meta.get("solution")
+
+
+def free_names(source):
+    """Global names ``source`` reads but never binds at module level (nor are builtins)."""
+    table = symtable.symtable(source, "<test cell>", "exec")
+    bound, used = set(), set()
+    for sym in table.get_symbols():
+        if sym.is_assigned() or sym.is_imported() or sym.is_namespace():
+            bound.add(sym.get_name())
+        if sym.is_referenced():
+            used.add(sym.get_name())
+    stack = list(table.get_children())
+    while stack:
+        child = stack.pop()
+        stack += child.get_children()
+        for sym in child.get_symbols():
+            if sym.is_global() and not sym.is_declared_global():
+                used.add(sym.get_name())
+            elif sym.is_declared_global() and sym.is_assigned():
+                bound.add(sym.get_name())
+    return sorted(n for n in used - bound if not hasattr(builtins, n))
+
+
+class KernelError(Exception):
+    """An exception raised by the student's code in the kernel (its type name and message)."""
+
+
+def _kernel_exception(error):
+    """An exception instance of the kernel's type name, a subclass of the builtin of that name."""
+    ename, evalue = str(error.get("ename", "Exception")), str(error.get("evalue", ""))
+    if error.get("not_implemented"):
+        return NotImplementedError(evalue)
+    base = getattr(builtins, ename, None)
+    bases = (KernelError,)
+    if isinstance(base, type) and issubclass(base, Exception) and base.__init__ is Exception.__init__:
+        bases = (base, KernelError)
+    if not ename.isidentifier():
+        ename = "KernelError"
+    return type(ename, bases, {"__module__": "builtins"})(evalue)
+
+
+class KernelProxy(Handle):
+    """A notebook object in the kernel: calls and attributes go through the channel."""
+
+    def _tsidedu_bind_globals(self, values):
+        """Bind ``values`` (name -> grader callable) in the function's globals; returns the undo."""
+        self._peer.request({"op": "bind", "target": self._ref(), "values": self._peer.send(values)})
+        return lambda: self._peer.request({"op": "unbind"})
+
+    def _tsidedu_global(self, name):
+        return self._peer.value_of(name)
+
+    def _ref(self):
+        return self._number
+
+
+class KernelPeer:
+    """The grader's end of the channel for one test cell (a BlockingKernelClient on the kernel)."""
+
+    def __init__(self, connection_info, deadline, workdir=None):
+        self.kc = BlockingKernelClient()
+        self.kc.load_connection_info(connection_info)
+        self.kc.start_channels()
+        self.deadline, self.callbacks, self.pending, self.msg_id = deadline, {}, None, None
+        self.poller = zmq.Poller()
+        self.poller.register(self.kc.stdin_channel.socket, zmq.POLLIN)
+        self.poller.register(self.kc.shell_channel.socket, zmq.POLLIN)
+        self.listener, self.conn, self.calls = _listen(workdir) if workdir else (None, None), None, 0
+        self.grant = set()           # withheld references this test cell may have computed here
+
+    # -- the conversation -------------------------------------------------------------------
+    def start(self):
+        """Start the kernel's loop, on the unix socket when there is one, else on stdin."""
+        sock, path = self.listener
+        self.msg_id = self.kc.execute(SERVE.format(path=path), silent=False, store_history=False,
+                                      allow_stdin=sock is None)
+        if sock is not None:
+            self.poller.register(sock, zmq.POLLIN)
+            self.wait(sock)
+            self.conn, _ = sock.accept()
+            self.poller.unregister(sock)
+            self.poller.register(self.conn, zmq.POLLIN)
+        first = self.prompt()
+        if not first.get("ready"):
+            raise ChannelError("the kernel did not start the grading channel")
+
+    def stop(self):
+        """End the kernel's loop; return the text the kernel printed during the test."""
+        try:
+            if self.pending is not None:
+                self.reply({"op": "end"})
+            return self.drain()
+        finally:
+            self.close()
+
+    def close(self):
+        self.kc.stop_channels()
+        for sock in (self.conn, self.listener[0]):
+            if sock is not None:
+                sock.close()
+        if self.listener[1] is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.listener[1])
+
+    def reply(self, message):
+        text = json.dumps(message, allow_nan=True, separators=(",", ":"))
+        if self.conn is not None:
+            send_frame(self.conn, text)
+        else:
+            self.kc.input(text)
+        self.pending = None
+
+    def prompt(self):
+        """The kernel's next prompt (a dict); ChannelError if it stopped talking, TimeoutError."""
+        if self.conn is not None:
+            self.wait(self.conn)
+            return self._pending(recv_frame(self.conn))
+        while True:
+            self.wait(self.kc.stdin_channel.socket)
+            msg = self.kc.get_stdin_msg(timeout=0)
+            if msg["header"]["msg_type"] == "input_request":
+                return self._pending(msg["content"]["prompt"])
+
+    def _pending(self, text):
+        try:
+            self.pending = json.loads(text, parse_constant=_constant)
+        except ValueError:
+            raise ChannelError("the kernel answered with something that is not the channel's data") from None
+        if not isinstance(self.pending, dict):
+            raise ChannelError("the kernel answered with something that is not the channel's data")
+        return self.pending
+
+    def wait(self, source):
+        """Until ``source`` is readable; ChannelError if the kernel's loop ended, TimeoutError."""
+        key = source if isinstance(source, zmq.Socket) else source.fileno()     # zmq gives fds for sockets
+        while True:
+            left = self.deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError("the test was still running after the time limit (an infinite loop?)")
+            events = dict(self.poller.poll(min(left, 1.0) * 1000))
+            if key in events:
+                return
+            if self.kc.shell_channel.socket in events:
+                reply = self.kc.get_shell_msg(timeout=0)
+                if reply["parent_header"].get("msg_id") == self.msg_id:
+                    content = reply["content"]
+                    why = f": {content.get('ename')}: {content.get('evalue')}" if content.get("status") == "error" \
+                        else ""
+                    raise ChannelError(f"the kernel stopped answering the grader{why}")
+
+    def exchange(self, message):
+        """Send ``message`` to the waiting kernel; answer its callbacks; return its reply."""
+        while True:
+            self.reply(message)
+            prompt = self.prompt()
+            if "reply" in prompt:
+                return prompt["reply"]
+            if "callback" not in prompt:
+                raise ChannelError("the kernel answered out of turn")
+            message = self.answer(prompt["callback"])
+
+    def request(self, message):
+        self.calls += 1
+        reply = self.exchange(message)
+        if not isinstance(reply, dict):
+            raise ChannelError("the kernel answered with something that is not the channel's data")
+        if "error" in reply:
+            raise _kernel_exception(reply["error"] if isinstance(reply["error"], dict) else {})
+        return decode(reply.get("ok"), self.handle)
+
+    def answer(self, request):
+        """Run a callback of the kernel on a grader object (a reference policy, a robot)."""
+        try:
+            if request["op"] == "reference":
+                arguments = decode(request["arguments"], self.handle)
+                return {"ok": self.send(self.reference(str(request["name"]), arguments))}
+            target = self.callbacks[int(request["target"])]
+            if request["op"] == "call":
+                value = target(*decode(request["args"], self.handle), **decode(request["kwargs"], self.handle))
+            elif request["op"] == "getattr" and not str(request["name"]).startswith("_"):
+                value = getattr(target, str(request["name"]))
+            else:
+                raise ValueError(f"unknown callback {request['op']!r}")
+            return {"ok": self.send(value)}
+        except Exception as exc:                  # noqa: BLE001 - goes back to the student's code
+            return {"error": _error(exc)}
+
+    def reference(self, name, arguments):
+        """A withheld reference computed here, if this test cell is not graded against it."""
+        if name not in self.grant or not isinstance(arguments, dict):
+            raise PermissionError(name)
+        module, qualname = _split(name)
+        obj = importlib.import_module(module)
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+        return obj(**arguments)
+
+    # -- values -----------------------------------------------------------------------------
+    def keep(self, obj):
+        self.callbacks[id(obj)] = obj
+        return id(obj)
+
+    def send(self, value):
+        return encode(value, self.keep, "grader", rebuildable=True)
+
+    def handle(self, tag):
+        if tag.get("side") == "grader":
+            return self.callbacks[int(tag["id"])]
+        return KernelProxy(self, "kernel", int(tag["id"]), bool(tag.get("callable")), str(tag.get("text", "")))
+
+    def call(self, handle, args, kwargs):
+        return self.request({"op": "call", "target": handle._number, "args": self.send(tuple(args)),
+                             "kwargs": self.send(dict(kwargs))})
+
+    def getattr(self, handle, name):
+        return self.request({"op": "getattr", "target": handle._number, "name": name})
+
+    def value_of(self, name):
+        desc = self.request({"op": "describe", "names": [name]})[name]
+        return desc.get("value") if desc.get("kind") == "value" else None
+
+    def namespace(self, names):
+        """The test cell's view of the notebook names it uses."""
+        out = {}
+        if not names:
+            return out
+        for name, desc in self.request({"op": "describe", "names": list(names)}).items():
+            kind = desc.get("kind")
+            if kind == "module":
+                module = _trusted_module(str(desc.get("name")))
+                if module is not None:
+                    out[name] = module
+            elif kind == "value":
+                value = desc.get("value")
+                if isinstance(value, KernelProxy):
+                    value._number, value.__name__ = value._number, name
+                out[name] = value
+        return out
+
+    def drain(self):
+        """Text the kernel wrote while the test ran (stdout and stderr), up to its idle status."""
+        chunks, end = [], time.monotonic() + 5.0
+        while time.monotonic() < end:
+            try:
+                msg = self.kc.get_iopub_msg(timeout=max(0.0, end - time.monotonic()))
+            except Exception:                     # noqa: BLE001 - queue.Empty: nothing more came
+                break
+            if msg["parent_header"].get("msg_id") != self.msg_id:
+                continue
+            kind = msg["header"]["msg_type"]
+            if kind == "stream":
+                chunks.append(msg["content"].get("text", ""))
+            elif kind == "error":
+                chunks.append(f"{msg['content'].get('ename')}: {msg['content'].get('evalue')}\n")
+            elif kind == "status" and msg["content"].get("execution_state") == "idle":
+                break
+        return "".join(chunks)
+
+
+def _split(name):
+    """("tsidedu.control", "task_inertia") of "tsidedu.control.task_inertia" (classes are capitalised)."""
+    parts = name.split(".")
+    k = next((i for i, p in enumerate(parts) if i > 0 and p[:1].isupper()), len(parts) - 1)
+    return ".".join(parts[:k]), ".".join(parts[k:])
+
+
+def _listen(workdir):
+    """(listening unix socket, its path) in the kernel's working folder, or (None, None).
+
+    Bound through a descriptor of the folder opened without following links, so that a
+    link the notebook planted cannot move the socket elsewhere; readable and writable by
+    the sandbox's user. Unix socket paths are limited to 107 bytes: beyond, stdin is used.
+    """
+    import secrets
+    import socket
+
+    name = f".tsidedu-verdict-{secrets.token_hex(8)}.sock"
+    path = os.path.join(os.path.realpath(workdir), name)
+    if len(path.encode()) > 100:
+        return None, None
+    try:
+        fd = os.open(workdir, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError:
+        return None, None
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    mask = os.umask(0)
+    try:
+        sock.bind(f"/proc/self/fd/{fd}/{name}")
+        sock.listen(1)
+    except OSError:
+        sock.close()
+        return None, None
+    finally:
+        os.umask(mask)
+        os.close(fd)
+    return sock, path
+
+
+def _trusted_module(name):
+    """The grader's import of an installed module (numpy, not a file of the student's folder)."""
+    if name in sys.modules and name != "__main__":
+        module = sys.modules[name]
+    else:
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            return None
+        origin = os.path.realpath(spec.origin) if spec and spec.origin else ""
+        if not origin.startswith(_TRUSTED_ROOTS + (_PACKAGE_ROOT,)):
+            return None
+        module = importlib.import_module(name)
+    origin = os.path.realpath(getattr(module, "__file__", "") or "")
+    return module if origin.startswith(_TRUSTED_ROOTS + (_PACKAGE_ROOT,)) else None
+
+
+class VerdictExecute(RobustExecute):
+    """Autograde's Execute: answer cells in the kernel, test cells judged in the grader.
+
+    The kernel imports :func:`tsidedu.instructor.withhold.prepare_package`'s copy of the
+    package for the lecture graded (the name of the notebook's folder, as nbgrader lays
+    submissions out), so the references of its exercises are not in the kernel at all.
+    """
+
+    def preprocess(self, nb, resources=None, km=None):
+        from tsidedu.instructor import withhold
+
+        workdir = ((resources or {}).get("metadata") or {}).get("path") or os.getcwd()
+        lecture = ((resources or {}).get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
+        with tempfile.TemporaryDirectory(prefix="tsidedu-withheld-") as tmp:
+            os.chmod(tmp, 0o755)                  # readable by the sandbox's user, written by no one else
+            self._package = None
+            if lecture in withhold.lectures():
+                self._package = withhold.prepare_package(lecture, tmp)
+            else:
+                self.log.warning("no test cells of %r in %s: its references are NOT withheld from the kernel",
+                                 lecture, withhold.SOLUTIONS)
+            return super().preprocess(nb, resources, km)
+
+    def create_kernel_manager(self):
+        km = super().create_kernel_manager()
+        if getattr(self, "_package", None) is not None and km.has_trait("package"):
+            km.package = str(self._package)
+        return km
+
+    def preprocess_cell(self, cell, resources, index):
+        if not is_test_cell(cell):
+            return super().preprocess_cell(cell, resources, index)
+        workdir = (self.resources.get("metadata") or {}).get("path") or os.getcwd()
+        lecture = (self.resources.get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
+        cell.outputs = run_test_cell(cell.source, self.km.get_connection_info(session=False),
+                                     timeout=self.timeout or 120, restart=self._after_timeout, workdir=workdir,
+                                     lecture=lecture)
+        return cell, self.resources
+
+    def _after_timeout(self):
+        """A test that timed out leaves the kernel inside the student's code: restart it."""
+        self.log.warning("a test cell timed out in the student's code: restarting the kernel")
+        self._restart()
+
+
+def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, lecture=None):
+    """Run one test cell's ``source`` here against the kernel; its nbformat outputs.
+
+    ``workdir``: the kernel's working folder, where the channel's unix socket goes;
+    ``lecture``: the lecture graded, whose withheld references this cell may have computed
+    here when it is not graded against them.
+    """
+    peer = KernelPeer(connection_info, time.monotonic() + timeout, workdir)
+    if lecture:
+        peer.grant = _grantable(lecture, source)
+    stdout, outputs, kernel_text, timed_out = io.StringIO(), [], "", False
+    try:
+        peer.start()
+        namespace = {"__name__": "__main__", "__builtins__": builtins}
+        namespace.update(peer.namespace(free_names(source)))
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stdout):
+            result = _execute(source, namespace)
+        if result is not None:
+            outputs.append(new_output("execute_result", data={"text/plain": repr(result)}, execution_count=None))
+    except TimeoutError as exc:
+        timed_out = True
+        outputs.append(_error_output("CellTimeoutError", str(exc)))
+    except ChannelError as exc:
+        outputs.append(_error_output("GradingChannelError", str(exc)))
+    except Exception as exc:                      # noqa: BLE001 - the test failed: its message
+        outputs.append(_error_output(type(exc).__name__, str(exc), exc))
+    finally:
+        if timed_out and restart is not None:
+            peer.close()
+            restart()
+        else:
+            with contextlib.suppress(Exception):
+                kernel_text = peer.stop()
+    text = kernel_text + stdout.getvalue()
+    return ([new_output("stream", name="stdout", text=text)] if text else []) + outputs
+
+
+def _grantable(lecture, source):
+    """Dotted names of ``lecture``'s withheld references that the test ``source`` is not graded against."""
+    from tsidedu.instructor import withhold
+
+    try:
+        names = {f"{m}.{n}" for m, ns in withhold.withheld(lecture).items() for n in ns}
+    except (OSError, ValueError):
+        return set()
+    return names - {f"{m}.{n}" for m, n in withhold._cell_references(source)}
+
+
+def _execute(source, namespace):
+    """exec ``source`` in ``namespace``; the value of a last expression statement, as IPython shows."""
+    import ast
+
+    tree = ast.parse(source, "<test cell>")
+    last = tree.body.pop() if tree.body and isinstance(tree.body[-1], ast.Expr) else None
+    exec(compile(tree, "<test cell>", "exec"), namespace)                   # noqa: S102 - the instructor's test
+    if last is None:
+        return None
+    return eval(compile(ast.Expression(last.value), "<test cell>", "eval"), namespace)  # noqa: S307
+
+
+def _error_output(ename, evalue, exc=None):
+    """An nbformat error output: the message first, then the line of the test cell that failed."""
+    lines = [f"{ename}: {evalue}"]
+    if exc is not None and not isinstance(exc, AssertionError):
+        import traceback
+
+        cell_frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == "<test cell>"]
+        if cell_frames:
+            lines.append(f"(in the test cell, line {cell_frames[-1].lineno})")
+    return new_output("error", ename=ename, evalue=evalue, traceback=lines)
