@@ -40,8 +40,6 @@ DEFAULTS = {"check_function": {"rtol": 1e-6, "atol": 1e-8}, "check_value": {"rto
 NOT_YET = {
     "02_second_order": "02_second_order: hidden tolerances/ranges not stated yet (owner: assessment helper B)",
     "03_lyapunov": "03_lyapunov: hidden tolerances/ranges not stated yet (owner: assessment helper B)",
-    "04_computed_torque": "04_computed_torque: hidden tolerances/ranges not stated yet "
-                          "(owner: robot/architecture helper)",
     "05_operational_space": "05_operational_space: hidden tolerances/ranges not stated yet "
                             "(owner: robot/architecture helper)",
     "06_hybrid_force_position": "06_hybrid_force_position: hidden tolerances/ranges not stated yet "
