@@ -1,4 +1,4 @@
-"""Bad input across the package (SPEC section 4, issue 6 item 4).
+"""Bad input across the package: every public callable, every argument.
 
 Every public callable of tsidedu (each module's ``__all__``, and the public methods of
 its classes) has a row in ``CASES``: a valid call, then bad variants of each argument --
@@ -37,13 +37,14 @@ from tsidedu import contact, control, grading, lecture, lyapunov, motor, plants,
 from tsidedu.qp import QPInfeasible
 from tsidedu.robots import PinRobot, Planar2R
 from tsidedu.sim import SimulationDiverged, SpringWall
-from tsidedu.viz.arm import draw_arm
 from tsidedu.viz import NullViewer, RecordingWindow, Viewer
 from tsidedu.viz import server as viz_server
 from tsidedu.viz import widgets as viz_widgets
+from tsidedu.viz.arm import draw_arm
 
-MODULES = ("robots", "trajectory", "sim", "contact", "plants", "lecture", "motor", "response", "control", "lyapunov", "qp",
-           "viz", "viz.arm", "viz.meshcat_viewer", "viz.plots", "viz.scene", "viz.server", "viz.widgets", "grading")
+MODULES = ("robots", "trajectory", "sim", "contact", "plants", "lecture", "motor", "response", "control", "lyapunov",
+           "qp", "viz", "viz.arm", "viz.meshcat_viewer", "viz.plots", "viz.scene", "viz.server", "viz.widgets",
+           "grading")
 NAN, INF = float("nan"), float("inf")
 #: a fast path may compute with a NaN/inf (and warn) before its checked fallback names the argument
 pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -259,6 +260,10 @@ EXEMPT = {
     "grading.check_no_reference": "kept for old test cells; checks nothing (references are withheld while grading)",
     "sim.SimulationDiverged": "exception class: the documented error of simulate",
     "qp.QPInfeasible": "exception class: the documented error of infeasible programs",
+    "robots.Robot": "typing.Protocol: the interface Planar2R and PinRobot implement (both have rows)",
+    **{f"robots.Robot.{name}": "typing.Protocol method (the implementations have rows)"
+       for name in ("C", "M", "aba", "dJv", "dynamics", "energy", "fk", "forward_dynamics", "g", "h", "ik",
+                    "inverse_dynamics", "jacobian", "joint_positions", "perturbed", "rnea", "with_payload")},
     "contact.Environment": "typing.Protocol: the interface SpringWall and SpringDisc implement (both have rows)",
     "contact.Environment.force": "typing.Protocol method (the implementations have rows)",
     "sim.SimLog": "result record built by simulate (its consumers vdot_along, plots, check_* are checked)",
@@ -276,7 +281,7 @@ EXEMPT = {
 
 #: hot paths: unchecked by design after a checked construction (their docstrings must say so)
 UNCHECKED = {
-    "control.ComputedTorqueController.__call__": "control.computed_torque",
+    "control.joint_space.ComputedTorqueController.__call__": "control.joint_space.computed_torque",
     "qp.IDQPController.__call__": "qp.id_qp (its row below skips the one variant the fast path misses)",
     "contact.SpringWall.force": "contact.SpringWall (called by the simulator every step)",
     "contact.SpringWall.penetration": "contact.SpringWall (called by the simulator every step)",
@@ -413,8 +418,10 @@ case("trajectory.slerp", trajectory.slerp,
 _SAMPLES = np.zeros((3, 2))
 case("trajectory.Sampled", trajectory.Sampled,
      ("qd_wrong_rows", {"qd": np.zeros((2, 2))}, Raises("qd")),
-     dt=pos(0.1), q=Arg(_SAMPLES, {"nan": _set(_SAMPLES, 0, NAN), "str": "abc", "none": None, "3d": np.zeros((3, 2, 1))}),
-     qd=Arg(_SAMPLES, {"nan": _set(_SAMPLES, 0, NAN), "str": "abc"}), qdd=Arg(_SAMPLES, {"inf": _set(_SAMPLES, 1, INF)}))
+     dt=pos(0.1),
+     q=Arg(_SAMPLES, {"nan": _set(_SAMPLES, 0, NAN), "str": "abc", "none": None, "3d": np.zeros((3, 2, 1))}),
+     qd=Arg(_SAMPLES, {"nan": _set(_SAMPLES, 0, NAN), "str": "abc"}),
+     qdd=Arg(_SAMPLES, {"inf": _set(_SAMPLES, 1, INF)}))
 case("trajectory.Sampled.__call__", trajectory.Sampled(0.1, _SAMPLES, _SAMPLES, _SAMPLES),
      t=Arg(0.1, {"nan": NAN, "str": "abc", "none": None}))
 case("trajectory.sampled", trajectory.sampled,
@@ -478,7 +485,7 @@ case("motor.DCMotorLink", motor.DCMotorLink,
      ("no_inertia", {"Jm": 0.0, "Jl": 0.0}, Raises("Jm")), **_MOTOR)
 MOTOR = motor.DCMotorLink(Jm=1.0, fm=0.5, Jl=0.0, fl=0.0, n=1.0, Kt=2.0, Kg=0.0, Ra=1.0)
 case("motor.DCMotorLink.closed_loop_speed_tf", MOTOR.closed_loop_speed_tf, Kp=pos(1.0))
-case("motor.DCMotorLink.closed_loop_position_tf", MOTOR.closed_loop_position_tf, Kp=pos(2.0), Kv=nonneg(0.0))
+case("motor.DCMotorLink.closed_loop_position_tf", MOTOR.closed_loop_position_tf, Kp=pos(2.0), Kd=nonneg(0.0))
 case("motor.DCMotorLink.discretize", MOTOR.discretize, Ts=pos(1e-3))
 case("motor.DCMotorLink.disturbance_torque", MOTOR.disturbance_torque,
      Tl=Arg(2.0, {"nan": NAN, "inf": [INF, 0.0], "str": "abc", "none": None}))
@@ -525,21 +532,21 @@ case("response.step_metrics", response.step_metrics,
 # ================================================================== control: joint space
 _PD = dict(q=vec(Q, sized=False), v=vec(V), q_ref=vec(Z2), v_ref=vec(Z2), Kp=gain(100.0, 2),
            Kd=gain(20.0, 2, semidefinite=True))
-case("control.pd", control.pd, **_PD)
-case("control.pd_gravity", control.pd_gravity, g=vec([5.0, 1.0]), **_PD)
+case("control.joint_space.pd", control.pd, **_PD)
+case("control.joint_space.pd_gravity", control.pd_gravity, g=vec([5.0, 1.0]), **_PD)
 _CT = dict(M=mat(M2, spd=True), h=vec([1.0, 0.0]), q=vec(Q, sized=False), v=vec(V), q_ref=vec(Z2),
            v_ref=vec(Z2), a_ref=vec([1.0, 1.0]), Kp=gain(100.0, 2), Kd=gain(20.0, 2))
-case("control.computed_torque", control.computed_torque, **_CT, variant=choice("inner"))
-case("control.feedforward", control.feedforward,
+case("control.joint_space.computed_torque", control.computed_torque, **_CT, variant=choice("inner"))
+case("control.joint_space.feedforward", control.feedforward,
      **{("M_ref" if k == "M" else "h_ref" if k == "h" else k): a for k, a in _CT.items() if k != "Kd"},
      Kd=gain(20.0, 2, semidefinite=True))
-case("control.model_uncertainty", control.model_uncertainty,
+case("control.joint_space.model_uncertainty", control.model_uncertainty,
      ("M_singular", {"M": np.zeros((2, 2))}, Raises("M")),
      M=mat(I2, spd=True), h=vec(Z2), M_hat=mat(1.1 * I2, spd=True), h_hat=vec([0.5, 0.0]),
      y=vec([1.0, 2.0], sized=False))
 _PID = dict(Kp=gain(100.0, 2), Ki=gain(10.0, 2), Kd=gain(20.0, 2), n=Arg(2, {"zero": 0, "negative": -1,
                                                                               "str": "abc", "float": 2.5}))
-case("control.PID", control.PID,
+case("control.joint_space.PID", control.PID,
      ("tau_min_above_tau_max", {"tau_min": [10.0, 10.0], "tau_max": [1.0, 1.0]}, Raises("tau_min")),
      ("tau_min_alone", {"tau_min": [-1.0, -1.0], "tau_max": None}, Raises("tau_max")),
      ("Kb_without_limits", {"Kb": 1.0, "tau_max": None}, Raises("Kb")),
@@ -547,22 +554,23 @@ case("control.PID", control.PID,
      **_PID, tau_max=Arg([50.0, 50.0], {"nan": [NAN, 1.0], "str": "abc", "wrong_size": [1.0, 2.0, 3.0]}),
      integral_limit=Arg(None, {"negative": -1.0, "nan": NAN, "str": "abc"}),
      Kb=Arg(0.0, {"negative": -1.0, "negative_entry": [1.0, -1.0], "nan": NAN, "str": "abc", "wrong_size": [1.0] * 3}))
-case("control.PID.__call__", lambda **kw: control.PID(100.0, 10.0, 20.0, n=2)(**kw),
+case("control.joint_space.PID.__call__", lambda **kw: control.PID(100.0, 10.0, 20.0, n=2)(**kw),
      q=vec(Q), v=vec(V), q_ref=vec(Z2), v_ref=vec(Z2), dt=pos(1e-3),
      tau_ff=Arg(None, {"nan": [NAN, 0.0], "str": "abc", "wrong_size": [1.0]}))
-case("control.PID.policy", control.PID(100.0, 10.0, 20.0, n=2).policy,
+case("control.joint_space.PID.policy", control.PID(100.0, 10.0, 20.0, n=2).policy,
      reference=fn(lambda t: (Z2, Z2, Z2)), dt=pos(1e-3))
-case("control.ComputedTorqueController", control.ComputedTorqueController,
+case("control.joint_space.ComputedTorqueController", control.ComputedTorqueController,
      robot=robot(ARM), Kp=gain(100.0, 2), Kd=gain(20.0, 2), variant=choice("inner"))
 _CTC = control.ComputedTorqueController(ARM, 100.0, 20.0)
-case("control.ComputedTorqueController.policy", _CTC.policy, reference=fn(lambda t: (Q, Z2, Z2)))
-case("control.reference_policy", control.reference_policy,
+case("control.joint_space.ComputedTorqueController.policy", _CTC.policy, reference=fn(lambda t: (Q, Z2, Z2)))
+case("control.joint_space.reference_policy", control.reference_policy,
      controller=fn(_CTC), reference=fn(lambda t: (Q, Z2, Z2)))
-case("control.task_policy", control.task_policy,
+case("control.task_space.task_policy", control.task_policy,
      ("environment_unused", {"law": control.operational_space}, Raises("environment")),
-     law=fn(control.hybrid_force_position), robot=robot(ARM), reference=fn(trajectory.line([1.2, -0.3], [1.2, 0.5], 1.0)),
+     law=fn(control.hybrid_force_position), robot=robot(ARM),
+     reference=fn(trajectory.line([1.2, -0.3], [1.2, 0.5], 1.0)),
      environment=Arg(_WALL, {"str": "abc", "number": 3.0}), dt=Arg(1e-2, {"zero": 0.0, "nan": NAN, "str": "abc"}))
-case("control.perturbed_model", control.perturbed_model,
+case("control.joint_space.perturbed_model", control.perturbed_model,
      robot=robot(ARM), mass_scale=pos(1.1), com_scale=pos(1.05))
 
 
@@ -574,39 +582,39 @@ _POSTURE = (("q_posture_without_q", {"q_posture": Z2}, Raises("q")),
             ("q_posture_nan", {"q_posture": [NAN, 0.0], "q": Q, "v": V}, Raises("q_posture")),
             ("q_wrong_size", {"q_posture": Z2, "q": [0.0], "v": V}, Raises("q")))
 _SINGULAR = ("J_singular", {"J": [[1.0, 1.0], [1.0, 1.0]]}, Raises("J"))
-case("control.jacobian_transpose", control.jacobian_transpose,
+case("control.task_space.jacobian_transpose", control.jacobian_transpose,
      ("Kd_joint_without_v", {"Kd_joint": 1.0}, Raises("v")),
      ("Kd_joint_negative", {"Kd_joint": -1.0, "v": V}, Raises("Kd_joint")),
      ("v_wrong_size", {"Kd_joint": 1.0, "v": [0.0]}, Raises("v")),
      J=mat(J2, sized=False), g=vec([1.0, 2.0]), x=vec([0.1, 0.0]), x_ref=vec(Z2), xdot=vec(Z2),
      Kp=gain(100.0, 2), Kd=gain(10.0, 2))
-case("control.task_inverse_dynamics", control.task_inverse_dynamics, *_POSTURE,
+case("control.task_space.task_inverse_dynamics", control.task_inverse_dynamics, *_POSTURE,
      **_TASK, Kp=gain(100.0, 2), Kd=gain(20.0, 2), damping=nonneg(0.0))
-case("control.task_inertia", control.task_inertia, _SINGULAR, M=mat(M2, spd=True), J=mat(J2, sized=False))
-case("control.operational_space", control.operational_space, *_POSTURE, _SINGULAR,
+case("control.task_space.task_inertia", control.task_inertia, _SINGULAR, M=mat(M2, spd=True), J=mat(J2, sized=False))
+case("control.task_space.operational_space", control.operational_space, *_POSTURE, _SINGULAR,
      **_TASK, Kp=gain(100.0, 2), Kd=gain(20.0, 2))
-case("control.impedance", control.impedance, *_POSTURE, _SINGULAR,
+case("control.force.impedance", control.impedance, *_POSTURE, _SINGULAR,
      ("M_d_without_f_ext", {"M_d": 1.0, "f_ext": None}, Raises("f_ext")),
      ("M_d_negative", {"M_d": -1.0}, Raises("M_d")),
      ("f_ext_nan", {"M_d": 1.0, "f_ext": [NAN, 0.0]}, Raises("f_ext")),
      ("f_ext_wrong_size", {"M_d": 1.0, "f_ext": [0.0]}, Raises("f_ext")),
      **_TASK, K=gain(100.0, 2), D=gain(20.0, 2), M_d=Arg(None), f_ext=Arg(Z2))
-case("control.hybrid_force_position", control.hybrid_force_position, *_POSTURE, _SINGULAR,
+case("control.force.hybrid_force_position", control.hybrid_force_position, *_POSTURE, _SINGULAR,
      **_TASK, f=vec([8.0, 0.0]), f_ref=vec([10.0, 0.0]),
      S=Arg([0.0, 1.0], {"not_01": [0.5, 1.0], "nan": [NAN, 1.0], "wrong_size": [0.0, 1.0, 1.0], "str": "abc",
                         "full": [[0.0, 1.0], [1.0, 0.0]]}),
-     Kp=gain(100.0, 2), Kd=gain(20.0, 2), Kpf=gain(50.0, 2), Kvf=gain(10.0, 2), K_e=gain(1000.0, 2),
+     Kp=gain(100.0, 2), Kd=gain(20.0, 2), Kpf=gain(50.0, 2), Kdf=gain(10.0, 2), K_e=gain(1000.0, 2),
      R=Arg(None, {"not_rotation": 2.0 * I2, "reflection": np.diag([1.0, -1.0]), "nan": [[NAN, 0.0], [0.0, 1.0]],
                   "str": "abc"}))
 case("plants.MassSpring", plants.MassSpring, m=pos(2.0), K_e=pos(1000.0))
 _PLANT = plants.MassSpring(2.0, 1000.0)
 case("plants.MassSpring.forward_dynamics", _PLANT.forward_dynamics, q=vec([0.01]), v=vec([0.0]), tau=vec([30.0]))
 case("plants.MassSpring.force", _PLANT.force, q=Arg([0.01], {"nan": [NAN], "inf": INF, "str": "abc", "none": None}))
-case("control.force_control", control.force_control,
+case("control.force.force_control", control.force_control,
      ("Kif_without_e_int", {"Kif": 1.0}, Raises("e_int")),
      ("Kif_negative", {"Kif": -1.0, "e_int": [0.0]}, Raises("Kif")),
      f_e=vec([5.0]), f_ref=vec([10.0], sized=False), xdot=vec([0.0]), m=gain(1.0, 1), K_e=gain(1000.0, 1),
-     Kpf=gain(100.0, 1), Kvf=gain(20.0, 1))
+     Kpf=gain(100.0, 1), Kdf=gain(20.0, 1))
 
 
 # ================================================================== QP (qp; re-exported by control)
@@ -914,7 +922,7 @@ def test_known_gaps_are_still_open():
     fixed = []
     for test_id, qual, overrides, expect in GAPS:
         try:
-            expect.check(lambda: CASES[qual].call(**_valid(qual, overrides)))
+            expect.check(lambda: CASES[qual].call(**_valid(qual, overrides)))  # noqa: B023 (called at once)
         except (Exception, pytest.fail.Exception):
             continue
         fixed.append(test_id)

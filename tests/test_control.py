@@ -7,12 +7,26 @@ dt/2 |a_ref|; the PD turns it into a tracking error |e| <= dt |a_ref|max Kd / (2
 import numpy as np
 import pytest
 
-from tsidedu.control import (PID, ComputedTorqueController, MassSpring, computed_torque, force_control,
-                             hybrid_force_position, impedance, jacobian_transpose, model_uncertainty,
-                             operational_space, pd, pd_gravity, perturbed_model, reference_policy,
-                             task_inertia, task_inverse_dynamics)
+from tsidedu.control import (
+    PID,
+    ComputedTorqueController,
+    computed_torque,
+    force_control,
+    hybrid_force_position,
+    impedance,
+    jacobian_transpose,
+    model_uncertainty,
+    operational_space,
+    pd,
+    pd_gravity,
+    perturbed_model,
+    reference_policy,
+    task_inertia,
+    task_inverse_dynamics,
+)
 from tsidedu.lyapunov import pd_equilibrium
-from tsidedu.robots import Planar2R
+from tsidedu.plants import MassSpring
+from tsidedu.robots import PinRobot, Planar2R
 from tsidedu.sim import SpringWall, simulate
 from tsidedu.trajectory import cubic, line
 
@@ -140,12 +154,12 @@ def test_pd_gravity_converges_to_set_point(arm2r):
 
 
 def test_pid_removes_the_gravity_error(arm2r):
-    """Eq. (6): the integral replaces gravity compensation, I -> -g(q_ref) (I holds -tau_gravity)."""
+    """Eq. 6: the integral replaces gravity compensation, I -> g(q_ref) (I holds the gravity torque)."""
     pid = PID(KP, [6000.0, 2000.0], KD)
     log = simulate(arm2r, pid.policy(lambda t: (QREF, np.zeros(2), np.zeros(2)), 1e-3), Q0, np.zeros(2), T=4.0)
     pd_error = np.abs(pd_equilibrium(arm2r, QREF, KP) - QREF).max()      # PD alone: 0.107 rad
     assert np.abs(log.q[-1] - QREF).max() < 1e-3 * pd_error           # measured 2.2e-5 rad
-    np.testing.assert_allclose(-pid.integral, arm2r.g(QREF), rtol=1e-3)
+    np.testing.assert_allclose(pid.integral, arm2r.g(QREF), rtol=1e-3)
     pid.reset()
     np.testing.assert_array_equal(pid.integral, 0.0)
 
@@ -171,11 +185,11 @@ def test_anti_windup_reduces_overshoot(arm2r):
 
 
 def test_pid_back_calculation_bleeds_the_integral():
-    """One saturated step: I' = Ki e + Kb (tau - sat(tau)), the excess is fed back."""
+    """One saturated step: I' = Ki e + Kb (sat(tau) - tau), e = q_ref - q: the excess is fed back."""
     pid = PID(Kp=100.0, Ki=10.0, Kd=1.0, n=1, tau_max=[5.0], Kb=2.0)
     out = pid([-1.0], [0.0], [0.0], [0.0], dt=0.1)           # tau = 100 -> 5
     assert out == pytest.approx([5.0])
-    assert pid.integral == pytest.approx([0.1 * (10.0 * -1.0 + 2.0 * 95.0)])
+    assert pid.integral == pytest.approx([0.1 * (10.0 * 1.0 + 2.0 * (5.0 - 100.0))])
 
 
 # -- task space ---------------------------------------------------------------------------------
@@ -203,8 +217,8 @@ def test_jacobian_transpose_converges_from_random_starts(robot_name, request, rn
     for _ in range(10):
         q0, x_ref = draw(), robot.fk(draw())
 
-        def policy(t, q, v):
-            J = robot.position_jacobian(q)
+        def policy(t, q, v, x_ref=x_ref):
+            J = robot.jacobian(q)
             return jacobian_transpose(J, robot.g(q), robot.fk(q), x_ref, J @ v, Kp, Kd, v=v, Kd_joint=Kdj)
 
         log = simulate(robot, policy, q0, np.zeros(robot.nv), T=2.5)
@@ -227,9 +241,9 @@ def track_line(robot, law, dt=1e-3, Kp=400.0, Kd=40.0):
 
     def policy(t, q, v):
         x_ref, xd_ref, xdd_ref = traj(t)
-        J = robot.position_jacobian(q)
+        J = robot.jacobian(q)
         kw = {"q": q, "v": v, **posture} if posture else {}
-        return law(robot.M(q), robot.h(q, v), J, robot.position_dJv(q, v), robot.fk(q), J @ v,
+        return law(robot.M(q), robot.h(q, v), J, robot.dJv(q, v), robot.fk(q), J @ v,
                    x_ref, xd_ref, xdd_ref, Kp, Kd, **kw)
 
     log = simulate(robot, policy, q0, np.zeros(robot.nv), T=1.5, dt=dt)
@@ -271,7 +285,7 @@ def test_task_inverse_dynamics_damping_trades_accuracy_near_singularity(arm2r):
 def test_task_inertia(robot_name, request, rng):
     robot = request.getfixturevalue(robot_name)
     q = non_singular_ur5(rng) if robot.nv == 6 else np.array([0.4, 1.1])
-    M, J = robot.M(q), robot.position_jacobian(q)
+    M, J = robot.M(q), robot.jacobian(q)
     Lam = task_inertia(M, J)
     np.testing.assert_allclose(Lam, np.linalg.inv(J @ np.linalg.inv(M) @ J.T), rtol=1e-9)
     if robot.nv == 2:                                  # seed 003: M_X = J^-T M J^-1
@@ -283,7 +297,7 @@ def test_operational_space_null_space_does_not_disturb_the_task(ur5, rng):
     """J M^-1 N^T tau0 = 0: with and without the posture torque the task acceleration is
     xdd_des; with it the joint acceleration is J_bar (xdd_des - J'v) + N a0."""
     q, v = non_singular_ur5(rng), rng.uniform(-1, 1, 6)
-    M, h, J, dJv = ur5.M(q), ur5.h(q, v), ur5.position_jacobian(q), ur5.position_dJv(q, v)
+    M, h, J, dJv = ur5.M(q), ur5.h(q, v), ur5.jacobian(q), ur5.dJv(q, v)
     x, xd = ur5.fk(q), J @ v
     x_ref, xd_ref, xdd_ref = x + [0.02, -0.01, 0.03], np.array([0.1, 0.0, -0.2]), np.array([1.0, 2.0, -1.0])
     xdd_des = xdd_ref - 20.0 * (xd - xd_ref) - 100.0 * (x - x_ref)
@@ -304,7 +318,7 @@ def test_operational_space_null_space_does_not_disturb_the_task(ur5, rng):
 
 # -- force, hybrid, impedance --------------------------------------------------------------------
 
-M_MASS, KE, KPF, KVF, F_REF = 2.0, 1e4, 200.0, 100.0, 50.0
+M_MASS, KE, KPF, KDF, F_REF = 2.0, 1e4, 200.0, 100.0, 50.0
 
 
 def test_force_control_matches_the_zoh_closed_loop():
@@ -312,10 +326,10 @@ def test_force_control_matches_the_zoh_closed_loop():
     import control as ct
 
     plant, dt = MassSpring(M_MASS, KE), 1e-3
-    log = simulate(plant, lambda t, x, v: force_control(plant.force(x), F_REF, v, M_MASS, KE, KPF, KVF),
+    log = simulate(plant, lambda t, x, v: force_control(plant.force(x), F_REF, v, M_MASS, KE, KPF, KDF),
                    [0.0], [0.0], T=0.5, method="rk4")
     plant_d = ct.c2d(ct.ss([[0, 1], [-KE / M_MASS, 0]], [[0], [1 / M_MASS]], [[KE, 0]], 0), dt, "zoh")
-    K, N = np.array([[M_MASS * KPF, M_MASS * KVF]]), M_MASS * KPF / KE + 1   # f = -K [x, x'] + N f_ref
+    K, N = np.array([[M_MASS * KPF, M_MASS * KDF]]), M_MASS * KPF / KE + 1   # f = -K [x, x'] + N f_ref
     closed = ct.ss(plant_d.A - plant_d.B @ K, plant_d.B * N, plant_d.C, 0, dt)
     _, y = ct.step_response(closed, log.t)
     np.testing.assert_allclose(plant.force(log.q[:, 0]), F_REF * y, atol=1e-4)   # measured 7e-6 N
@@ -325,14 +339,14 @@ def test_force_control_matches_the_zoh_closed_loop():
 def test_force_control_disturbance_error_and_pi():
     """Constant f_dist: PD leaves e_f = f_dist / (1 + m Kpf / K_e); PI (Kif) removes it."""
     plant, f_dist, dt = MassSpring(M_MASS, KE), 5.0, 1e-3
-    log = simulate(plant, lambda t, x, v: force_control(plant.force(x), F_REF, v, M_MASS, KE, KPF, KVF),
+    log = simulate(plant, lambda t, x, v: force_control(plant.force(x), F_REF, v, M_MASS, KE, KPF, KDF),
                    [0.0], [0.0], T=1.0, disturbance=[-f_dist])
     e_f = F_REF - plant.force(log.q[-1, 0])
     assert e_f == pytest.approx(f_dist / (1 + M_MASS * KPF / KE), rel=1e-6)
     integral = [0.0]
 
     def pi(t, x, v):
-        f = force_control(plant.force(x), F_REF, v, M_MASS, KE, KPF, KVF, Kif=1e5, e_int=integral)
+        f = force_control(plant.force(x), F_REF, v, M_MASS, KE, KPF, KDF, Kif=1e5, e_int=integral)
         integral[0] += dt * (F_REF - plant.force(x[0]))
         return f
 
@@ -355,7 +369,7 @@ def test_hybrid_control_of_the_2r_against_a_wall(arm2r):
         f = -wall.force(arm2r.fk(q), J @ v)                      # force on the wall
         return hybrid_force_position(arm2r.M(q), arm2r.h(q, v), J, arm2r.dJv(q, v), arm2r.fk(q), J @ v,
                                      x_ref, xd_ref, xdd_ref, f, f_ref, S=[1, 0], Kp=400.0, Kd=40.0,
-                                     Kpf=100.0, Kvf=60.0, K_e=1e4, R=R)
+                                     Kpf=100.0, Kdf=60.0, K_e=1e4, R=R)
 
     log = simulate(arm2r, policy, arm2r.ik([1.2, 0.3], elbow_up=False), np.zeros(2), T=2.0, environment=wall)
     f_normal = -log.f_ext[:, 0]
@@ -363,6 +377,43 @@ def test_hybrid_control_of_the_2r_against_a_wall(arm2r):
     y = np.array([arm2r.fk(q)[1] for q in log.q])
     assert np.abs(y - traj(log.t)[0][:, 1]).max() < 2e-3
     assert y[-1] == pytest.approx(0.8, abs=1e-4)
+
+
+def test_hybrid_law_commands_the_documented_acceleration(rng):
+    """The docstring's law, checked by pinocchio's forward dynamics of the arm in contact:
+    with the measured force f on the environment acting on the tip as -f,
+    x'' = R a_C + Lambda^-1 (R S' R^T f_ref - f), a_C = S a_pos + S' a_force in {C}
+    (F = Lambda R a_C + mu + p + R S' R^T f_ref subtracts Lambda J'v once, inside mu + p)."""
+    arm = PinRobot.planar2r(payload=1.0)
+    S, Kp, Kd, Kpf, Kdf, K_e = np.diag([1.0, 0.0]), 400.0, 40.0, 100.0, 60.0, 1e4
+    for _ in range(5):
+        q, v = np.array([0.4, 1.1]) + rng.uniform(-0.3, 0.3, 2), rng.normal(size=2)
+        a = rng.uniform(0.0, 2 * np.pi)
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        x_ref, xd_ref, xdd_ref = rng.normal(size=(3, 2))
+        f, f_ref = rng.normal(size=2) * 10.0, rng.normal(size=2) * 10.0
+        J, dJv = arm.jacobian(q)[:2], arm.dJv(q, v)[:2]
+        x, xdot = arm.fk(q)[:2], J @ v
+        tau = hybrid_force_position(arm.M(q), arm.h(q, v), J, dJv, x, xdot, x_ref, xd_ref, xdd_ref, f, f_ref, S,
+                                    Kp, Kd, Kpf, Kdf, K_e, R=R)
+        xdd = J @ arm.forward_dynamics(q, v, tau - J.T @ f) + dJv             # the contact pushes back with -f
+        a_pos = R.T @ (xdd_ref + Kd * (xd_ref - xdot) + Kp * (x_ref - x))
+        a_force = Kpf / K_e * (R.T @ (f_ref - f)) - Kdf * (R.T @ xdot)
+        Lambda = np.linalg.inv(J @ np.linalg.solve(arm.M(q), J.T))
+        S_f = np.eye(2) - S
+        want = R @ (S @ a_pos + S_f @ a_force) + np.linalg.solve(Lambda, R @ S_f @ R.T @ f_ref - f)
+        np.testing.assert_allclose(xdd, want, rtol=1e-9, atol=1e-8)
+
+
+def test_old_gain_name_kvf_still_works(monkeypatch):
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    args = dict(f_e=5.0, f_ref=10.0, xdot=0.3, m=1.0, K_e=1000.0, Kpf=100.0)
+    with pytest.warns(DeprecationWarning, match="Kvf"):
+        old = force_control(**args, Kvf=20.0)
+    np.testing.assert_array_equal(old, force_control(**args, Kdf=20.0))
+    np.testing.assert_allclose(old, 1.0 * (100.0 * 5.0 / 1000.0 - 20.0 * 0.3) + 10.0)
+    with pytest.raises(ValueError, match="Kdf and its old name Kvf"):
+        force_control(**args, Kvf=20.0, Kdf=20.0)
 
 
 @pytest.mark.parametrize("M_d", [None, 5.0])
@@ -422,7 +473,7 @@ def test_bad_input(arm2r):
         PID(1.0, 1.0, 1.0, n=2)(z2, z2, z2, z2, dt=0.0)
     with pytest.raises(ValueError, match="reference must be callable"):
         reference_policy(ComputedTorqueController(arm2r, 1.0, 1.0), [0.0, 0.0])
-    with pytest.raises(ValueError, match="robot must be a Planar2R or a PinRobot"):
+    with pytest.raises(ValueError, match="robot must be a robot model implementing tsidedu.robots.Robot"):
         perturbed_model(MassSpring(1.0, 1.0))
     with pytest.raises(ValueError, match="mass_scale must be > 0"):
         perturbed_model(arm2r, mass_scale=-1.0)

@@ -8,8 +8,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from tsidedu.contact import Environment, SpringDisc, SpringWall  # noqa: E402
-from tsidedu.control import (hybrid_force_position, impedance, operational_space,  # noqa: E402
-                             task_inverse_dynamics, task_policy)
+from tsidedu.control import hybrid_force_position, impedance, operational_space, task_inverse_dynamics, task_policy  # noqa: E402
 from tsidedu.lecture import is_grading, limits_for  # noqa: E402
 from tsidedu.robots import Planar2R  # noqa: E402
 from tsidedu.sim import simulate  # noqa: E402

@@ -152,11 +152,11 @@ def test_closed_loop_position_tf_is_slide_second_order(m):
     wn, zeta, _ = control.damp(m.closed_loop_position_tf(Kp), doprint=False)
     assert wn == pytest.approx(np.sqrt(K * Kp / J))            # w_n^2 = K Kp / J
     assert zeta == pytest.approx(F / (2 * np.sqrt(J * K * Kp)))  # zeta = F / (2 sqrt(J K Kp))
-    # PD, slide: (K Kp + s K Kv) / (J s^2 + (F + K Kv) s + K Kp)
-    Kv = 0.01
-    ref = control.tf([K * Kv, K * Kp], [J, F + K * Kv, K * Kp])
+    # PD, slide: (K Kp + s K Kd) / (J s^2 + (F + K Kd) s + K Kp)
+    Kd = 0.01
+    ref = control.tf([K * Kd, K * Kp], [J, F + K * Kd, K * Kp])
     w = np.logspace(-1, 3, 20)
-    np.testing.assert_allclose(m.closed_loop_position_tf(Kp, Kv)(1j * w), ref(1j * w), rtol=1e-10)
+    np.testing.assert_allclose(m.closed_loop_position_tf(Kp, Kd)(1j * w), ref(1j * w), rtol=1e-10)
 
 
 def test_sensitivity_is_dc_of_python_control_sensitivity(m):
@@ -201,7 +201,7 @@ def test_zero_inertia_rejected():
     (lambda m: m.simulate(np.linspace(0, 1, 5), Va=1.0, Td=np.ones(4)), "Td"),
     (lambda m: m.simulate(np.linspace(0, 1, 5), Va=1.0, x0=[0, 0, 0]), "x0"),
     (lambda m: m.closed_loop_speed_tf(0.0), "Kp"),
-    (lambda m: m.closed_loop_position_tf(1.0, Kv=-1.0), "Kv"),
+    (lambda m: m.closed_loop_position_tf(1.0, Kd=-1.0), "Kd"),
     (lambda m: m.steady_state_speed(np.nan, 1.0), "Omega_d"),
     (lambda m: m.sensitivity(-1.0), "Kp"),
 ])

@@ -6,8 +6,16 @@ import numpy as np
 import pytest
 
 from tsidedu import response
-from tsidedu.response import (overshoot, pd_gains, peak_time, rise_time, settling_time,
-                              step_metrics, step_response, zeta_from_overshoot)
+from tsidedu.response import (
+    overshoot,
+    pd_gains,
+    peak_time,
+    rise_time,
+    settling_time,
+    step_metrics,
+    step_response,
+    zeta_from_overshoot,
+)
 
 ZETAS = [0.2, 0.5, 0.7, 1.0, 2.0]
 WNS = [1.0, 5.0]

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from tsidedu.robots import Planar2R, PinRobot
+from tsidedu.robots import PinRobot, Planar2R
 
 EPS = 1e-6
 
@@ -147,3 +147,112 @@ def test_bad_states(robot_name, request):
 def test_unknown_frame(ur5):
     with pytest.raises(ValueError, match="frame='nope'"):
         PinRobot(ur5.model, "nope")
+
+
+# ---------------------------------------------------------------- one interface
+def test_both_robots_implement_the_protocol(arm2r, pin2r, ur5):
+    from tsidedu._checks import as_robot
+    from tsidedu.plants import MassSpring
+    from tsidedu.robots import Robot
+
+    for robot in (arm2r, pin2r, ur5):
+        assert isinstance(robot, Robot) and as_robot(robot) is robot
+        q = np.zeros(robot.nq)
+        assert robot.jacobian(q).shape == (robot.fk(q).size, robot.nv)
+        assert robot.dJv(q, q).shape == robot.fk(q).shape
+    assert arm2r.visual_model is None and ur5.visual_model is not None
+    with pytest.raises(ValueError, match="Robot.*without.*jacobian"):
+        as_robot(MassSpring(1.0, 1.0))
+
+
+@pytest.mark.parametrize("payload", [0.0, 2.5])
+def test_variants_and_kinematics_agree_with_pinocchio(rng, payload):
+    """jacobian, dJv, joint_positions, perturbed and with_payload: closed form == pinocchio to 1e-10."""
+    arm, pin2r = Planar2R(payload=payload), PinRobot.planar2r(payload=payload)
+    pairs = {"as built": (arm, pin2r), "perturbed": (arm.perturbed(1.1, 1.05), pin2r.perturbed(1.1, 1.05)),
+             "with payload": (arm.with_payload(1.5), pin2r.with_payload(1.5)),
+             "perturbed with payload": (arm.with_payload(1.5).perturbed(0.8, 1.2),
+                                        pin2r.with_payload(1.5).perturbed(0.8, 1.2))}
+    for label, (a, b) in pairs.items():
+        for q, v, acc in random_states(rng, 5):
+            np.testing.assert_allclose(a.M(q), b.M(q), atol=1e-10, err_msg=label)
+            np.testing.assert_allclose(a.h(q, v), b.h(q, v), atol=1e-10, err_msg=label)
+            np.testing.assert_allclose(a.rnea(q, v, acc), b.rnea(q, v, acc), atol=1e-10, err_msg=label)
+            np.testing.assert_allclose(a.jacobian(q), b.jacobian(q)[:2], atol=1e-10, err_msg=label)
+            np.testing.assert_allclose(a.dJv(q, v), b.dJv(q, v)[:2], atol=1e-10, err_msg=label)
+            np.testing.assert_allclose(a.joint_positions(q), b.joint_positions(q), atol=1e-10, err_msg=label)
+    assert pin2r.perturbed().payload == payload and arm.perturbed().payload == payload
+
+
+def test_perturbed_scales_masses_and_levers_only(ur5):
+    est = ur5.perturbed(1.2, 0.9)
+    for true, guess in zip(ur5.model.inertias, est.model.inertias):
+        assert guess.mass == pytest.approx(1.2 * true.mass)
+        np.testing.assert_allclose(guess.lever, 0.9 * true.lever, atol=1e-15)
+        np.testing.assert_allclose(guess.inertia, true.inertia, atol=1e-15)
+    assert est.name == "ur5 (estimate)"
+    assert ur5.model.inertias[1].mass == pytest.approx(est.model.inertias[1].mass / 1.2)   # the robot is unchanged
+
+
+def test_with_payload_adds_the_weight_of_a_tip_mass(ur5):
+    """g(q) of the loaded arm - g(q) of the bare arm = J^T (m g_vec) ... with the sign of gravity: -J^T m g."""
+    q = np.array([0.0, -1.2, 1.5, -1.9, -np.pi / 2, 0.0])
+    loaded = ur5.with_payload(5.0)
+    weight = 5.0 * ur5.model.gravity.linear               # (0, 0, -9.81 * 5) N, on the tip
+    np.testing.assert_allclose(loaded.g(q) - ur5.g(q), -ur5.jacobian(q).T @ weight, atol=1e-9)
+    assert loaded.payload == 5.0 and loaded.with_payload(1.0).payload == 6.0
+
+
+def test_joint_positions_end_at_the_tip_and_follow_the_links(rng, ur5, arm2r):
+    for robot in (arm2r, ur5):
+        for q, _, _ in random_states(rng, 3, robot.nq):
+            points = robot.joint_positions(q)
+            assert points.shape[1] == 3
+            np.testing.assert_allclose(points[-1][: robot.fk(q).size], robot.fk(q), atol=1e-12)
+            np.testing.assert_allclose(points[0], 0.0, atol=1e-12)
+    q = rng.uniform(-np.pi, np.pi, 2)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(arm2r.joint_positions(q), axis=0), axis=1), [1.0, 1.0])
+
+
+def test_ur5_ik_round_trips(rng, ur5):
+    for _ in range(5):
+        q = rng.uniform(-1.5, 1.5, 6)
+        guess = q + rng.uniform(-0.1, 0.1, 6)
+        q_pos = ur5.ik(ur5.fk(q), q_guess=guess)
+        np.testing.assert_allclose(ur5.fk(q_pos), ur5.fk(q), atol=1e-9)
+        q_pose = ur5.ik(ur5.fk(q), q_guess=guess, rotation=ur5.pose(q)[:3, :3])
+        np.testing.assert_allclose(ur5.pose(q_pose), ur5.pose(q), atol=1e-9)
+    with pytest.raises(ValueError, match="out of reach"):
+        ur5.ik([2.0, 0.0, 0.0])
+
+
+def test_planar_ik_guess_picks_the_nearest_turn(rng, arm2r):
+    for _ in range(20):
+        q = rng.uniform(-3 * np.pi, 3 * np.pi, 2) * [1.0, 0.0] + [0.0, rng.uniform(-3.0, -0.1)]
+        np.testing.assert_allclose(arm2r.ik(arm2r.fk(q), q_guess=q + 0.2), q, atol=1e-9)
+
+
+def test_fast_tier_equals_the_checked_methods(rng, arm2r, ur5):
+    for robot in (arm2r, ur5):
+        for q, v, a in random_states(rng, 3, robot.nq):
+            M, h = robot.dynamics(q, v)
+            np.testing.assert_allclose(M, robot.M(q), atol=1e-10)
+            np.testing.assert_allclose(h, robot.h(q, v), atol=1e-10)
+            np.testing.assert_allclose(robot.rnea(q, v, a), robot.inverse_dynamics(q, v, a), atol=1e-10)
+            np.testing.assert_allclose(robot.aba(q, v, M @ a + h), a, atol=1e-8)
+
+
+@pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
+def test_position_jacobian_is_a_deprecated_alias(robot_name, request, monkeypatch):
+    robot = request.getfixturevalue(robot_name)
+    q = np.linspace(0.1, 0.6, robot.nq)
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    with pytest.warns(DeprecationWarning, match="position_jacobian is deprecated, use .*jacobian"):
+        np.testing.assert_array_equal(robot.position_jacobian(q), robot.jacobian(q))
+    with pytest.warns(DeprecationWarning, match="position_dJv"):
+        np.testing.assert_array_equal(robot.position_dJv(q, q), robot.dJv(q, q))
+    monkeypatch.setenv("NBGRADER_EXECUTION", "autograde")     # a graded test cell must not print a warning
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        robot.position_jacobian(q)

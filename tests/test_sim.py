@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 
 from tsidedu.control import computed_torque
-from tsidedu.robots import Planar2R, PinRobot
 from tsidedu.sim import SimulationDiverged, SpringWall, simulate
 
 

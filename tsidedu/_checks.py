@@ -1,7 +1,7 @@
 """Input validation shared by every public function of tsidedu.
 
 Each helper raises :class:`ValueError` with a message that names the argument,
-says what was received and what was expected (SPEC section 4).
+says what was received and what was expected.
 """
 from __future__ import annotations
 
@@ -62,14 +62,24 @@ def as_array(x, name):
     return a
 
 
-def as_robot(robot, name="robot", needs=("nq", "nv")):
-    """Return ``robot`` if it has the attributes ``needs`` of the robot interface (tsidedu.robots).
+def as_robot(robot, name="robot", needs=None):
+    """Return ``robot`` if it implements the robot interface :class:`tsidedu.robots.Robot`,
+    or, with ``needs``, only those of its attributes (plants such as ``MassSpring``).
 
     >>> as_robot("arm", needs=("nq",))
     Traceback (most recent call last):
     ...
     ValueError: robot must be a robot model (Planar2R, PinRobot, ...) with nq, got str
     """
+    if needs is None:
+        from .robots import Robot
+
+        if isinstance(robot, Robot):
+            return robot
+        members = set(Robot.__annotations__) | {k for k, v in vars(Robot).items() if callable(v) and k[0] != "_"}
+        missing = [m for m in members if not hasattr(robot, m)]
+        raise ValueError(f"{name} must be a robot model implementing tsidedu.robots.Robot (Planar2R, PinRobot, "
+                         f"...), got {type(robot).__name__} without {', '.join(sorted(missing))}")
     if not all(hasattr(robot, attr) for attr in needs):
         raise ValueError(f"{name} must be a robot model (Planar2R, PinRobot, ...) with {', '.join(needs)}, "
                          f"got {type(robot).__name__}")

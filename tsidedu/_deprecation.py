@@ -11,7 +11,7 @@ import warnings
 
 from .lecture import is_grading
 
-__all__ = ["renamed", "warn_renamed"]
+__all__ = ["renamed", "renamed_arguments", "warn_renamed"]
 
 
 def warn_renamed(old, new, stacklevel=3):
@@ -30,3 +30,19 @@ def renamed(function, old, new):
     alias.__name__ = alias.__qualname__ = old.rsplit(".", 1)[-1]
     alias.__doc__ = f"Deprecated alias of :func:`{new}`."
     return alias
+
+
+def renamed_arguments(**old_to_new):
+    """Decorator: keyword arguments under an old name (``Kvf=...``) reach the new one (``Kdf``)."""
+    def decorate(function):
+        @functools.wraps(function)
+        def accept_old(*args, **kwargs):
+            for old, new in old_to_new.items():
+                if old in kwargs:
+                    if new in kwargs:
+                        raise ValueError(f"{new} and its old name {old} must not both be given")
+                    warn_renamed(f"{function.__name__}({old}=...)", f"{new}=")
+                    kwargs[new] = kwargs.pop(old)
+            return function(*args, **kwargs)
+        return accept_old
+    return decorate

@@ -1,7 +1,8 @@
 """Lyapunov functions and their checks along simulations.
 
-Seed 003, "Stability analysis using Lyapunov's method" (single-link example, PD
-scheme, model-based schemes) and seed 004, sections 8.5.1 / 8.6.2 (PD with gravity
+Module 7, "Stability analysis using Lyapunov's method" (single-link example, PD
+scheme, model-based schemes) and Mathiassen, *8. Motion control: centralized control*,
+sections 8.5.1 / 8.6.2 (PD with gravity
 compensation, eqs. (8.50)-(8.53), the skew symmetry of N = Mdot - 2C, eq. (7.47)).
 """
 from __future__ import annotations
@@ -17,7 +18,7 @@ __all__ = ["pendulum_energy", "pd_lyapunov", "vdot_along", "check_skew_symmetry"
 def pendulum_energy(theta, omega, m, l, g=9.81, Kp=0.0):
     """Energy of the single link, V = 1/2 m (l omega)^2 + m g l (1 - cos theta) + 1/2 Kp theta^2.
 
-    Seed 003, single-link example: theta'' + (g/l) sin theta = u, theta measured from
+    Module 7, single-link example: theta'' + (g/l) sin theta = u, theta measured from
     the hanging rest position, V = 0 only at theta = omega = 0. ``Kp`` > 0 adds the
     spring energy of the P controller tau = -Kp theta. Along the damped link
     (theta'' = -(g/l) sin theta - c omega) Vdot = -m l^2 c omega^2. Vectorised over
@@ -41,9 +42,10 @@ def pendulum_energy(theta, omega, m, l, g=9.81, Kp=0.0):
 
 
 def pd_lyapunov(robot, q, v, q_ref, Kp, gravity=False):
-    """V = 1/2 v^T M(q) v + 1/2 e^T Kp e, e = q - q_ref (seed 003 "PD control scheme", seed 004 8.5.1).
+    """V = 1/2 v^T M(q) v + 1/2 e^T Kp e, e = q_ref - q (Module 7, "PD control scheme"; Mathiassen,
+    Motion control, section 8.5.1).
 
-    Along PD + gravity compensation, tau = g - Kp e - Kd v (seed 004 eq. (8.51)),
+    Along PD + gravity compensation, tau = g + Kp e - Kd v (Mathiassen, Motion control, eq. 8.51),
     Vdot = -v^T Kd v (8.52). ``gravity=True`` adds the potential energy U(q) (the
     robot's ``energy(q, v)`` replaces the kinetic energy): the function for PD
     *without* gravity compensation, whose Vdot is also -v^T Kd v; its minimum is at
@@ -56,7 +58,7 @@ def pd_lyapunov(robot, q, v, q_ref, Kp, gravity=False):
     """
     q = as_vector(q, "q", as_robot(robot, needs=("nq", "nv", "M", "energy")).nq)
     v = as_vector(v, "v", robot.nv)
-    e = q - as_vector(q_ref, "q_ref", robot.nq)
+    e = as_vector(q_ref, "q_ref", robot.nq) - q
     spring = 0.5 * float(e @ as_gain(Kp, "Kp", robot.nq) @ e)
     if gravity:
         return robot.energy(q, v) + spring
@@ -64,7 +66,7 @@ def pd_lyapunov(robot, q, v, q_ref, Kp, gravity=False):
 
 
 def vdot_along(log, V):
-    """Values and time derivative of ``V(q, v)`` along a simulation log (seed 003, "V(t) along simulations").
+    """Values and time derivative of ``V(q, v)`` along a simulation log (Module 7, "V(t) along simulations").
 
     Returns ``(V_t, Vdot)``, both of length ``len(log)``: V at each logged state and
     dV/dt by second-order finite differences (``np.gradient`` over ``log.t``).
@@ -88,7 +90,8 @@ def vdot_along(log, V):
 
 
 def check_skew_symmetry(robot, q, v, eps=1e-6, C=None):
-    """max |N + N^T| for N = Mdot(q, v) - 2 C(q, v) (seed 004 eq. (7.47); seed 003 PD scheme).
+    """max |N + N^T| for N = Mdot(q, v) - 2 C(q, v) (Mathiassen, Motion control, eq. 7.47; Module 7,
+    PD scheme).
 
     Mdot is the central difference (M(q + eps v) - M(q - eps v)) / (2 eps) (error
     O(eps^2)). ``C`` defaults to ``robot.C`` (Christoffel form: N is skew, the result
@@ -113,12 +116,12 @@ def check_skew_symmetry(robot, q, v, eps=1e-6, C=None):
 
 
 def pd_equilibrium(robot, q_ref, Kp, q0=None):
-    """Rest point of PD control without gravity compensation, tau = -Kp (q - q_ref) - Kd v.
+    """Rest point of PD control without gravity compensation, tau = Kp (q_ref - q) - Kd v.
 
-    At rest M q'' + h = tau gives Kp (q_ref - q) = g(q) (seed 003, "PD control
-    scheme"; seed 004 eq. (8.53) without the g(q) of the controller), solved with
+    At rest M q'' + h = tau gives Kp (q_ref - q) = g(q) (Module 7, "PD control
+    scheme"; Mathiassen, Motion control, eq. 8.53 without the g(q) of the controller), solved with
     ``scipy.optimize.root`` from ``q0`` (default ``q_ref``). The steady-state error is
-    q - q_ref = -Kp^-1 g(q). The equation may have several roots (seed 003: "f(X) = 0
+    q - q_ref = -Kp^-1 g(q). The equation may have several roots (Module 7: "f(X) = 0
     can have more than one solution"); the one nearest ``q0`` is returned.
 
     >>> from tsidedu.robots import Planar2R

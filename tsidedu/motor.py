@@ -1,4 +1,4 @@
-"""A single link driven by a permanent-magnet DC motor through a gear (seed 003, lecture 2).
+"""A single link driven by a permanent-magnet DC motor through a gear (Module 7, lecture 2).
 
 Conventions of the slides ("Control of a single link", eqs. (7)-(8)):
 
@@ -30,6 +30,7 @@ import control
 import numpy as np
 
 from ._checks import as_array, as_finite_scalar, as_positive, as_vector
+from ._deprecation import renamed_arguments
 
 __all__ = ["DCMotorLink", "MotorResponse"]
 
@@ -47,7 +48,7 @@ class MotorResponse(NamedTuple):
 class DCMotorLink:
     """Link of inertia ``Jl`` driven by a DC motor through a gear ``n = theta_l/theta_m``.
 
-    Seed 003, lecture 2, eqs. (7)-(8). All quantities refer to the motor shaft (see the
+    Module 7, lecture 2, eqs. 7-8. All quantities refer to the motor shaft (see the
     module docstring). ``La = 0`` (the slides' assumption for small servo motors) makes
     the model first order in ``Omega``; ``La > 0`` keeps the armature current as a state.
     Parameters are validated (``ValueError`` naming the argument) and frozen: build a
@@ -79,27 +80,27 @@ class DCMotorLink:
     # -- eq. (8) coefficients --------------------------------------------------------
     @property
     def J(self):
-        """Inertia seen by the motor, ``J = Jm + n^2 Jl`` (seed 003, eq. (8))."""
+        """Inertia seen by the motor, ``J = Jm + n^2 Jl`` (Module 7, eq. 8)."""
         return self.Jm + self.n**2 * self.Jl
 
     @property
     def f(self):
-        """Mechanical viscous friction seen by the motor, ``fm + n^2 fl`` (seed 003, eq. (7))."""
+        """Mechanical viscous friction seen by the motor, ``fm + n^2 fl`` (Module 7, eq. 7)."""
         return self.fm + self.n**2 * self.fl
 
     @property
     def F(self):
-        """Total damping ``F = fm + n^2 fl + Kt Kg / Ra`` (seed 003, eq. (8)); back emf adds damping."""
+        """Total damping ``F = fm + n^2 fl + Kt Kg / Ra`` (Module 7, eq. 8); back emf adds damping."""
         return self.f + self.Kt * self.Kg / self.Ra
 
     @property
     def K(self):
-        """Voltage-to-torque gain ``K = Kt / Ra`` (seed 003, eq. (8))."""
+        """Voltage-to-torque gain ``K = Kt / Ra`` (Module 7, eq. 8)."""
         return self.Kt / self.Ra
 
     @property
     def K0(self):
-        """Open-loop DC gain of the speed, ``K0 = K / F`` (seed 003: ``Omega = (K/F) Va = K0 Va``).
+        """Open-loop DC gain of the speed, ``K0 = K / F`` (Module 7: ``Omega = (K/F) Va = K0 Va``).
 
         >>> round(DCMotorLink(1.0, 0.5, 0.0, 0.0, 1.0, 2.0, 0.0, 1.0).K0, 6)
         4.0
@@ -107,7 +108,7 @@ class DCMotorLink:
         return self.K / self.F
 
     def disturbance_torque(self, Tl):
-        """Disturbance torque on the motor shaft ``Td = n Tl`` (seed 003, eq. (8)).
+        """Disturbance torque on the motor shaft ``Td = n Tl`` (Module 7, eq. 8).
 
         ``Tl`` is the external torque acting on the link; the gear divides it by ``1/n``.
 
@@ -124,7 +125,7 @@ class DCMotorLink:
         return np.trim_zeros(poly, "f")
 
     def speed_tf(self):
-        """Speed per armature voltage ``Omega(s)/Va(s) = K / (J s + F)`` (seed 003, lecture 2).
+        """Speed per armature voltage ``Omega(s)/Va(s) = K / (J s + F)`` (Module 7, lecture 2).
 
         With ``La > 0`` the exact ``K / ((J s + f)(tau_e s + 1) + Kt Kg/Ra)``, ``tau_e = La/Ra``,
         which reduces to the slide formula for ``La = 0``.
@@ -137,7 +138,7 @@ class DCMotorLink:
         return control.tf([self.K], self._char_poly())
 
     def disturbance_tf(self):
-        """Speed per disturbance torque ``Omega(s)/Td(s) = 1 / (J s + F)`` (seed 003, lecture 2).
+        """Speed per disturbance torque ``Omega(s)/Td(s) = 1 / (J s + F)`` (Module 7, lecture 2).
 
         With ``La > 0``: ``(tau_e s + 1) / ((J s + f)(tau_e s + 1) + Kt Kg/Ra)``.
 
@@ -148,7 +149,7 @@ class DCMotorLink:
         return control.tf(np.trim_zeros([self.La / self.Ra, 1.0], "f"), self._char_poly())
 
     def position_tf(self):
-        """Motor angle per voltage ``theta(s)/Va(s) = K / (s (J s + F))`` (seed 003, lecture 2).
+        """Motor angle per voltage ``theta(s)/Va(s) = K / (s (J s + F))`` (Module 7, lecture 2).
 
         >>> m = DCMotorLink(Jm=1.0, fm=0.5, Jl=0.0, fl=0.0, n=1.0, Kt=2.0, Kg=0.0, Ra=1.0)
         >>> m.position_tf().den[0][0]             # s (s + 0.5)
@@ -158,7 +159,7 @@ class DCMotorLink:
 
     # -- state space --------------------------------------------------------------------
     def state_space(self):
-        """State-space model, inputs ``(Va, Td)``, outputs ``(theta, omega)`` (seed 003, lecture 2).
+        """State-space model, inputs ``(Va, Td)``, outputs ``(theta, omega)`` (Module 7, lecture 2).
 
         ``La > 0``: states ``(theta, omega, i)`` from eq. (7) with ``Tm = Kt i`` and
         ``La di/dt = Va - Ra i - Kg omega``. ``La = 0``: the current equation becomes
@@ -186,7 +187,7 @@ class DCMotorLink:
     def discretize(self, Ts):
         """Exact zero-order-hold discretisation of :meth:`state_space` with period ``Ts``.
 
-        Seed 003 "Digital control": the D/A converter holds ``Va`` constant over each sample,
+        Module 7 "Digital control": the D/A converter holds ``Va`` constant over each sample,
         so ``x[k+1] = Ad x[k] + Bd u[k]`` with ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] Ts)``
         (computed by ``control.c2d(sys, Ts, 'zoh')``).
 
@@ -232,9 +233,9 @@ class DCMotorLink:
                              f"({size}), got {u.size}")
         return u
 
-    # -- feedback (seed 003, "Analysis - s-domain approach") ---------------------------------
+    # -- feedback (Module 7, "Analysis - s-domain approach") ---------------------------------
     def closed_loop_speed_tf(self, Kp):
-        """``Omega/Omega_d`` for ``Va = Kp (Omega_d - Omega)``: ``K Kp / (J s + F + K Kp)`` (seed 003).
+        """``Omega/Omega_d`` for ``Va = Kp (Omega_d - Omega)``: ``K Kp / (J s + F + K Kp)`` (Module 7).
 
         >>> m = DCMotorLink(Jm=1.0, fm=0.5, Jl=0.0, fl=0.0, n=1.0, Kt=2.0, Kg=0.0, Ra=1.0)
         >>> m.closed_loop_speed_tf(Kp=1.0).poles().real   # -(F + K Kp) / J
@@ -242,21 +243,22 @@ class DCMotorLink:
         """
         return control.feedback(as_positive(Kp, "Kp") * self.speed_tf(), 1)
 
-    def closed_loop_position_tf(self, Kp, Kv=0.0):
-        """``theta/theta_d`` for ``Va = Kp e + Kv de/dt``, ``e = theta_d - theta`` (seed 003).
+    @renamed_arguments(Kv="Kd")
+    def closed_loop_position_tf(self, Kp, Kd=0.0):
+        """``theta/theta_d`` for ``Va = Kp e + Kd de/dt``, ``e = theta_d - theta`` (Module 7, PD control).
 
-        ``(K Kp + s K Kv) / (J s^2 + (F + K Kv) s + K Kp)``; with ``Kv = 0`` this is the slide's
+        ``(K Kp + s K Kd) / (J s^2 + (F + K Kd) s + K Kp)``; with ``Kd = 0`` this is the slide's
         ``w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)``, ``w_n^2 = K Kp / J``, ``zeta = F / (2 sqrt(J K Kp))``.
 
         >>> m = DCMotorLink(Jm=1.0, fm=0.5, Jl=0.0, fl=0.0, n=1.0, Kt=2.0, Kg=0.0, Ra=1.0)
         >>> m.closed_loop_position_tf(Kp=2.0).den[0][0]   # s^2 + 0.5 s + 4
         array([1. , 0.5, 4. ])
         """
-        D = control.tf([as_positive(Kv, "Kv", strict=False), as_positive(Kp, "Kp")], [1.0])
+        D = control.tf([as_positive(Kd, "Kd", strict=False), as_positive(Kp, "Kp")], [1.0])
         return control.feedback(D * self.position_tf(), 1)
 
     def steady_state_speed(self, Omega_d, Kp, Td=0.0, feedback=True):
-        """Steady-state speed under the proportional speed controller (seed 003, lecture 2).
+        """Steady-state speed under the proportional speed controller (Module 7, lecture 2).
 
         ``feedback=True`` (``Va = Kp (Omega_d - Omega)``)::
 
@@ -278,7 +280,7 @@ class DCMotorLink:
         return (self.K0 * Kp * Omega_d + self.K0 * Td / self.K) / loop
 
     def sensitivity(self, Kp):
-        """Sensitivity of the closed-loop steady speed to ``K0``: ``1 / (1 + K0 Kp)`` (seed 003).
+        """Sensitivity of the closed-loop steady speed to ``K0``: ``1 / (1 + K0 Kp)`` (Module 7).
 
         Slide: ``dOmega'/Omega' = 1/(1 + K0 Kp) * dK0/K0`` -- an x % change of ``K0 = K/F``
         changes the closed-loop speed by ``x/(1 + K0 Kp)`` %, against x % in open loop.

@@ -1,7 +1,7 @@
-"""Step response of the standard second-order system (seed 003, lecture 2; seed 001).
+"""Step response of the standard second-order system (Module 7, lecture 2; MEE5114 Lecture 12).
 
 ``G(s) = w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)`` is the closed loop of a link under
-proportional position control (seed 003: ``w_n^2 = K Kp / J``, ``2 zeta w_n = F / J``).
+proportional position control (Module 7: ``w_n^2 = K Kp / J``, ``2 zeta w_n = F / J``).
 Poles ``s_12 = -zeta w_n +- w_n sqrt(zeta^2 - 1)``; ``0 <= zeta < 1`` under-damped,
 ``zeta = 1`` critically damped, ``zeta > 1`` over-damped.
 
@@ -74,7 +74,7 @@ def _as_fraction(x, name):
 def overshoot(zeta):
     """Peak overshoot (fraction of the final value) ``e^{-zeta pi / sqrt(1 - zeta^2)}``, 0 for zeta >= 1.
 
-    Seed 003, lecture 2, "Peak overshoot is e^{-(xi/sqrt(1-xi^2)) pi}" (seed 001: percent
+    Module 7, lecture 2, "Peak overshoot is e^{-(xi/sqrt(1-xi^2)) pi}" (MEE5114 Lecture 12: percent
     overshoot ``100 e^{-zeta pi / sqrt(1 - zeta^2)}``).
 
     >>> round(overshoot(0.5), 4)
@@ -91,7 +91,7 @@ def overshoot(zeta):
 def zeta_from_overshoot(Mp):
     """Damping ratio giving the overshoot ``Mp`` in (0, 1): ``-ln Mp / sqrt(pi^2 + ln^2 Mp)``.
 
-    Inverse of :func:`overshoot` (seed 003, lecture 2, peak overshoot formula solved for zeta).
+    Inverse of :func:`overshoot` (Module 7, lecture 2, peak overshoot formula solved for zeta).
 
     >>> round(zeta_from_overshoot(0.163), 3)
     0.5
@@ -106,7 +106,7 @@ def zeta_from_overshoot(Mp):
 def peak_time(zeta, wn):
     """Time of the first (largest) peak ``t_p = pi / (w_n sqrt(1 - zeta^2))``; inf for zeta >= 1.
 
-    Seed 001, "Peak time T_p = pi / (w_n sqrt(1 - xi^2)) = pi / w_d".
+    MEE5114 Lecture 12, "Peak time T_p = pi / (w_n sqrt(1 - xi^2)) = pi / w_d".
 
     >>> round(peak_time(0.6, 1.0), 4)            # pi / 0.8
     3.927
@@ -124,7 +124,7 @@ def _decay_rate(zeta, wn):
 
 
 def step_response(zeta, wn, t):
-    """Unit step response of ``w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)`` in closed form (seed 003).
+    """Unit step response of ``w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)`` in closed form (Module 7).
 
     With ``w_d = w_n sqrt(1 - zeta^2)`` and poles ``s_1, s_2``:
 
@@ -192,7 +192,7 @@ def settling_time(zeta, wn, tol=0.02, exact=False):
     ``exact=False``: envelope approximation ``-ln(tol) / sigma``, ``sigma`` the decay rate of
     the slowest pole (``zeta w_n`` for zeta <= 1, ``w_n (zeta - sqrt(zeta^2 - 1))`` above).
     ``-ln 0.02 = 3.91`` and ``-ln 0.05 = 3.00``: the slides' ``t_s ~ 4/(zeta w_n)`` (2 %) and
-    ``3/(zeta w_n)`` (5 %) (seed 003, lecture 2; seed 001). For zeta < 1 it is within a half
+    ``3/(zeta w_n)`` (5 %) (Module 7, lecture 2; MEE5114 Lecture 12). For zeta < 1 it is within a half
     period ``pi / w_d`` of the exact value.
 
     ``exact=True``: the last time ``|y(t) - 1| = tol``, by root finding on the analytic step
@@ -216,7 +216,7 @@ def rise_time(zeta, wn, limits=(0.1, 0.9)):
     """Time for the step response to go from ``limits[0]`` to ``limits[1]`` of the final value.
 
     First crossings of ``y(t) = limits[i]`` found by root finding on the analytic step response
-    (seed 003, lecture 2; same definition as ``control.step_info(..., RiseTimeLimits=limits)``).
+    (Module 7, lecture 2; same definition as ``control.step_info(..., RiseTimeLimits=limits)``).
     ``limits=(0, 1)`` is the 0-100 % rise time of under-damped systems, ``(pi - acos zeta) / w_d``;
     for zeta >= 1 the response never reaches 1 and it returns inf.
 
@@ -235,9 +235,9 @@ def pd_gains(wn, zeta, J=1.0, K=1.0, F=0.0):
     """PD gains placing the closed-loop poles of ``J thdd + F thd = K u``, ``u = Kp e - Kd thd``.
 
     Closed loop ``J s^2 + (F + K Kd) s + K Kp``, so ``w_n^2 = K Kp / J`` and
-    ``2 zeta w_n = (F + K Kd) / J`` (seed 003, lecture 2, PD control):
+    ``2 zeta w_n = (F + K Kd) / J`` (Module 7, lecture 2, PD control):
     ``Kp = J w_n^2 / K``, ``Kd = (2 zeta w_n J - F) / K`` (``Kd < 0`` if ``F`` already damps
-    more than asked). With ``J = K = 1``, ``F = 0`` and zeta = 1: the slide's ``Kv = 2 sqrt(Kp)``.
+    more than asked). With ``J = K = 1``, ``F = 0`` and zeta = 1: the slide's ``Kv = 2 sqrt(Kp)`` (its Kv is our Kd).
 
     >>> pd_gains(wn=4.0, zeta=1.0)
     (16.0, 8.0)
@@ -256,7 +256,7 @@ def step_metrics(t, y, yfinal=None, SettlingTimeThreshold=0.02, RiseTimeLimits=(
     ``SettlingMax``, ``Overshoot`` and ``Undershoot`` (percent), ``Peak``, ``PeakTime``,
     ``SteadyStateValue``; ``yfinal`` defaults to ``y[-1]``. Times are grid values (resolution
     ``dt``); compare with :func:`overshoot`, :func:`peak_time`, :func:`rise_time`,
-    :func:`settling_time` (seed 003, lecture 2).
+    :func:`settling_time` (Module 7, lecture 2).
 
     >>> t = np.linspace(0.0, 20.0, 20001)
     >>> m = step_metrics(t, step_response(0.5, 1.0, t), yfinal=1.0)

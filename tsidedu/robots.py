@@ -1,23 +1,63 @@
-"""Robot models: the closed-form planar 2R arm and any pinocchio model.
+"""Robot models: the closed-form planar 2R arm and any pinocchio model, behind one interface.
 
-Both classes share one interface, so that controllers (``tsidedu.control``) and
-the simulator (``tsidedu.sim``) work with either::
+:class:`Robot` is the interface (a ``typing.Protocol``) that :class:`Planar2R` and
+:class:`PinRobot` implement and that controllers (:mod:`tsidedu.control`), the simulator
+(:mod:`tsidedu.sim`) and the viewer (:mod:`tsidedu.viz`) rely on. The dynamics are
+M(q) v' + h(q, v) = tau with h = C(q, v) v + g(q) (Del Prete, Joint-Space Control, eq. 1).
+The tip position is ``fk(q)``; ``jacobian(q)`` and ``dJv(q, v)`` are *its* Jacobian and
+acceleration bias on every robot, p'' = J a + J' v (2-D on the 2R, 3-D on a pinocchio
+model, whose 6-D frame Jacobian is :meth:`PinRobot.frame_jacobian`).
 
-    nq, nv, M(q), C(q, v), g(q), h(q, v), inverse_dynamics(q, v, a),
-    forward_dynamics(q, v, tau), fk(q), jacobian(q), dJv(q, v),
-    position_jacobian(q), position_dJv(q, v), tau_max, v_max, q_min, q_max
-
-The dynamics are those of seed 000 eq. (1), M(q) v' + h(q, v) = tau with
-h = C(q, v) v + g(q).
+Two tiers, as in pinocchio's examples: the checked methods (``M``, ``h``,
+``inverse_dynamics``, ...) validate their arguments; ``dynamics``, ``rnea`` and ``aba``
+take float arrays of the right size unchecked, for per-step loops.
 """
 from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ._checks import as_matrix, as_positive, as_vector
 from ._deprecation import warn_renamed
 
-__all__ = ["Planar2R", "PinRobot"]
+__all__ = ["Robot", "Planar2R", "PinRobot"]
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """The robot interface: sizes, limits, dynamics (checked and fast tiers), tip kinematics,
+    model variants and what a viewer needs to draw it.
+
+    >>> isinstance(Planar2R(), Robot), isinstance("arm", Robot)
+    (True, False)
+    """
+
+    nq: int
+    nv: int
+    tau_max: np.ndarray
+    v_max: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+    visual_model: object            # pinocchio GeometryModel of the meshes, or None (links and joints)
+
+    def M(self, q): ...
+    def C(self, q, v): ...
+    def g(self, q): ...
+    def h(self, q, v): ...
+    def inverse_dynamics(self, q, v, a): ...
+    def forward_dynamics(self, q, v, tau): ...
+    def energy(self, q, v): ...
+    def dynamics(self, q, v): ...
+    def rnea(self, q, v, a): ...
+    def aba(self, q, v, tau): ...
+    def fk(self, q): ...
+    def jacobian(self, q): ...
+    def dJv(self, q, v): ...
+    def ik(self, x, q_guess=None): ...
+    def joint_positions(self, q): ...
+    def perturbed(self, mass_scale=1.1, com_scale=1.05): ...
+    def with_payload(self, mass): ...
 
 
 class _RobotChecks:
@@ -34,15 +74,15 @@ class _RobotChecks:
 
 
 class Planar2R(_RobotChecks):
-    """Planar two-link arm in the vertical plane, closed-form dynamics (seed 002, seed 003).
+    """Planar two-link arm in the vertical plane, closed-form dynamics (Schöner, Motor control; Module 7).
 
     Joint angles are measured from the +x axis (q2 relative to link 1),
     gravity acts along -y, ``payload`` is a point mass at the tip.
     Link i has length ``li``, centre of mass at ``ri`` from its joint, mass
     ``mi`` and inertia ``Ii`` about its centre of mass (z axis). The defaults are
-    the arm of the seed 003 simulation study (its payload is 2.5 kg).
+    the arm of the Module 7 simulation study (its payload is 2.5 kg).
 
-    From the Lagrangian (seed 002, "two-link planar robot"), with
+    From the Lagrangian (Schöner, Motor control, "two-link planar robot"), with
     s2 = sin q2, c2 = cos q2::
 
         alpha = I1 + I2 + m1 r1^2 + (m2 + mp) l1^2 + m2 r2^2 + mp l2^2
@@ -144,11 +184,11 @@ class Planar2R(_RobotChecks):
         return self._M(q), self._h(q, v)
 
     def M(self, q):
-        """Joint-space inertia matrix M(q) (seed 002, 2R example)."""
+        """Joint-space inertia matrix M(q) (Schöner, Motor control, 2R example)."""
         return self._M(self._q(q))
 
     def C(self, q, v):
-        """Coriolis/centrifugal matrix in Christoffel form, so that M' - 2C is skew (seed 002)."""
+        """Coriolis/centrifugal matrix in Christoffel form, so that M' - 2C is skew (Schöner, Motor control)."""
         return self._C(self._q(q), self._v(v))
 
     def g(self, q):
@@ -160,19 +200,19 @@ class Planar2R(_RobotChecks):
         return self._g(self._q(q))
 
     def h(self, q, v):
-        """Nonlinear effects h(q, v) = C(q, v) v + g(q) (seed 000 eq. (1))."""
+        """Nonlinear effects h(q, v) = C(q, v) v + g(q) (Del Prete, Joint-Space Control, eq. 1)."""
         return self._h(self._q(q), self._v(v))
 
     def inverse_dynamics(self, q, v, a):
-        """tau = M(q) a + h(q, v) (seed 000 eq. (1))."""
+        """tau = M(q) a + h(q, v) (Del Prete, Joint-Space Control, eq. 1)."""
         return self.rnea(self._q(q), self._v(v), self._v(a, "a"))
 
     def forward_dynamics(self, q, v, tau):
-        """a = M(q)^-1 (tau - h(q, v)) (seed 000 eq. (1))."""
+        """a = M(q)^-1 (tau - h(q, v)) (Del Prete, Joint-Space Control, eq. 1)."""
         return self.aba(self._q(q), self._v(v), self._v(tau, "tau"))
 
     def energy(self, q, v):
-        """Mechanical energy 1/2 v^T M v + U(q), U = k1 sin q1 + k2 sin(q1 + q2) (seed 003, Lyapunov).
+        """Mechanical energy 1/2 v^T M v + U(q), U = k1 sin q1 + k2 sin(q1 + q2) (Module 7, Lyapunov).
 
         >>> float(np.round(Planar2R().energy([0.0, 0.0], [1.0, 0.0]), 4))
         20.3701
@@ -321,8 +361,8 @@ class PinRobot(_RobotChecks):
         model = pin.Model()
         model.name = "planar2r"
         parent = 0
-        for i, (offset, length, r, m, inertia) in enumerate(
-                [(0.0, ref.l1, ref.r1, ref.m1, ref.I1), (ref.l1, ref.l2, ref.r2, ref.m2, ref.I2)]):
+        for i, (offset, r, m, inertia) in enumerate(
+                [(0.0, ref.r1, ref.m1, ref.I1), (ref.l1, ref.r2, ref.m2, ref.I2)]):
             placement = pin.SE3(np.eye(3), np.array([offset, 0.0, 0.0]))
             parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}")
             body = pin.Inertia(m, np.array([r, 0.0, 0.0]), np.diag([inertia, inertia, inertia]))
@@ -416,11 +456,11 @@ class PinRobot(_RobotChecks):
         return pin.crba(self.model, self.data, q), pin.nonLinearEffects(self.model, self.data, q, v)
 
     def inverse_dynamics(self, q, v, a):
-        """tau = M a + h, ``pin.rnea`` (seed 000 eq. (1))."""
+        """tau = M a + h, ``pin.rnea`` (Del Prete, Joint-Space Control, eq. 1)."""
         return self._pin.rnea(self.model, self.data, self._q(q), self._v(v), self._v(a, "a")).copy()
 
     def forward_dynamics(self, q, v, tau):
-        """a = M^-1 (tau - h), ``pin.aba`` (seed 000 eq. (1))."""
+        """a = M^-1 (tau - h), ``pin.aba`` (Del Prete, Joint-Space Control, eq. 1)."""
         return self._pin.aba(self.model, self.data, self._q(q), self._v(v), self._v(tau, "tau")).copy()
 
     def energy(self, q, v):

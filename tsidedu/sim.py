@@ -49,7 +49,7 @@ def torque_limits(robot, tau_limits):
     >>> torque_limits(Planar2R(), [100.0, 50.0])
     (array([-100.,  -50.]), array([100.,  50.]))
     """
-    n = as_robot(robot).nv
+    n = as_robot(robot, needs=("nv",)).nv
     if isinstance(tau_limits, str):
         if tau_limits != "robot":
             raise ValueError(f"tau_limits must be 'robot', a vector or a pair, got {tau_limits!r}")

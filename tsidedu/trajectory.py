@@ -1,8 +1,8 @@
-"""Joint-space and Cartesian trajectories (seed 003, lecture 1: motion planning).
+"""Joint-space and Cartesian trajectories (Module 7, lecture 1: motion planning).
 
-Equation numbers are those of the seed 003 slides: (1) cubic, (2) boundary
-conditions, (3) cubic coefficients, (4) non-dimensional form u = t/t_f (the OCR
-lost that equation, it is re-derived in :func:`cubic`), (5) straight line,
+Equation numbers are those of the Module 7 slides: (1) cubic, (2) boundary
+conditions, (3) cubic coefficients, (4) non-dimensional form u = t/t_f (derived
+in :func:`cubic`), (5) straight line,
 (6) cubic time law of the line.  Via points, the circular arc ({CIRC} frame) and
 orientation are on unnumbered slides and are cited by slide title.
 
@@ -34,7 +34,7 @@ __all__ = ["PiecewisePolynomial", "TimeLawPath", "CircleArc", "Orientation", "Sa
 
 
 class PiecewisePolynomial:
-    """q(t) = sum_j coeffs[i, j] (t - times[i])**j on segment i (seed 003, eq. (1)).
+    """q(t) = sum_j coeffs[i, j] (t - times[i])**j on segment i (Module 7, eq. 1).
 
     ``coeffs`` has shape ``(n_segments, degree + 1) + joint_shape`` with
     ``joint_shape`` ``()`` for one joint and ``(n,)`` for n joints (or n Cartesian
@@ -95,7 +95,7 @@ class TimeLawPath:
 
 
 def piecewise_linear(times, positions):
-    """Straight segments through the points (seed 003, slide "Piece-wise linear").
+    """Straight segments through the points (Module 7, slide "Piece-wise linear").
 
     theta(t) = (theta_f - theta_0) / (t_f - t_0) (t - t_f) + theta_f on each segment;
     ``coeffs`` has shape (n_segments, 2, ...).  Not even C^1: ``qdd`` is 0 (the
@@ -112,7 +112,7 @@ def piecewise_linear(times, positions):
 
 
 def cubic(q0, qf, tf, v0=0.0, vf=0.0):
-    """Cubic from (q0, v0) at t = 0 to (qf, vf) at t = tf (seed 003, eqs. (1)-(4)).
+    """Cubic from (q0, v0) at t = 0 to (qf, vf) at t = tf (Module 7, eqs. 1-4).
 
     In the non-dimensional time u = t/tf (eq. (4)) the coefficients are
     b0 = q0, b1 = tf v0, b2 = 3 (qf - q0) - tf (2 v0 + vf), b3 = -2 (qf - q0) + tf (v0 + vf),
@@ -143,7 +143,7 @@ def _dimensional(b, T):
 
 
 def quintic(q0, qf, tf, v0=0.0, vf=0.0, a0=0.0, af=0.0):
-    """Quintic that also sets the end accelerations (seed 003, slide after eq. (4)).
+    """Quintic that also sets the end accelerations (Module 7, slide after eq. (4)).
 
     Solving the six conditions q, q', q'' at u = 0 and u = 1 (u = t/tf, h = qf - q0) gives
     b3 = 10 h - tf (6 v0 + 4 vf) - tf^2 (3 a0 - af)/2,
@@ -166,7 +166,7 @@ def quintic(q0, qf, tf, v0=0.0, vf=0.0, a0=0.0, af=0.0):
 
 
 def via_points(times, positions, velocities=None, v0=0.0, vf=0.0):
-    """Piecewise cubic through k via points (seed 003, slides "Cubic trajectory with via points").
+    """Piecewise cubic through k via points (Module 7, slides "Cubic trajectory with via points").
 
     * Case 1, ``velocities`` given (one per point, ends included): each segment is
       the cubic of eq. (3) between its end points; C^1, acceleration jumps at the vias.
@@ -218,7 +218,7 @@ def _continuous_acceleration_coeffs(T, q, v0, vf):
 
 
 def line(p0, pf, tf, v0=0.0, vf=0.0, law="cubic"):
-    """Straight line p(t) = p0 + s(t) (pf - p0)/|pf - p0| (seed 003, eqs. (5)-(6)).
+    """Straight line p(t) = p0 + s(t) (pf - p0)/|pf - p0| (Module 7, eqs. 5-6).
 
     The slide's eq. (5) writes y and z as functions of x, which divides by
     x_f - x_0 and fails for a line along y or z.  Here the line is parameterised by
@@ -262,7 +262,7 @@ class CircleArc(TimeLawPath):
 
 
 def circle_arc(p1, p2, p3, times):
-    """Circular arc through p1, p2, p3 (2-D or 3-D), reached at ``times`` (seed 003, "Circular motion").
+    """Circular arc through p1, p2, p3 (2-D or 3-D), reached at ``times`` (Module 7, "Circular motion").
 
     Algorithm of the slides: n = (p2 - p1) x (p3 - p1) / |.|, X = (p2 - p1)/|p2 - p1|,
     Y = n x X define {CIRC} (origin at p1 here, so the points are (0, 0), (d, 0),
@@ -322,7 +322,7 @@ class Orientation(TimeLawPath):
 
 
 def slerp(q0, q1, tf, law="cubic"):
-    """Orientation from unit quaternion q0 to q1, (x, y, z, w) order (seed 003, "Trajectory planning for orientation").
+    """Orientation from unit quaternion q0 to q1, (x, y, z, w) order (Module 7, "Trajectory planning for orientation").
 
     The slide interpolates the Euler parameters and must keep
     eps1^2 + eps2^2 + eps3^2 + eps4^2 = 1 at all t.  Spherical linear interpolation
