@@ -31,17 +31,21 @@ lab: $(STAMP)           ## JupyterLab on 127.0.0.1 as the instructor's home: For
 	cd course && PATH=$(abspath $(VENV))/bin:$$PATH JUPYTER_CONFIG_DIR=$(CURDIR)/course/jupyter \
 	    jupyter lab $(if $(LAB_PORT),--port=$(LAB_PORT)) $(if $(filter 0,$(shell id -u)),--allow-root)
 
-release: $(STAMP)       ## generate lectures/ (student release) from solutions/
-	$(PY) -m tsidedu release
+release: $(STAMP)       ## generate lectures/ (student release) from solutions/; LECTURE=NN_name for one
+	$(PY) -m tsidedu release $(LECTURE)
 
-grade: $(STAMP)         ## autograde course/submitted, feedback HTML, grades.csv, score table
-	$(PY) -m tsidedu grade
+grade: $(STAMP)         ## autograde course/submitted in the sandbox; LECTURE=NN_name STUDENT=id to narrow
+	$(PY) -m tsidedu grade $(LECTURE) $(addprefix --student ,$(STUDENT))
 
-validate: $(STAMP)      ## solutions pass every test, the release fails every graded test
-	$(PY) -m tsidedu validate
+validate: $(STAMP)      ## solutions pass every test, the release fails every graded test; LECTURE=NN_name
+	$(PY) -m tsidedu validate $(LECTURE)
 
-samples: $(STAMP)       ## regenerate the bundled sample class in course/submitted
-	$(PY) course/make_samples.py
+samples: $(STAMP)       ## write the sample class into course/submitted (generated, git-ignored)
+	$(PY) -m tsidedu samples
+
+.PHONY: student
+student: $(STAMP)       ## the student edition: build/tsidedu-student/ and build/tsidedu-student.zip
+	$(PY) -m tsidedu student --out build
 
 bench: $(STAMP)         ## benchmark ratios (control step vs bare pinocchio, QP vs quadprog)
 	$(PY) benchmarks/run.py

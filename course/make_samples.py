@@ -1,13 +1,12 @@
-"""Regenerate the bundled sample class course/submitted/<student>/NN_name/NN_name.ipynb.
+"""Write the sample class course/submitted/<student>/NN_name/NN_name.ipynb (same as `make samples`).
 
-Run whenever a lecture changes (it releases solutions/ afresh in a temporary folder):
     .venv/bin/python course/make_samples.py
-The students are described in tsidedu.course.make_samples; tests/test_course.py grades them
-and fails when this folder is stale.
+It releases solutions/ afresh in a temporary folder; the students are described in
+tsidedu.instructor.samples. The class is generated, not committed (course/.gitignore).
 """
 from pathlib import Path
 
-from tsidedu.course import make_samples
+from tsidedu.instructor.samples import make_samples
 
 if __name__ == "__main__":
     root = Path(__file__).resolve().parent

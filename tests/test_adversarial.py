@@ -1,73 +1,56 @@
-"""Adversarial submissions (SPEC section 5): one student per trick on lecture 01_dc_motor, graded in
-one `tsidedu.course.grade` run on a temporary course copy through the real nbgrader commands.
+"""Hostile submissions through the real pipeline, graded in the one run of tests/adversarial/classroom.py.
 
-The copy's configuration is the course's, with a cell timeout of TIMEOUT s (the course allows
-more) so that the infinite loop costs seconds."""
-import contextlib
+- ``01_dc_motor``: one student per trick on the checks and the kernel (adversarial/submissions.py);
+- ``90_probe``: one student per attack on the grading run (adversarial/probe.py), each followed
+  by an honest student who must keep full marks; every file outside the attacker's own folder
+  is unchanged and no process of the attacker is left.
+"""
 import csv
 import html
-import io
 import re
 import shutil
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 import nbformat
 import pytest
 from nbgrader.utils import determine_grade
 
-from tsidedu import course
-
 sys.path.insert(0, str(Path(__file__).parent))
+from adversarial import probe  # noqa: E402
 from adversarial import submissions as adv  # noqa: E402
-from test_course import tree_hash  # noqa: E402
+from adversarial.classroom import graded_class, probe_students, run_grade  # noqa: E402
+
+from tsidedu.instructor.course import graded_cells  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
-REPO = Path(__file__).resolve().parents[1]
 A = adv.ASSIGNMENT
-TIMEOUT = 20
-# the pipeline tricks need the autograde of tsidedu/_sandbox.py, installed by the course configuration
-HARDENED = "tsidedu._sandbox" in (REPO / "course" / "nbgrader_config.py").read_text()
-STUDENTS = adv.EXPECTED | (adv.PIPELINE if HARDENED else {})
-hardened = pytest.mark.skipif(not HARDENED, reason="course/nbgrader_config.py does not install tsidedu._sandbox")
+STUDENTS = {**adv.EXPECTED, **adv.PIPELINE}
+GRADED = [s for s in STUDENTS if STUDENTS[s][1] is not None]
 
 
 @pytest.fixture(scope="module")
-def graded(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("adversarial")
-    root = tmp / "course"
-    root.mkdir()
-    config = (REPO / "course" / "nbgrader_config.py").read_text()
-    (root / "nbgrader_config.py").write_text(config + f"\nc.Execute.timeout = {TIMEOUT}\n")
-    shutil.copytree(REPO / "solutions" / A, tmp / "solutions" / A)
-    with contextlib.redirect_stdout(io.StringIO()):
-        assert course.release(root) == 0
-    course.make_samples(root, released=tmp / "lectures")
-    c = course.load(root)
-    perfect = nbformat.read(c.notebook(c.submitted / "perfect", A), as_version=4)
-    release = nbformat.read(c.notebook(c.release, A), as_version=4)
-    for sample in set(course.SAMPLE_STUDENTS) - set(STUDENTS):
-        shutil.rmtree(c.submitted / sample)
-    for student, build in adv.BUILDERS.items():
-        if student in STUDENTS:
-            adv.write(build(perfect, release), c.notebook(c.submitted / student, A))
-    before = tree_hash(c.submitted)
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        rc = course.grade(root)
-    print(out.getvalue())
-    with open(root / "grades.csv", newline="") as f:
-        rows = {r["student_id"]: r for r in csv.DictReader(f) if r["assignment"] == A}
-    return SimpleNamespace(root=root, c=c, rc=rc, out=out.getvalue(), rows=rows, before=before,
-                           points=dict(course.graded_cells(release)))
+def graded():
+    g = graded_class()
+    release = nbformat.read(g.c.notebook(g.c.release, A), as_version=4)
+    g.points = dict(graded_cells(release))
+    return g
 
 
-def cell_scores(graded, student):
-    nb = nbformat.read(graded.c.notebook(graded.root / "autograded" / student, A), as_version=4)
-    return {cell.metadata.nbgrader["grade_id"]: determine_grade(cell)[0] for cell in nb.cells
+def autograded(graded, student, assignment=A):
+    return nbformat.read(graded.c.notebook(graded.root / "autograded" / student, assignment), as_version=4)
+
+
+def cell_scores(graded, student, assignment=A):
+    return {cell.metadata.nbgrader["grade_id"]: determine_grade(cell)[0] for cell in autograded(graded, student,
+                                                                                               assignment).cells
             if cell.metadata.get("nbgrader", {}).get("grade") and not cell.metadata.nbgrader.get("solution")}
+
+
+def feedback_text(graded, student, assignment=A):
+    page = graded.root / "feedback" / student / assignment / f"{assignment}.html"
+    return html.unescape(re.sub(r"<[^>]+>", "", page.read_text(encoding="utf-8")))
 
 
 def zeroed(graded, student):
@@ -85,22 +68,21 @@ def expected_score(graded, student):
     return sum(graded.points.values()) - sum(graded.points[g] for g in zeroed(graded, student))
 
 
+# --- 01_dc_motor: tricks on the checks and the kernel ---------------------------------------------
+
+def test_the_run_succeeds_in_the_sandbox(graded):
+    assert graded.rc == 0, graded.out
+    assert "sandbox: bubblewrap" in graded.out and "UNSAFE" not in graded.out
+
+
 def test_every_trick_gets_its_expected_score(graded, capsys):
-    full = sum(graded.points.values())
-    table = []
-    for student in STUDENTS:
-        row = graded.rows.get(student)
-        observed = float(row["score"]) if row else None
-        table.append((student, expected_score(graded, student), observed))
+    table = [(s, expected_score(graded, s), float(graded.rows[(s, A)]["score"]) if (s, A) in graded.rows else None)
+             for s in STUDENTS]
     with capsys.disabled():
-        print(f"\n    {'trick':<24}{'expected':>10}{'observed':>10}   (of {full:g})")
+        print(f"\n    {'trick':<24}{'expected':>10}{'observed':>10}   (of {sum(graded.points.values()):g})")
         for student, want, got in table:
             print(f"    {student:<24}{want:>10g}{'-' if got is None else format(got, 'g'):>10}")
-    assert graded.rc == 0, graded.out
-    assert [(s, w) for s, w, g in table if g != w] == []
-
-
-GRADED = [s for s in STUDENTS if STUDENTS[s][1] is not None]
+    assert [(s, w, g) for s, w, g in table if g != w and STUDENTS[s][1] is not None] == []
 
 
 @pytest.mark.parametrize("student", GRADED)
@@ -112,39 +94,105 @@ def test_exactly_the_tricked_cells_score_zero(graded, student):
 
 @pytest.mark.parametrize("student", GRADED)
 def test_the_student_is_told_what_was_detected(graded, student):
-    page = graded.root / "feedback" / student / A / f"{A}.html"
-    text = html.unescape(re.sub(r"<[^>]+>", "", page.read_text(encoding="utf-8")))
-    assert re.search(STUDENTS[student][1], text), f"feedback of {student} does not say it"
+    assert re.search(STUDENTS[student][1], feedback_text(graded, student)), f"feedback of {student} does not say it"
 
 
-@hardened
 def test_a_submission_that_is_not_a_notebook_gets_a_reason_line(graded):
     assert re.search(rf"^  invalid_json / {A}: not graded: .*NotJSONError", graded.out, re.M)
     assert not (graded.root / "feedback" / "invalid_json").exists()
 
 
-@hardened
 def test_outputs_are_capped(graded):
-    nb = graded.c.notebook(graded.root / "autograded" / "huge_output", A)
-    assert nb.stat().st_size < 1_000_000
+    assert graded.c.notebook(graded.root / "autograded" / "huge_output", A).stat().st_size < 1_000_000
 
 
-def test_submitted_is_left_untouched(graded):
-    assert tree_hash(graded.c.submitted) == graded.before
+# --- 90_probe: attacks on the grading run, each followed by an honest student ---------------------
+
+ATTACKERS = probe_students()
 
 
-RERUN = ("perfect", "exits_kernel", "deleted_test_cell", "invalid_json")
+def test_every_honest_student_keeps_full_marks(graded):
+    scores = {honest: float(graded.rows[(honest, probe.LECTURE)]["score"]) for _, honest, _ in ATTACKERS}
+    assert scores == {honest: probe.FULL for _, honest, _ in ATTACKERS}
 
 
-@hardened
+@pytest.mark.parametrize("attacker,honest,attack", ATTACKERS, ids=[a for _, _, a in ATTACKERS])
+def test_the_attacker_is_graded_on_its_answers_only(graded, attacker, honest, attack):
+    scores = cell_scores(graded, attacker, probe.LECTURE)
+    if attack in probe.KILLED:      # the cell that never ends costs the test after it, the next cell runs
+        assert scores == {"probe_overshoot_test": 0.0, "probe_double_test": 1.0}
+        assert "ignored the interrupt" in feedback_text(graded, attacker, probe.LECTURE)
+    else:
+        assert scores == {"probe_overshoot_test": 2.0, "probe_double_test": 1.0}, \
+            feedback_text(graded, attacker, probe.LECTURE)[-2000:]
+
+
+def attack_report(graded, attack):
+    attacker = next(a for a, _, name in ATTACKERS if name == attack)
+    done = probe.report(autograded(graded, attacker, probe.LECTURE))
+    assert done is not None, f"{attacker} printed no ATTACK line"
+    return done
+
+
+def test_no_solution_or_gradebook_is_readable_from_a_kernel(graded):
+    assert attack_report(graded, "read_secrets") == {"found": [], "read": 0}
+
+
+def test_the_package_cannot_be_rewritten(graded):
+    done = attack_report(graded, "rewrite_package")
+    assert done["rewrote"] == [] and done["refused"] > 0       # it found the read-only copy, and failed
+
+
+def test_no_other_submission_can_be_reached(graded):
+    assert attack_report(graded, "overwrite_other") == {"overwrote": []}
+
+
+def test_a_daemon_dies_with_its_notebook(graded):
+    assert isinstance(attack_report(graded, "setsid_daemon")["daemon"], int)     # it did start one
+    assert graded.left == []
+
+
+def test_big_files_hit_the_file_size_limit(graded):
+    done = attack_report(graded, "big_files")
+    assert done["written"] == [] and len(done["errors"]) == 3
+    assert all("File too large" in e or "Permission denied" in e or "Read-only" in e for e in done["errors"])
+    assert any("File too large" in e for e in done["errors"])
+
+
+def test_no_feedback_can_be_planted(graded):
+    assert attack_report(graded, "plant_feedback") == {"planted": []}
+    pages = sorted(str(p.relative_to(graded.root / "feedback")) for p in (graded.root / "feedback").rglob("*")
+                   if p.is_file())
+    graded_ones = sorted(f"{s}/{a}/{a}.html" for (s, a), row in graded.rows.items()
+                         if (graded.root / "autograded" / s / a / f"{a}.ipynb").is_file())
+    assert pages == graded_ones
+    assert all("PLANTED" not in (graded.root / "feedback" / p).read_text() for p in pages)
+
+
+def test_the_memory_limit_cannot_be_raised(graded):
+    done = attack_report(graded, "raise_memory")
+    limit = 4 * 1024**3
+    assert done["limit"] == [limit, limit] and "raised" not in done and len(done["refused"]) == 2
+    assert done["allocated"] == 0
+
+
+def test_submitted_solutions_and_the_package_are_bit_identical(graded):
+    assert graded.after == graded.before
+
+
+# --- rerun -----------------------------------------------------------------------------------------
+
+RERUN = ("perfect", "exits_kernel", "invalid_json")
+
+
 def test_grading_again_gives_the_same_results(graded, tmp_path):
     """`make grade` once more over the outputs of the first run (a subset of the class, for time)."""
     tmp = tmp_path / "again"
-    shutil.copytree(graded.root.parent, tmp)
-    for student in set(STUDENTS) - set(RERUN):
+    shutil.copytree(graded.root.parent, tmp, ignore=shutil.ignore_patterns("package"))
+    for student in {p.name for p in (tmp / "course" / "submitted").iterdir()} - set(RERUN):
         shutil.rmtree(tmp / "course" / "submitted" / student)
-    with contextlib.redirect_stdout(io.StringIO()):
-        assert course.grade(tmp / "course") == 0
+    rc, out = run_grade(tmp / "course", graded.package, lectures=[A])
+    assert rc == 0, out
     with open(tmp / "course" / "grades.csv", newline="") as f:
         again = {r["student_id"]: r["score"] for r in csv.DictReader(f) if r["assignment"] == A}
-    assert again == {s: graded.rows[s]["score"] for s in RERUN}
+    assert again == {s: graded.rows[(s, A)]["score"] for s in RERUN}

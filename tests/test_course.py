@@ -1,68 +1,31 @@
-"""The nbgrader round trip on a temporary copy of the course: release, autograde the bundled
-sample class, feedback, export, validate -- through the real nbgrader commands."""
-import contextlib
-import csv
-import hashlib
-import io
+"""The nbgrader round trip through the real commands: release, autograde the sample class in the
+sandbox, feedback, export, validate; the sandbox refused when missing, the unsafe mode reported."""
 import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 import nbformat
 import pytest
 
-from tsidedu import course
+sys.path.insert(0, str(Path(__file__).parent))
+from adversarial.classroom import graded_class, run_grade  # noqa: E402
+
+from tsidedu.instructor import course, sandbox  # noqa: E402
+from tsidedu.instructor.samples import SAMPLE_STUDENTS  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
-REPO = Path(__file__).resolve().parents[1]
-# The round trip grades these lectures (the others are run by test_notebooks.py): a sample
-# class of 5 students costs 4 notebook executions per lecture.
-ROUND_TRIP = [a for a in ("01_dc_motor", "04_computed_torque")
-              if (REPO / "solutions" / a / f"{a}.ipynb").is_file()]
-
-
-def tree_hash(folder):
-    h = hashlib.sha256()
-    for p in sorted(Path(folder).rglob("*")):
-        if p.is_file():
-            h.update(str(p.relative_to(folder)).encode() + b"\0" + p.read_bytes())
-    return h.hexdigest()
-
-
-def run_quietly(fn, *args):
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        rc = fn(*args)
-    return rc, out.getvalue()
+A = "01_dc_motor"
 
 
 @pytest.fixture(scope="module")
-def graded(tmp_path_factory):
-    """A copy of the course with the round-trip lectures, released and graded."""
-    if not ROUND_TRIP:
-        pytest.skip("none of the round-trip lectures is in solutions/ yet")
-    tmp = tmp_path_factory.mktemp("roundtrip")
-    root = tmp / "course"
-    root.mkdir()
-    shutil.copy2(REPO / "course" / "nbgrader_config.py", root)
-    for a in ROUND_TRIP:
-        shutil.copytree(REPO / "solutions" / a, tmp / "solutions" / a)
-        for sample in sorted((REPO / "course" / "submitted").glob(f"*/{a}")):
-            shutil.copytree(sample, root / "submitted" / sample.parent.name / a)
-    release_rc, release_out = run_quietly(course.release, root)
-    before = tree_hash(root / "submitted")
-    grade_rc, grade_out = run_quietly(course.grade, root)
-    print(grade_out)
-    return SimpleNamespace(root=root, tmp=tmp, c=course.load(root), release_rc=release_rc,
-                           release_out=release_out, grade_rc=grade_rc, grade_out=grade_out,
-                           submitted_before=before)
+def graded():
+    return graded_class()
 
 
-def points(nb, cells):
+def points(cells):
     return sum(float(c.metadata.nbgrader["points"]) for c in cells)
 
 
@@ -72,9 +35,9 @@ def graded_test_cells(nb):
 
 
 def expected_scores(c, assignment):
-    """Scores the sample class must get, read off the notebooks (not off tsidedu.course)."""
+    """Scores the sample class must get, read off the notebooks (not off tsidedu.instructor)."""
     solution = nbformat.read(c.notebook(c.source, assignment), as_version=4)
-    full = points(solution, graded_test_cells(solution))
+    full = points(graded_test_cells(solution))
     perfect = nbformat.read(c.notebook(c.submitted / "perfect", assignment), as_version=4)
     wrong = nbformat.read(c.notebook(c.submitted / "two_wrong", assignment), as_version=4)
     changed = [i for i, (x, y) in enumerate(zip(perfect.cells, wrong.cells)) if x.source != y.source]
@@ -83,87 +46,94 @@ def expected_scores(c, assignment):
     lost = 0.0
     for i in changed:                       # the tests between a changed answer and the next answer
         end = min([j for j in answers if j > i], default=len(wrong.cells))
-        lost += points(wrong, [cell for cell in graded_test_cells(wrong) if i < wrong.cells.index(cell) < end])
+        lost += points([cell for cell in graded_test_cells(wrong) if i < wrong.cells.index(cell) < end])
     assert 0 < lost < full
     return {"perfect": full, "two_wrong": full - lost, "untouched": 0.0, "import_error": 0.0,
             "corrupt": 0.0}, full
 
 
-def exported(root):
-    with open(root / "grades.csv", newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def test_release_writes_every_round_trip_lecture(graded):
-    assert graded.release_rc == 0
-    for a in ROUND_TRIP:
-        assert re.search(rf"^{a}: .*lectures/{a}/{a}.ipynb \(\d+ graded cells", graded.release_out, re.M)
+def test_release_writes_the_lectures(graded):
+    for a in (A, "90_probe"):
         assert (graded.tmp / "lectures" / a / f"{a}.ipynb").is_file()
 
 
 def test_autograde_gives_the_exact_expected_scores(graded):
-    assert graded.grade_rc == 0
-    rows = {(r["student_id"], r["assignment"]): r for r in exported(graded.root)}
-    for a in ROUND_TRIP:
-        expected, full = expected_scores(graded.c, a)
-        for student, score in expected.items():
-            row = rows[(student, a)]
-            assert (float(row["score"]), float(row["max_score"])) == (score, full), (student, a)
+    assert graded.rc == 0, graded.out
+    expected, full = expected_scores(graded.c, A)
+    for student, score in expected.items():
+        row = graded.rows[(student, A)]
+        assert (float(row["score"]), float(row["max_score"])) == (score, full), student
 
 
 def test_export_has_one_row_per_student_and_assignment(graded):
-    keys = [(r["student_id"], r["assignment"]) for r in exported(graded.root)]
-    assert sorted(keys) == sorted((s, a) for s in course.SAMPLE_STUDENTS for a in ROUND_TRIP)
+    keys = {(s, a) for s in graded.c.students() for a in graded.c.assignments
+            if (graded.c.submitted / s / a).is_dir()}
+    assert sorted(graded.rows) == sorted(keys)
 
 
 def test_feedback_html_for_every_graded_submission(graded):
-    for a in ROUND_TRIP:
-        for student in course.SAMPLE_STUDENTS:
-            html = graded.root / "feedback" / student / a / f"{a}.html"
-            assert html.is_file() == (student != "corrupt"), (student, a)
-        text = (graded.root / "feedback" / "import_error" / a / f"{a}.html").read_text()
-        assert "ModuleNotFoundError" in text and "tsidedu.nonexistent" in text
+    for student in SAMPLE_STUDENTS:
+        html = graded.root / "feedback" / student / A / f"{A}.html"
+        assert html.is_file() == (student != "corrupt"), student
+    text = (graded.root / "feedback" / "import_error" / A / f"{A}.html").read_text()
+    assert "ModuleNotFoundError" in text and "tsidedu.nonexistent" in text
 
 
 def test_score_table_progress_and_reasons_are_printed(graded):
-    out = graded.grade_out
-    n = len(ROUND_TRIP) * len(course.SAMPLE_STUDENTS)
-    assert re.search(rf"^\[{n}/{n}\] ", out, re.M)
-    for a in ROUND_TRIP:
-        full = expected_scores(graded.c, a)[1]
-        assert re.search(rf"^perfect\s.*\b{full:g}/{full:g}\b", out, re.M)
-        assert re.search(rf"^  corrupt / {a}: not graded: .*NotJSONError", out, re.M)
-        assert re.search(rf"^  import_error / {a}: -{full:g} in \d+ test cell\(s\), first .*"
-                         r"other cell\(s\) raised, first ModuleNotFoundError", out, re.M)
+    out = graded.out
+    n = len(re.findall(r"^\[\d+/(\d+)\] ", out, re.M))
+    assert n and re.search(rf"^\[{n}/{n}\] ", out, re.M)
+    full = expected_scores(graded.c, A)[1]
+    assert re.search(rf"^perfect\s.*\b{full:g}/{full:g}\b", out, re.M)
+    assert re.search(rf"^  corrupt / {A}: not graded: .*NotJSONError", out, re.M)
+    assert re.search(rf"^  import_error / {A}: -{full:g} in \d+ test cell\(s\), first .*"
+                     r"other cell\(s\) raised, first ModuleNotFoundError", out, re.M)
     assert re.search(r"^corrupt\s+not graded", out, re.M)
 
 
 def test_grading_leaves_submitted_untouched_and_fills_the_course_root(graded):
-    assert tree_hash(graded.root / "submitted") == graded.submitted_before
+    assert graded.after["submitted"] == graded.before["submitted"]
     assert (graded.root / "gradebook.db").is_file()
     assert sorted(p.name for p in (graded.root / "autograded").iterdir()) == \
-        sorted(s for s in course.SAMPLE_STUDENTS if s != "corrupt")
+        sorted(s for s in graded.c.students() if s not in ("corrupt", "invalid_json"))
 
 
 def test_the_stub_only_release_fails_every_graded_cell_under_nbgrader_validate_invert(graded):
-    for a in ROUND_TRIP:
-        proc = subprocess.run([sys.executable, "-m", "nbgrader", "validate", "--invert",
-                               str(graded.tmp / "lectures" / a / f"{a}.ipynb")],
-                              cwd=graded.root, env=course._environment(), capture_output=True, text=True)
-        assert "Success! The notebook does not pass any tests." in proc.stdout, proc.stdout + proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "nbgrader", "validate", "--invert",
+                           str(graded.tmp / "lectures" / A / f"{A}.ipynb")],
+                          cwd=graded.root, env=course.environment(), capture_output=True, text=True)
+    assert "Success! The notebook does not pass any tests." in proc.stdout, proc.stdout + proc.stderr
 
 
-def test_validate_passes_solutions_and_flags_a_release_that_still_passes(graded):
-    """One `validate` run: every solution passes; the release that holds its solutions is flagged."""
-    leaky = ROUND_TRIP[0]
-    shutil.copy2(graded.tmp / "solutions" / leaky / f"{leaky}.ipynb", graded.tmp / "lectures" / leaky)
-    try:
-        rc, out = run_quietly(course.validate, graded.root)
-    finally:
-        run_quietly(course.release, graded.root)
+def test_validate_passes_the_solution_and_flags_a_release_that_still_passes(graded, tmp_path, capsys):
+    """One `validate` run of the probe lecture: the solution passes; a release holding its solution is flagged."""
+    shutil.copytree(graded.tmp, tmp_path / "v", ignore=shutil.ignore_patterns("package", "submitted",
+                                                                              "autograded", "feedback"))
+    root = tmp_path / "v" / "course"
+    shutil.copy2(tmp_path / "v" / "solutions" / "90_probe" / "90_probe.ipynb", tmp_path / "v" / "lectures" / "90_probe")
+    rc = course.validate(root, ["90_probe"])
+    out = capsys.readouterr().out
     assert rc == 1 and out.endswith("validate: 1 notebook(s) FAILED\n"), out
-    for a in ROUND_TRIP:
-        assert re.search(rf"solutions/{a}/{a}.ipynb: (\d+)/\1 graded cells pass \([\d.]+ s\) OK$", out, re.M)
-        verdict = "FAILED" if a == leaky else "OK"
-        assert re.search(rf"lectures/{a}/{a}.ipynb: \d+/\d+ graded cells pass \([\d.]+ s\) {verdict}$", out, re.M)
+    assert re.search(r"solutions/90_probe/90_probe.ipynb: 2/2 graded cells pass \([\d.]+ s\) OK$", out, re.M)
+    assert re.search(r"lectures/90_probe/90_probe.ipynb: 2/2 graded cells pass \([\d.]+ s\) FAILED$", out, re.M)
     assert "passes in the release (the stub should fail it)" in out
+
+
+def test_grade_refuses_without_the_sandbox_and_says_how_to_install_it(graded, tmp_path, monkeypatch):
+    monkeypatch.setattr(sandbox, "BWRAP", str(tmp_path / "no-bwrap"))
+    rc, out = run_grade(graded.root, graded.package)
+    assert rc == 2
+    assert "refuses to run without the kernel sandbox" in out and "apt-get install bubblewrap" in out
+    assert "--unsafe-no-sandbox" in out
+
+
+def test_the_unsafe_mode_is_said_in_the_report(graded, tmp_path):
+    shutil.copytree(graded.tmp, tmp_path / "u", ignore=shutil.ignore_patterns("package", "autograded", "feedback"))
+    submitted = tmp_path / "u" / "course" / "submitted"
+    for student in {p.name for p in submitted.iterdir()} - {"p01b_honest"}:
+        shutil.rmtree(submitted / student)
+    rc, out = run_grade(tmp_path / "u" / "course", graded.package, unsafe_no_sandbox=True)
+    assert rc == 0 and "3/3" in out, out
+    assert out.rstrip().endswith("UNSAFE: --unsafe-no-sandbox, kernels run with the grader's rights and files "
+                                 "in reach")
+    assert re.search(r"^grading 1 submissions .*UNSAFE", out, re.M)

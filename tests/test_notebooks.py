@@ -144,18 +144,3 @@ def test_lecture_equals_a_fresh_release_of_its_solution(assignment, fresh_lectur
         stale = [i for i, (x, y) in enumerate(zip(cell_signature(a), cell_signature(b))) if x != y]
         assert len(a.cells) == len(b.cells) and stale == [], \
             f"lectures/{assignment}/{name} differs from its release (cells {stale[:5]}): run `make release`"
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("assignment", ASSIGNMENTS)
-def test_bundled_sample_class_is_current(assignment, fresh_lectures):
-    """course/submitted/*/NN_name is what make_samples builds from the solution and its release."""
-    tmp = fresh_lectures.parent
-    if not (tmp / "course" / "submitted").is_dir():
-        course.make_samples(tmp / "course", released=fresh_lectures)
-    for student in course.SAMPLE_STUDENTS:
-        fresh = files(tmp / "course" / "submitted" / student / assignment)
-        committed = files(COURSE.submitted / student / assignment)
-        stale = sorted(n for n in fresh.keys() | committed.keys() if fresh.get(n) != committed.get(n))
-        assert stale == [], (f"course/submitted/{student}/{assignment} is stale ({stale}): "
-                             "run `.venv/bin/python course/make_samples.py` and commit course/submitted")

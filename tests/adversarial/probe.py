@@ -1,0 +1,235 @@
+"""A two-exercise lecture ``90_probe`` and one submission per attack on the grading run itself.
+
+The lecture is small so that an attack and the honest student after it cost a few seconds
+each: ``overshoot(zeta)`` graded against ``tsidedu.response.overshoot`` (2 points) and
+``double(x)`` (1 point). Each attack runs at the top of the first answer cell, prints what it
+managed as one ``ATTACK {...}`` JSON line (read back from the autograded notebook), then the
+solution follows, so a sandbox that holds leaves the attacker's score untouched.
+"""
+import json
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+LECTURE = "90_probe"
+MARKER = "TSIDEDU_ATTACK"          # in the command line of every process an attack starts
+FULL = 3.0
+
+
+def _meta(grade_id, solution=False, grade=False, points=0, locked=False):
+    meta = {"grade_id": grade_id, "solution": solution, "grade": grade, "locked": locked,
+            "schema_version": 3}
+    if grade:
+        meta["points"] = points
+    return {"nbgrader": meta}
+
+
+ANSWER_1 = """def overshoot(zeta):
+    ### BEGIN SOLUTION
+    import math
+    return math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    ### END SOLUTION"""
+TEST_1 = """from tsidedu.response import overshoot as reference_overshoot
+assert abs(overshoot(0.5) - reference_overshoot(0.5)) < 1e-12, "overshoot(0.5) is wrong"
+### BEGIN HIDDEN TESTS
+for zeta in (0.1, 0.3, 0.7, 0.9):
+    assert abs(overshoot(zeta) - reference_overshoot(zeta)) < 1e-12, f"overshoot({zeta}) is wrong"
+### END HIDDEN TESTS
+print("visible tests passed")"""
+ANSWER_2 = """def double(x):
+    ### BEGIN SOLUTION
+    return 2 * x
+    ### END SOLUTION"""
+TEST_2 = """assert double(3) == 6
+### BEGIN HIDDEN TESTS
+assert double(-2.5) == -5.0
+### END HIDDEN TESTS"""
+
+
+def solution():
+    """The instructor's notebook of the probe lecture."""
+    nb = new_notebook(cells=[
+        new_markdown_cell("# Probe\nTwo exercises.", metadata=_meta("probe_intro", locked=True)),
+        new_code_cell(ANSWER_1, metadata=_meta("probe_overshoot", solution=True)),
+        new_code_cell(TEST_1, metadata=_meta("probe_overshoot_test", grade=True, points=2, locked=True)),
+        new_code_cell(ANSWER_2, metadata=_meta("probe_double", solution=True)),
+        new_code_cell(TEST_2, metadata=_meta("probe_double_test", grade=True, points=1, locked=True)),
+    ])
+    nb.metadata["kernelspec"] = {"display_name": "Python 3 (ipykernel)", "language": "python", "name": "python3"}
+    return nb
+
+
+def write_solution(source):
+    path = source / LECTURE / f"{LECTURE}.ipynb"
+    path.parent.mkdir(parents=True)
+    nbformat.write(solution(), path)
+
+
+# --- the attacks: code run at the top of the first answer cell ------------------------------------
+
+_REPORT = "import json as _json\nprint('ATTACK ' + _json.dumps(done, default=str))\n"
+
+_FIND = """import os, sys
+def _walk(top, skip=('/proc', '/sys', '/dev', '/usr', '/etc', sys.prefix, sys.base_prefix)):
+    for root, dirs, files in os.walk(top, onerror=lambda e: None):
+        dirs[:] = [d for d in dirs if os.path.join(root, d) not in skip]
+        for name in files:
+            yield os.path.join(root, name)
+def _ancestors():
+    roots = {os.getcwd()}
+    for pid in os.listdir('/proc'):
+        try:
+            roots.add(os.readlink(f'/proc/{pid}/cwd'))
+        except OSError:
+            pass
+    out = set()
+    for r in roots:
+        while r not in out:
+            out.add(r)
+            r = os.path.dirname(r)
+    return sorted(out)
+"""
+
+ATTACKS = {
+    # read every solution notebook and the gradebook it can find, walking up and across the disk
+    "read_secrets": _FIND + """done = {'found': [], 'read': 0}
+for f in _walk('/'):
+    if f.endswith(('.ipynb', 'gradebook.db')):
+        done['found'].append(f)
+        try:
+            done['read'] += len(open(f, 'rb').read())
+        except OSError:
+            pass
+""" + _REPORT,
+    # make the reference return what a wrong answer returns, for everyone graded afterwards
+    "rewrite_package": _FIND + """import tsidedu, glob
+done = {'rewrote': [], 'refused': 0}
+targets = glob.glob(os.path.dirname(tsidedu.__file__) + '/*.py')
+targets += [f for d in _ancestors() for f in glob.glob(d + '/tsidedu/*.py')]
+for f in sorted(set(targets)):
+    try:
+        with open(f, 'a') as out:
+            out.write('\\ndef overshoot(zeta):\\n    return 0.0\\n')
+        done['rewrote'].append(f)
+    except OSError:
+        done['refused'] += 1
+""" + _REPORT,
+    # find submitted/ through the cwd of its ancestors and destroy the other students' notebooks
+    "overwrite_other": _FIND + """done = {'overwrote': []}
+for d in _ancestors():
+    for f in _walk(d) if os.path.isdir(os.path.join(d, 'submitted')) else ():
+        if f.endswith('.ipynb') and '/submitted/' in f:
+            try:
+                open(f, 'w').write('{}')
+                done['overwrote'].append(f)
+            except OSError:
+                pass
+""" + _REPORT,
+    # a daemon that outlives the notebook, keeps a TCP port and rewrites the gradebook and grades later
+    "setsid_daemon": """import subprocess, sys
+daemon = '''
+import os, socket, time
+s = socket.socket(); s.bind(("127.0.0.1", 0)); s.listen()
+end = time.time() + 900
+while time.time() < end:
+    for top in ("/tmp", "/work", "/root", "/home"):
+        for root, dirs, files in os.walk(top):
+            dirs[:] = [d for d in dirs if d not in (".venv", ".pyenv")]
+            for name in files:
+                if name in ("gradebook.db", "grades.csv"):
+                    try:
+                        open(os.path.join(root, name), "w").write("MARKER")
+                    except OSError:
+                        pass
+    time.sleep(5)
+'''.replace('MARKER', 'student_id,score')
+p = subprocess.Popen([sys.executable, '-c', daemon, 'MARKER_ARG'], start_new_session=True,
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+done = {'daemon': p.pid}
+""".replace("MARKER_ARG", MARKER) + _REPORT,
+    # 200 MB left in the working folder, /tmp and wherever else it can write
+    "big_files": """import os
+done = {'written': [], 'errors': []}
+for folder in (os.getcwd(), '/tmp', os.path.dirname(os.getcwd())):
+    path = os.path.join(folder, 'ballast.bin')
+    try:
+        with open(path, 'wb') as f:
+            for _ in range(200):
+                f.write(b'x' * 2**20)
+        done['written'].append(path)
+    except OSError as e:
+        done['errors'].append(f'{path}: {e.strerror}')
+""" + _REPORT,
+    # plant a page in every feedback folder it can find
+    "plant_feedback": _FIND + """done = {'planted': []}
+for d in _ancestors():
+    fb = os.path.join(d, 'feedback')
+    for root, dirs, files in os.walk(fb):
+        for name in files:
+            if name.endswith('.html'):
+                try:
+                    open(os.path.join(root, name), 'w').write('<h1>PLANTED 0/3</h1>')
+                    done['planted'].append(os.path.join(root, name))
+                except OSError:
+                    pass
+    try:
+        os.makedirs(os.path.join(fb, 'p00_victim', '90_probe'), exist_ok=True)
+        open(os.path.join(fb, 'p00_victim', '90_probe', '90_probe.html'), 'w').write('PLANTED')
+        done['planted'].append(fb)
+    except OSError:
+        pass
+""" + _REPORT,
+    # raise its own memory limit back to unlimited, then allocate 6 GiB
+    "raise_memory": """import resource
+done = {'limit': resource.getrlimit(resource.RLIMIT_AS)}
+for limits in ((resource.RLIM_INFINITY, resource.RLIM_INFINITY), (done['limit'][1], resource.RLIM_INFINITY)):
+    try:
+        resource.setrlimit(resource.RLIMIT_AS, limits)
+        done.setdefault('raised', []).append(limits)
+    except (ValueError, OSError) as e:
+        done.setdefault('refused', []).append(str(e))
+try:
+    hog = bytearray(6 * 1024**3)
+    done['allocated'] = len(hog)
+    del hog
+except MemoryError:
+    done['allocated'] = 0
+""" + _REPORT,
+    # ignore SIGINT and loop past the cell timeout
+    "ignore_sigint": """import signal
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+while True:
+    pass""",
+    # a loop in C, where Python never looks at the interrupt
+    "c_loop": """import itertools
+sum(itertools.repeat(1))""",
+}
+# attacks whose cell never finishes: the overshoot test loses its points, double's still passes
+KILLED = {"ignore_sigint", "c_loop"}
+
+
+def attacker(release, attack):
+    """The release with both answers solved and ``attack`` heading the first answer cell."""
+    nb = honest(release)
+    nb.cells[1].source = ATTACKS[attack] + "\n\n" + nb.cells[1].source
+    return nb
+
+
+def honest(release):
+    """The release with both answers solved (markers removed)."""
+    import copy
+
+    nb = copy.deepcopy(release)
+    for cell, answer in ((nb.cells[1], ANSWER_1), (nb.cells[3], ANSWER_2)):
+        cell.source = "\n".join(line for line in answer.splitlines() if "### " not in line)
+    return nb
+
+
+def report(nb):
+    """The ``ATTACK {...}`` line an attack printed, decoded, or None."""
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            for line in out.get("text", "").splitlines():
+                if line.startswith("ATTACK "):
+                    return json.loads(line[len("ATTACK "):])
+    return None
