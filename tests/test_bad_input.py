@@ -633,7 +633,7 @@ _STATE_LIMITS = (("v_max_without_v", {"v_max": 1.0, "dt": 1e-3}, Raises("v")),
                  ("q_max_without_q", {"q_max": 1.0, "dt": 1e-3, "v": Z2}, Raises("q")),
                  ("v_nan", {"v_max": 1.0, "dt": 1e-3, "v": [NAN, 0.0]}, Raises("v")),
                  ("q_wrong_size", {"q_max": 1.0, "dt": 1e-3, "v": Z2, "q": [0.0]}, Raises("q")))
-# seed 000 eq. (15): naive position limits that the torque limits cannot honour
+# Del Prete, Joint-Space Control, eq. 15: naive position limits that the torque limits cannot honour
 _INFEASIBLE = {"tau_min": 1.0, "tau_max": 2.0, "q": Z2, "v": [1.0, 0.0], "q_max": 0.0, "dt": 1e-3}
 _QP_STATUS = (("infeasible", _INFEASIBLE, Status("infeasible")),
               ("infeasible_raise", _INFEASIBLE | {"raise_on_infeasible": True}, Raises("limits", QPInfeasible)))

@@ -88,7 +88,7 @@ def test_reference_policy_tracks_a_cubic(arm2r):
     assert ctrl.policy(traj)(0.3, q0, np.zeros(2)) == pytest.approx(reference_policy(ctrl, traj)(0.3, q0, np.zeros(2)))
 
 
-# -- model error (seed 003 study, seed 004 8.62-8.67) -------------------------------------
+# -- model error (Module 7 study, Mathiassen, Motion control 8.62-8.67) -------------------------------------
 
 def test_perturbed_model_parameters(arm2r, ur5):
     est = perturbed_model(arm2r)
@@ -105,7 +105,7 @@ def test_perturbed_model_parameters(arm2r, ur5):
 
 @pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
 def test_model_uncertainty_predicts_closed_loop(robot_name, request, rng):
-    """tau = M_hat y + h_hat on the true robot accelerates by y - eta (seed 004 eq. (8.65))."""
+    """tau = M_hat y + h_hat on the true robot accelerates by y - eta (Mathiassen, Motion control, eq. 8.65)."""
     robot = request.getfixturevalue(robot_name)
     est = perturbed_model(robot)
     ctrl = ComputedTorqueController(est, 100.0, 20.0)
@@ -118,7 +118,7 @@ def test_model_uncertainty_predicts_closed_loop(robot_name, request, rng):
 
 
 def test_2r_study_model_error(arm2r):
-    """Seed 003 fast motion (tip (0, 0.55) -> (0, 1.45) -> back in 2 s, w = 85, 75 rad/s, zeta = 2):
+    """Module 7 fast motion (tip (0, 0.55) -> (0, 1.45) -> back in 2 s, w = 85, 75 rad/s, zeta = 2):
     computed torque with 10 % mass / 5 % CoM error is less accurate than with the exact model but
     more accurate than PD + gravity with the same bandwidth at the start (slide: "more accurate than PD")."""
     qa, qb = arm2r.ik([0.0, 0.55], elbow_up=False), arm2r.ik([0.0, 1.45], elbow_up=False)
@@ -288,7 +288,7 @@ def test_task_inertia(robot_name, request, rng):
     M, J = robot.M(q), robot.jacobian(q)
     Lam = task_inertia(M, J)
     np.testing.assert_allclose(Lam, np.linalg.inv(J @ np.linalg.inv(M) @ J.T), rtol=1e-9)
-    if robot.nv == 2:                                  # seed 003: M_X = J^-T M J^-1
+    if robot.nv == 2:                                  # Module 7: M_X = J^-T M J^-1
         Jinv = np.linalg.inv(J)
         np.testing.assert_allclose(Lam, Jinv.T @ M @ Jinv, rtol=1e-9)
 

@@ -1,4 +1,4 @@
-"""tsidedu.motor: single link + DC motor of seed 003, lecture 2, against hand calculations."""
+"""tsidedu.motor: single link + DC motor of Module 7, lecture 2, against hand calculations."""
 import dataclasses
 import doctest
 

@@ -1,4 +1,4 @@
-"""tsidedu.response against python-control simulations and closed forms (seed 003, lecture 2)."""
+"""tsidedu.response against python-control simulations and closed forms (Module 7, lecture 2)."""
 import doctest
 
 import control

@@ -1,4 +1,4 @@
-"""Tests of tsidedu.trajectory against the seed 003 slide numbers and independent checks."""
+"""Tests of tsidedu.trajectory against the Module 7 slide numbers and independent checks."""
 import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P

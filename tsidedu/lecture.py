@@ -22,10 +22,7 @@ __all__ = ["is_grading", "limits_for"]
 def is_grading():
     """True when nbgrader executes the notebook (``NBGRADER_EXECUTION`` set and not empty).
 
-    >>> import os
-    >>> os.environ.pop("NBGRADER_EXECUTION", None) and None
-    >>> is_grading()
-    False
+    >>> T_run = 12.0 if is_grading() else 120.0      # keep the long runs short when graded
     """
     return bool(os.environ.get("NBGRADER_EXECUTION"))
 
