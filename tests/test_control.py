@@ -507,3 +507,34 @@ def test_bad_input(arm2r):
         impedance(*task, M_d=1.0)
     with pytest.raises(ValueError, match="K_e must be > 0"):
         MassSpring(1.0, 0.0)
+
+
+# -- the module map ------------------------------------------------------------------------------
+def test_facade_names_live_in_their_lecture_module():
+    from tsidedu import control
+
+    homes = {"joint_space": ("pd", "pd_gravity", "computed_torque", "feedforward", "PID", "ComputedTorqueController",
+                             "reference_policy", "perturbed_model", "model_uncertainty"),
+             "task_space": ("jacobian_transpose", "task_inverse_dynamics", "task_inertia", "operational_space",
+                            "task_policy"),
+             "force": ("force_control", "hybrid_force_position", "impedance")}
+    assert sorted(control.__all__) == sorted(n for names in homes.values() for n in names)
+    for module, names in homes.items():
+        for name in names:
+            assert getattr(control, name).__module__ == f"tsidedu.control.{module}", name
+
+
+@pytest.mark.parametrize("name, home", [("id_qp", "qp"), ("tsid_qp", "qp"), ("diff_ik", "qp"),
+                                        ("IDQPController", "qp"), ("TSIDController", "qp"), ("MassSpring", "plants")])
+def test_moved_names_still_import_with_a_deprecation_warning(name, home, monkeypatch):
+    import importlib
+
+    from tsidedu import control
+
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    with pytest.warns(DeprecationWarning, match=f"tsidedu.{home}.{name}"):
+        obj = getattr(control, name)
+    assert obj is getattr(importlib.import_module(f"tsidedu.{home}"), name)
+    assert name not in control.__all__
+    with pytest.raises(AttributeError):
+        control.no_such_law  # noqa: B018

@@ -152,7 +152,7 @@ def test_task_policy_measures_the_contact_force_for_the_hybrid_law():
     arm = Planar2R()
     wall = SpringWall(point=[1.2, 0.0], normal=[-1.0, 0.0], stiffness=1e4)
     ref = line([1.2, -0.3], [1.2, 0.5], 3.0, law="quintic")
-    gains = dict(f_ref=[20.0, 0.0], S=[0, 1], Kp=400.0, Kd=40.0, Kpf=100.0, Kvf=80.0, K_e=1e4)
+    gains = dict(f_ref=[20.0, 0.0], S=[0, 1], Kp=400.0, Kd=40.0, Kpf=100.0, Kdf=80.0, K_e=1e4)
     built = task_policy(hybrid_force_position, arm, ref, environment=wall, **gains)
     q, v = arm.ik([1.205, 0.1]), np.array([0.2, -0.1])
     J = arm.jacobian(q)
