@@ -48,7 +48,8 @@ a_des meets every limit, it is the solution: ||a - a_des||^2 >= 0 = ||a_des - a_
 for every a, so a_des minimises the cost over all accelerations, hence over the feasible
 set that contains it, and strict convexity makes the minimiser unique; the KKT
 conditions below hold with every multiplier zero.  The program then returns tau =
-M a_des + h (computed torque, eq. (8)) without calling quadprog (``iterations == 0``).
+M a_des + h (computed torque, eq. (8)) without calling quadprog (``iterations == 0``);
+:class:`IDQPController` skips the test for ``SHORTCUT_EVERY`` steps after it failed.
 
 KKT residual.  With quadprog's multipliers lambda (one per column of C) the optimality
 conditions are: stationarity G x - g - C lambda = 0, primal feasibility (C^T x - b = 0
@@ -68,7 +69,7 @@ import quadprog
 
 from ._checks import as_gain, as_inertia, as_matrix, as_positive, as_robot, as_vector
 
-__all__ = ["BOUNDS", "RELAX", "QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp",
+__all__ = ["BOUNDS", "RELAX", "SHORTCUT_EVERY", "QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp",
            "TSIDController", "diff_ik"]
 
 #: the bounds of Del Prete, Joint-Space Control, eqs. (10)-(15)
@@ -76,6 +77,11 @@ BOUNDS = ("tau_min", "tau_max", "i_min", "i_max", "v_min", "v_max", "q_min", "q_
 
 #: relative slack with which a reported inconsistency is checked again (module docstring)
 RELAX = 1e-9
+
+_smallest = np.minimum.reduce          # the ufunc method: ndarray.min adds a Python-level wrapper
+
+#: a controller whose a_des failed the shortcut test tries it again this many steps later
+SHORTCUT_EVERY = 8
 
 
 class QPInfeasible(ValueError):
@@ -265,12 +271,12 @@ class _Program:
 
     def admits(self, a):
         """True if ``a`` meets every limit as filled by :meth:`update` (exactly on the equalities)."""
-        if not self.m:
-            return True
         s = self._slack
-        np.dot(self.CT, a, out=s)
-        s -= self.b
-        return s.min() >= 0.0 and not (self.meq and s[: self.meq].any())
+        if s.size:
+            np.dot(self.CT, a, out=s)
+            np.subtract(s, self.b, out=s)
+            return _smallest(s) >= 0.0 and not (self.meq and s[: self.meq].any())
+        return True
 
     def finite(self):
         return bool(np.isfinite(self.b).all() and np.isfinite(self.CT).all())
@@ -377,6 +383,7 @@ class _Solver:
         self.raise_on_infeasible = bool(raise_on_infeasible)
         self._copy = copy                 # a controller reuses its arrays: results copy them in time
         self._last = _nobody              # weak reference to the latest result
+        self._test_in = 0                 # steps until a_des is tested against the limits (ID)
         self.G = np.eye(n)
 
     def _release(self, v, q):
@@ -388,20 +395,39 @@ class _Solver:
         if prev is not None:
             prev._freeze()
 
+    def _shortcut(self, g):
+        """True if g, the unconstrained optimum, meets every limit (then it is the solution).
+
+        Tested every step while it passes; after a failure again ``SHORTCUT_EVERY`` steps
+        later, so that a phase of active limits does not pay for a test that fails.
+        """
+        if self._test_in:
+            self._test_in -= 1
+            return False
+        if self.program.admits(g):
+            return True
+        self._test_in = SHORTCUT_EVERY - 1
+        return False
+
     def _result(self, M, h, v, q, G, g, offset=None, unconstrained=False):
-        """Update C, b; the solution (``unconstrained``: g itself if it meets every limit); the result.
+        """Update C, b; the solution (``unconstrained``: g itself if :meth:`_shortcut` says so); the result.
 
         cost = 2 f + offset, f the objective 1/2 x^T G x - g^T x.
         """
         prog = self.program
         prog.update(M, h, v, q)
-        if unconstrained and prog.admits(g):
+        if unconstrained and self._shortcut(g):
             x, f, iters, lam, iact = g, None, None, prog.lam0, None
         else:
             try:
-                x, f, _, iters, lam, iact = _quadprog(G, g, prog.qp_C, prog.qp_b, prog.meq, self.factorized)
-            except (_Inconsistent, _NotPositiveDefinite) as exc:
-                return self._failure(exc, G, g)
+                x, f, _, iters, lam, iact = quadprog.solve_qp(G, g, prog.qp_C, prog.qp_b, prog.meq,
+                                                              self.factorized)
+            except ValueError:                 # checked again, relaxed, or the error named
+                try:
+                    x, f, _, iters, lam, iact = _quadprog(G, g, prog.qp_C, prog.qp_b, prog.meq,
+                                                          self.factorized)
+                except (_Inconsistent, _NotPositiveDefinite) as exc:
+                    return self._failure(exc, G, g)
         tau = M.dot(x)
         tau += h
         if not (math.isfinite(tau.dot(tau)) and (f is None or math.isfinite(f))     # NaN in M, h, g
@@ -577,7 +603,9 @@ class IDQPController(_Controller):
     arrays ``G`` (the identity), ``C`` and ``b`` are allocated once and updated in place
     each step (the linear term is a_des itself); quadprog is called once, and not at all
     when a_des meets every limit (computed torque is then the optimum, module
-    docstring).  Results equal :func:`id_qp` on the same data.
+    docstring).  That test runs every step while it passes and, once it fails, again
+    ``SHORTCUT_EVERY`` steps later (in between quadprog is called, with the same
+    answer).  Results equal :func:`id_qp` on the same data.
 
     * ``solve(M, h, a_des, v=None, q=None)``: the program for given model terms;
     * ``__call__(q, v, a_des)``: M(q), h(q, v) from ``robot.dynamics``, then ``solve``;
