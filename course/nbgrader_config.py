@@ -62,11 +62,20 @@ c.OverwriteCells.add_missing_cells = True      # a deleted test cell is put back
 # Plain `nbgrader autograde` (run from this folder) executes with the same sandboxed kernels;
 # `tsidedu grade` runs the sanitize and record steps itself around its jobs.
 from nbconvert.preprocessors import ClearMetadataPreprocessor  # noqa: E402
+from nbgrader.converters import Autograde  # noqa: E402
 from nbgrader.preprocessors import AssignLatePenalties, CheckCellMetadata, IgnorePattern, LimitOutput, SaveAutoGrades  # noqa: E402
+from nbgrader.preprocessors import OverwriteCells  # noqa: E402
 
-from tsidedu.instructor.execute import CapOutput, RobustExecute  # noqa: E402
+from tsidedu.instructor.execute import CapOutput  # noqa: E402
+from tsidedu.instructor.verdict import OverwriteKnownCells, VerdictExecute  # noqa: E402
 
-c.Autograde.autograde_preprocessors = [RobustExecute, IgnorePattern, ClearMetadataPreprocessor, LimitOutput,
+# Test cells are judged in the grader, not in the student's kernel (tsidedu/instructor/verdict.py).
+c.TsideduCourse.execute_preprocessors = ["tsidedu.instructor.verdict.VerdictExecute",
+                                         "nbgrader.preprocessors.IgnorePattern", "nbgrader.preprocessors.LimitOutput",
+                                         "tsidedu.instructor.execute.CapOutput"]
+c.Autograde.sanitize_preprocessors = [*Autograde.class_traits()["sanitize_preprocessors"].default()]
+c.Autograde.sanitize_preprocessors[c.Autograde.sanitize_preprocessors.index(OverwriteCells)] = OverwriteKnownCells
+c.Autograde.autograde_preprocessors = [VerdictExecute, IgnorePattern, ClearMetadataPreprocessor, LimitOutput,
                                        CapOutput, SaveAutoGrades, AssignLatePenalties, CheckCellMetadata]
 
 # Instructor-only cells (e.g. the answers to a lecture's "What to try", tagged "instructor")

@@ -272,10 +272,7 @@ def graded(tmp_path_factory):
     root = tmp / "course"
     root.mkdir()
     config = (REPO / "course" / "nbgrader_config.py").read_text()
-    if "VerdictExecute" not in config:                 # before the course installs it
-        config += ("\nc.TsideduCourse.execute_preprocessors = ['tsidedu.instructor.verdict.VerdictExecute', "
-                   "'nbgrader.preprocessors.IgnorePattern', 'nbgrader.preprocessors.LimitOutput', "
-                   "'tsidedu.instructor.execute.CapOutput']\n")
+    assert "tsidedu.instructor.verdict.VerdictExecute" in config and "OverwriteKnownCells" in config
     (root / "nbgrader_config.py").write_text(config + "\nc.Execute.timeout = 60\n")
     for lecture, keep in LECTURES.items():
         (tmp / "solutions" / lecture).mkdir(parents=True)
@@ -290,8 +287,10 @@ def graded(tmp_path_factory):
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         rc = course.grade(root)
-    with open(root / "grades.csv", newline="") as f:
-        rows = {(r["student_id"], r["assignment"]): r for r in csv.DictReader(f)}
+    rows = {}
+    if (root / "grades.csv").exists():
+        with open(root / "grades.csv", newline="") as f:
+            rows = {(r["student_id"], r["assignment"]): r for r in csv.DictReader(f)}
     return SimpleNamespace(root=root, c=c, rc=rc, out=out.getvalue(), rows=rows)
 
 

@@ -46,6 +46,7 @@ import time
 import zmq
 from jupyter_client.blocking import BlockingKernelClient
 from nbformat.v4 import new_output
+from nbgrader.preprocessors import OverwriteCells
 
 from tsidedu.grading.channel import ChannelError, Handle, _constant, _error, decode, encode, recv_frame, send_frame
 
@@ -54,7 +55,7 @@ try:                                              # where the sandbox helper kee
 except ImportError:                               # pragma: no cover - before the move
     from tsidedu._sandbox import RobustExecute
 
-__all__ = ["VerdictExecute", "KernelPeer", "free_names", "is_test_cell", "KernelError"]
+__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "free_names", "is_test_cell", "KernelError"]
 
 SERVE = "__import__('tsidedu.grading.channel', fromlist=['serve']).serve({path!r})"
 _TRUSTED_ROOTS = tuple(os.path.realpath(p) + os.sep for p in {sys.prefix, sys.base_prefix, sys.exec_prefix})
@@ -299,7 +300,7 @@ class KernelPeer:
             elif kind == "value":
                 value = desc.get("value")
                 if isinstance(value, KernelProxy):
-                    value._number, value.__name__ = value._number, name
+                    value.__name__ = name                 # messages name it as the notebook does
                 out[name] = value
         return out
 
@@ -422,6 +423,23 @@ class VerdictExecute(RobustExecute):
         """A test that timed out leaves the kernel inside the student's code: restart it."""
         self.log.warning("a test cell timed out in the student's code: restarting the kernel")
         self._restart()
+
+
+class OverwriteKnownCells(OverwriteCells):
+    """nbgrader's OverwriteCells (sanitize), for an answer cell pasted from another lecture.
+
+    nbgrader drops the ``grade_id`` of a cell the gradebook does not know but keeps its
+    ``solution`` flag, and then fails the whole notebook ("KeyError: 'grade_id'"). Here such a
+    cell becomes an ordinary code cell: it still runs, it is graded by nothing.
+    """
+
+    def preprocess_cell(self, cell, resources, index):
+        cell, resources = super().preprocess_cell(cell, resources, index)
+        meta = cell.get("metadata", {})
+        if "nbgrader" in meta and "grade_id" not in meta["nbgrader"]:
+            self.log.warning("a cell pasted from elsewhere (unknown grade id) is kept as an ordinary cell")
+            del meta["nbgrader"]
+        return cell, resources
 
 
 def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, lecture=None):
