@@ -54,7 +54,7 @@ class Robot(Protocol):
     def fk(self, q): ...
     def jacobian(self, q): ...
     def dJv(self, q, v): ...
-    def ik(self, x, q_guess=None): ...
+    def ik(self, x, q_guess=None): ...          # pass q_guess by keyword (Planar2R: ik(p, elbow_up, q_guess))
     def joint_positions(self, q): ...
     def perturbed(self, mass_scale=1.1, com_scale=1.05): ...
     def with_payload(self, mass): ...
@@ -305,8 +305,12 @@ class PinRobot(_RobotChecks):
     """Any fixed-base pinocchio model with a tip frame, behind the common robot interface.
 
     Explicit ``model``/``data`` as in pinocchio's examples; each method runs one
-    algorithm. Jacobians are expressed in the world-aligned frame at the tip
-    (``pin.LOCAL_WORLD_ALIGNED``). Limits come from the model (URDF).
+    algorithm. ``fk`` is the tip frame's position, ``jacobian``/``dJv`` its 3 x n Jacobian
+    and bias (as on every :class:`Robot`); :meth:`frame_jacobian`/:meth:`frame_dJv` are the
+    6-D ones (linear; angular) in the world-aligned frame at the tip
+    (``pin.LOCAL_WORLD_ALIGNED``). Limits come from the model (URDF). ``payload`` (kg)
+    records a point mass at the tip that the model already holds (:meth:`with_payload`), so
+    that :meth:`perturbed` leaves it out of the model error.
 
     >>> import pinocchio as pin
     >>> arm = PinRobot.planar2r()
