@@ -13,7 +13,7 @@ KP, KD = np.array([3000.0, 1000.0]), np.array([600.0, 150.0])
 
 @pytest.mark.parametrize("c, Kp", [(0.0, 0.0), (0.7, 0.0), (0.7, 5.0)])
 def test_pendulum_energy_rate(c, Kp):
-    """Seed 003 single link: along theta'' = -(g/l) sin theta - c theta' - Kp theta / (m l^2),
+    """Module 7 single link: along theta'' = -(g/l) sin theta - c theta' - Kp theta / (m l^2),
     V' = -m l^2 c omega^2 (0 without damping: V is conserved), checked on a scipy solution."""
     m, l, g = 1.5, 0.8, 9.81
 
@@ -36,7 +36,7 @@ def pd_gravity_log(robot, dt=1e-3, method="euler"):
 
 
 def test_v_decreases_along_pd_gravity(arm2r):
-    """Seed 004 eqs. (8.51)-(8.52): V = 1/2 v^T M v + 1/2 e^T Kp e has V' = -v^T Kd v <= 0.
+    """Mathiassen, Motion control, eqs. 8.51-8.52: V = 1/2 v^T M v + 1/2 e^T Kp e has V' = -v^T Kd v <= 0.
     Numerically V' <= 1e-3 max|V'| (measured: never above 0) and equals -v^T Kd v up to the
     zero-order hold, an O(dt) effect (4.2 % of max|V'| at dt = 1 ms, halving with dt)."""
     mismatch = []
