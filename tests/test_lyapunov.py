@@ -1,4 +1,4 @@
-"""Lyapunov functions: energy along simulations, skew symmetry, PD rest point (seeds 003, 004)."""
+"""Lyapunov functions: energy along simulations, skew symmetry, PD rest point (Module 7; Mathiassen, Motion control)."""
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
