@@ -41,14 +41,17 @@ def _instructor(action):
             from .instructor import course, grade, samples
         except ImportError:
             sys.exit(f"tsidedu {action}: the instructor commands are not part of the student edition")
-        if action == "grade":
-            return grade.grade(args.course, args.lectures, args.student, workers=args.workers,
-                               scheduler=args.scheduler, unsafe_no_sandbox=args.unsafe_no_sandbox)
-        if action == "samples":
-            for path in samples.make_samples(args.course):
-                print(course.rel(path))
-            return 0
-        return getattr(course, action)(args.course, args.lectures)
+        try:
+            if action == "grade":
+                return grade.grade(args.course, args.lectures, args.student, workers=args.workers,
+                                   scheduler=args.scheduler, unsafe_no_sandbox=args.unsafe_no_sandbox)
+            if action == "samples":
+                for path in samples.make_samples(args.course):
+                    print(course.rel(path))
+                return 0
+            return getattr(course, action)(args.course, args.lectures)
+        except ValueError as error:       # a wrong course folder, student id, --workers without jobs.py
+            sys.exit(f"tsidedu {action}: error: {error}")
     return run
 
 
