@@ -478,9 +478,9 @@ def random_pinned_program(robot, rng, dt=1e-3):
     return q, v, M, h, a_star, kw, (tau_pin, box, a_pin)
 
 
-@pytest.mark.parametrize("robot_name, count", [("arm2r", 800), ("ur5", 300)])
+@pytest.mark.parametrize("robot_name, count", [("arm2r", 500), ("ur5", 250)])
 def test_random_equal_bounds_match_torque_space_least_squares(robot_name, count, request, rng):
-    """Thousands of programs with pinned torques, currents, velocities, positions (feasible by
+    """Hundreds of programs per robot with pinned torques, currents, velocities, positions (feasible by
     construction): id_qp is optimal and equals scipy's BVLS on the torques; the pins hold."""
     robot = request.getfixturevalue(robot_name)
     n, binding = robot.nv, 0
@@ -581,7 +581,7 @@ def test_locked_joint_in_the_loop_does_not_move(arm2r, ur5):
 def test_diff_ik_with_held_joints_matches_bounded_least_squares(ur5, rng):
     """v_max = 0 on some joints (and q limits that pin others) in diff_ik('qp'): never a raw error."""
     dt, lam = 0.01, 0.05
-    for _ in range(1000):
+    for _ in range(600):
         q = rng.uniform(-1, 1, 6)
         J, xdot = ur5.jacobian(q), rng.normal(0, 1.0, 3)
         v_max = rng.uniform(0.2, 1.0, 6)

@@ -625,7 +625,7 @@ class IDQPController(_Controller):
                  v_min=None, v_max=None, q_min=None, q_max=None, dt=None, raise_on_infeasible=False):
         bounds = dict(tau_min=tau_min, tau_max=tau_max, i_min=i_min, i_max=i_max, v_min=v_min,
                       v_max=v_max, q_min=q_min, q_max=q_max)
-        n = as_robot(robot, needs=("nq", "nv", "dynamics")).nv
+        n = as_robot(robot).nv
         super().__init__(robot, _IDSolver(n, bounds, k_tau, dt, raise_on_infeasible, copy=True))
 
     def solve(self, M, h, a_des, v=None, q=None):
@@ -779,7 +779,7 @@ class TSIDController(_Controller):
                  raise_on_infeasible=False):
         bounds = dict(tau_min=tau_min, tau_max=tau_max, i_min=i_min, i_max=i_max, v_min=v_min,
                       v_max=v_max, q_min=q_min, q_max=q_max)
-        n = as_robot(robot, needs=("nq", "nv", "dynamics", "fk", "jacobian", "dJv")).nv
+        n = as_robot(robot).nv
         super().__init__(robot, _TSIDSolver(n, bounds, k_tau, dt, raise_on_infeasible, True,
                                             w_task, w_posture))
         self.g = self._solver.g
