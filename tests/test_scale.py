@@ -1,0 +1,191 @@
+"""Grading a class in parallel: local workers and a Dask cluster give the serial run's grades.
+
+The class is small and quick so that the test stays cheap: the lecture template
+(``solutions/_template``, released as ``99_template``) submitted by eight students -- six
+who solved it, one who submitted the release, and one whose answer cell sleeps 20 s, long
+enough to kill a worker while it is grading that submission. The same class is graded
+serially, with two local workers, and on a Dask cluster (``dask scheduler`` and two
+``dask worker`` processes started here on 127.0.0.1) with one worker killed mid-run.
+"""
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from tsidedu import course
+from tsidedu.instructor import jobs
+from tsidedu.instructor.grade import grade
+
+pytestmark = pytest.mark.slow
+
+REPO = Path(__file__).resolve().parents[1]
+NAME = "99_template"
+SOLVED = [f"s{i}" for i in range(1, 7)]
+STUDENTS = [*SOLVED, "untouched", "slow"]
+DASK = Path(sys.executable).parent / "dask"
+
+
+def _answers(solution):
+    return {c.metadata["nbgrader"]["grade_id"]: c.source for c in solution.cells
+            if c.metadata.get("nbgrader", {}).get("solution")}
+
+
+def _class(root):
+    """A course with the template released and the eight submissions of the module docstring."""
+    (root / "solutions" / NAME).mkdir(parents=True)
+    shutil.copy(REPO / "solutions" / "_template" / "_template.ipynb", root / "solutions" / NAME / f"{NAME}.ipynb")
+    (root / "lectures").mkdir()
+    shutil.copytree(REPO / "course", root / "course", ignore=shutil.ignore_patterns(
+        "submitted", "autograded", "feedback", "gradebook.db", "grades.csv", "exchange"))
+    course.release(root / "course", [NAME])
+    answers = _answers(nbformat.read(root / "solutions" / NAME / f"{NAME}.ipynb", as_version=4))
+    for student in STUDENTS:
+        nb = nbformat.read(root / "lectures" / NAME / f"{NAME}.ipynb", as_version=4)
+        for cell in nb.cells:
+            grade_id = cell.metadata.get("nbgrader", {}).get("grade_id")
+            if student != "untouched" and grade_id in answers:
+                cell.source = answers[grade_id]
+            if student == "slow" and grade_id == "tp_zeta":
+                cell.source = "import time\ntime.sleep(20)\n" + cell.source
+        folder = root / "course" / "submitted" / student / NAME
+        folder.mkdir(parents=True)
+        nbformat.write(nb, folder / f"{NAME}.ipynb")
+    return root / "course"
+
+
+@pytest.fixture(scope="module")
+def template_class(tmp_path_factory):
+    return _class(tmp_path_factory.mktemp("class"))
+
+
+def _copy(course_dir, tmp_path_factory, name):
+    root = tmp_path_factory.mktemp(name)
+    for part in ("solutions", "lectures", "course"):
+        shutil.copytree(course_dir.parent / part, root / part)
+    return root / "course"
+
+
+def _grades(course_dir):
+    lines = (course_dir / "grades.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    keep = [i for i, h in enumerate(header) if h not in ("timestamp",)]
+    return sorted(tuple(row.split(",")[i] for i in keep) for row in lines[1:])
+
+
+def _cell_scores(course_dir):
+    """{(student, grade_id): score} of every autograded test cell, read back from the gradebook."""
+    from nbgrader.api import Gradebook
+
+    with Gradebook(f"sqlite:///{course_dir / 'gradebook.db'}") as gb:
+        return {(s.id, g.name): g.score for s in gb.students
+                for g in gb.find_submission_notebook(f"{NAME}", NAME, s.id).grades}
+
+
+@pytest.fixture(scope="module")
+def serial(template_class, tmp_path_factory):
+    c = _copy(template_class, tmp_path_factory, "serial")
+    assert grade(c, [NAME], workers=1) == 0
+    return c
+
+
+def test_serial_run_scores_the_class(serial):
+    scores = _cell_scores(serial)
+    full = {g: s for (st, g), s in scores.items() if st == "s1"}
+    assert sum(full.values()) >= 3
+    for student in [*SOLVED, "slow"]:
+        assert {g: s for (st, g), s in scores.items() if st == student} == full, student
+    assert sum(s for (st, _), s in scores.items() if st == "untouched") == 0
+
+
+def test_two_local_workers_give_the_serial_grades(serial, template_class, tmp_path_factory):
+    c = _copy(template_class, tmp_path_factory, "workers")
+    assert grade(c, [NAME], workers=2) == 0
+    assert _grades(c) == _grades(serial)
+    assert _cell_scores(c) == _cell_scores(serial)
+    assert sorted(p.parent.parent.name for p in (c / "feedback").glob(f"*/{NAME}/*.html")) == sorted(STUDENTS)
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1; {name: worker process}."""
+    port = _free_port()
+    env = dict(os.environ, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1",
+               DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0")
+    procs = [subprocess.Popen([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--dashboard-address", ":0", "--no-dashboard"], env=env, cwd=tmp_path,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
+    address = f"tcp://127.0.0.1:{port}"
+    workers = {}
+    for name in ("w1", "w2"):
+        workers[name] = subprocess.Popen(
+            [str(DASK), "worker", address, "--name", name, "--nthreads", "1", "--nworkers", "1",
+             "--host", "127.0.0.1", "--no-dashboard", "--memory-limit", "0"], env=env, cwd=tmp_path,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        procs.append(workers[name])
+    from distributed import Client
+
+    with Client(address, timeout="60s") as client:
+        client.wait_for_workers(2, timeout=120)
+    try:
+        yield address, workers
+    finally:
+        for p in procs:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
+
+
+def test_a_dask_cluster_with_a_killed_worker_grades_every_submission_once(serial, template_class,
+                                                                           tmp_path_factory, cluster, capsys):
+    from distributed import Client
+
+    address, workers = cluster
+    c = _copy(template_class, tmp_path_factory, "dask")
+
+    def kill_the_slow_one():
+        """Kill the worker process group that is grading the slow submission."""
+        with Client(address, timeout="30s") as client:
+            for _ in range(600):
+                for addr, keys in client.processing().items():
+                    if any(key.endswith("-slow") for key in keys):
+                        name = client.scheduler_info()["workers"][addr]["name"]
+                        os.killpg(workers[name].pid, signal.SIGKILL)
+                        return name
+                time.sleep(0.2)
+        return None
+
+    import threading
+
+    killed = []
+    killer = threading.Thread(target=lambda: killed.append(kill_the_slow_one()), daemon=True)
+    killer.start()
+    assert grade(c, [NAME], scheduler=address) == 0
+    killer.join(timeout=5)
+    assert killed and killed[0] in workers, "the slow submission was never seen running"
+    reported = [line.split(" / ")[1].split(":")[0] for line in capsys.readouterr().out.splitlines()
+                if line.startswith("[") and f"] {NAME} / " in line]
+    assert sorted(reported) == sorted(STUDENTS), "every submission's result is taken exactly once"
+    assert _grades(c) == _grades(serial)
+    assert _cell_scores(c) == _cell_scores(serial)
+
+
+def test_workers_default_to_the_usable_cores():
+    assert jobs.usable_cores() == len(os.sched_getaffinity(0)) >= 1
+    with pytest.raises(ValueError, match="positive"):
+        jobs.run_jobs([object()], workers=0)
