@@ -18,7 +18,6 @@ import functools
 import hashlib
 import io
 import os
-import pwd
 import shutil
 import tempfile
 from pathlib import Path
@@ -30,7 +29,7 @@ from tsidedu.instructor import edition
 from tsidedu.instructor.course import load, release
 from tsidedu.instructor.grade import grade
 from tsidedu.instructor.samples import SAMPLE_STUDENTS, make_samples
-from tsidedu.instructor.sandbox import GRADER_USER
+from tsidedu.instructor.sandbox import KERNEL_UIDS
 
 from . import probe
 from . import submissions as adv
@@ -53,14 +52,11 @@ def probe_students():
 
 
 def attack_processes():
-    """Host processes that escaped a sandbox: the grading user's outside a bwrap, or with the attack marker.
+    """Host processes that escaped a sandbox: a kernel uid's outside a bwrap, or with the attack marker.
 
-    (Kernels of other grading runs on the machine are the grading user's too, inside their bwrap.)
+    (Kernels of other grading runs on the machine have kernel uids too, inside their bwrap.)
     """
-    try:
-        uid = pwd.getpwnam(GRADER_USER).pw_uid
-    except KeyError:
-        uid = None
+    first, count = KERNEL_UIDS
     left = []
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
@@ -68,7 +64,7 @@ def attack_processes():
             cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except OSError:
             continue
-        if (owner == uid and b"bwrap" not in _parent_cmdline(pid)) or probe.MARKER in cmdline:
+        if (first <= owner < first + count and b"bwrap" not in _parent_cmdline(pid)) or probe.MARKER in cmdline:
             left.append((int(pid), owner, cmdline[:120]))
     return left
 

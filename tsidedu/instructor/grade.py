@@ -77,7 +77,8 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
         except SandboxUnavailable as error:
             print(f"grade refuses to run without the kernel sandbox: {error}")
             return 2
-        mode = f"sandbox: bubblewrap, user {GRADER_USER if os.geteuid() == 0 else 'yours'}, no network"
+        mode = ("sandbox: bubblewrap, " + (f"a uid per kernel in group {GRADER_USER}" if os.geteuid() == 0
+                                            else "your user in a user namespace") + ", no network, hard limits")
     watched = {"the package": PACKAGE, "solutions/": c.source, "submitted/": c.submitted}
     whole_run = Guard(watched)
     with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp:

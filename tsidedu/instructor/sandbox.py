@@ -6,7 +6,7 @@ preprocessor starts through it (nbclient's ``kernel_manager_class``; :class:`Rob
 
     bwrap --unshare-all --die-with-parent --new-session  (mounts below)
       prlimit --as=M:M --nproc=P:P --fsize=F:F --cpu=C:C --core=0:0
-        setpriv --reuid=tsidedu-grader --regid=tsidedu-grader --clear-groups
+        setpriv --reuid=UID --regid=tsidedu-grader --clear-groups
                 --inh-caps=-all --bounding-set=-all --no-new-privs
           python -m ipykernel_launcher -f CONNECTION_FILE
 
@@ -23,10 +23,12 @@ preprocessor starts through it (nbclient's ``kernel_manager_class``; :class:`Rob
   over ZMQ's ``ipc`` transport, unix sockets in a private folder bound into the sandbox, so
   no TCP port is opened and ipykernel's "running over TCP without encryption" warning is moot.
 - **Limits.** Hard = soft, set before the user switch, so the notebook cannot raise them:
-  address space ``memory`` bytes, ``processes`` (threads count; per user), ``file_size``
+  address space ``memory`` bytes, ``processes`` (threads count), ``file_size``
   bytes per file, ``cpu_seconds`` of CPU time, no core dumps.
-- **User.** ``user`` (a system account without login, created by :func:`grader_user` when
-  missing and run as root). Without root, bwrap maps the caller's own user in a user namespace.
+- **User.** A uid of its own per kernel (:data:`KERNEL_UIDS`, no capabilities, ``no_new_privs``)
+  in the group of ``user`` (a system account without login, created by :func:`grader_user` when
+  missing and run as root): the process limit, counted per uid, is the kernel's alone. Without
+  root, bwrap maps the caller's own user in a user namespace.
 
 Interrupts go over the control channel (``interrupt_request``): bwrap does not forward SIGINT.
 With ``sandbox = False`` (``tsidedu grade --unsafe-no-sandbox``, a trusted class) the kernel
@@ -36,6 +38,7 @@ from __future__ import annotations
 
 import os
 import pwd
+import secrets
 import shutil
 import subprocess
 import sys
@@ -49,6 +52,7 @@ __all__ = ["SandboxedKernelManager", "GRADER_USER", "SandboxUnavailable", "check
            "INSTALL_HELP"]
 
 GRADER_USER = "tsidedu-grader"
+KERNEL_UIDS = (2_000_000_000, 1_000_000)   # first uid and count of the per-kernel uids (no passwd entry)
 BWRAP = "/usr/bin/bwrap"
 INSTALL_HELP = ("install bubblewrap (Debian/Ubuntu: `apt-get install bubblewrap`) and grade as root, "
                 f"which creates the system user {GRADER_USER!r} on first use (or create it: "
@@ -79,6 +83,14 @@ def grader_user(name=GRADER_USER, create=True):
     return entry.pw_uid, entry.pw_gid
 
 
+def kernel_ids(user=GRADER_USER):
+    """``(uid, gid)`` of a new kernel: a uid of its own from :data:`KERNEL_UIDS`, the grading user's group.
+
+    A uid per kernel keeps the process limit (per uid in Linux) of one sandbox from starving another.
+    """
+    return KERNEL_UIDS[0] + secrets.randbelow(KERNEL_UIDS[1]), grader_user(user)[1]
+
+
 def check(user=GRADER_USER):
     """Raise :class:`SandboxUnavailable` unless a sandboxed process can start here.
 
@@ -89,10 +101,10 @@ def check(user=GRADER_USER):
     for tool in ("prlimit", "setpriv"):
         if shutil.which(tool) is None:
             raise SandboxUnavailable(f"the grading sandbox needs `{tool}` (util-linux): {INSTALL_HELP}")
-    ids = grader_user(user) if os.geteuid() == 0 else None
+    ids = kernel_ids(user) if os.geteuid() == 0 else None
     with tempfile.TemporaryDirectory(prefix="tsidedu-check-") as tmp:
         cmd = sandbox_command(["/bin/true"], cwd=tmp, binds=[], package=None, ids=ids,
-                              limits=dict(memory=2**30, processes=64, file_size=2**20, cpu_seconds=10),
+                              limits=dict(memory=2**30, processes=16, file_size=2**20, cpu_seconds=10),
                               tmp_size=2**20)
         proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode:
@@ -180,23 +192,24 @@ class SandboxedKernelManager(AsyncKernelManager):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.transport = "ipc"
-        self._socket_dir = None
+        self._socket_dir = self._ids = None
 
     def _limits(self):
         return dict(memory=self.memory, processes=self.processes, file_size=self.file_size,
                     cpu_seconds=self.cpu_seconds)
 
     async def _async_pre_start_kernel(self, **kw):
-        ids = grader_user(self.user) if self.sandbox and os.geteuid() == 0 else None
-        if self._socket_dir is None:            # one folder per manager, kept across restarts
+        if self._socket_dir is None:            # one folder and one uid per manager, kept across restarts
+            self._ids = kernel_ids(self.user) if self.sandbox and os.geteuid() == 0 else None
             self._socket_dir = tempfile.mkdtemp(prefix="tsidedu-kernel-")
-            if ids is not None:
-                os.chown(self._socket_dir, *ids)
+            if self._ids is not None:
+                os.chown(self._socket_dir, *self._ids)
             self.ip = os.path.join(self._socket_dir, "kernel")
             self.connection_file = os.path.join(self._socket_dir, "connection.json")
         cwd = os.path.realpath(kw.get("cwd") or os.getcwd())
         kw["env"] = self._kernel_env(kw.get("env") or os.environ)
         cmd, kw = await super()._async_pre_start_kernel(**kw)
+        ids = self._ids
         if ids is not None:
             os.chown(self.connection_file, *ids)
             _give(cwd, ids)
@@ -217,7 +230,8 @@ class SandboxedKernelManager(AsyncKernelManager):
             return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg"}
         keep = {k: env[k] for k in ("LANG", "LC_ALL", "TZ", "NBGRADER_EXECUTION", "TSIDEDU_HEADLESS") if k in env}
         path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
-        return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "PYTHONPATH": os.pathsep.join(python_path),
+        return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "USER": self.user, "LOGNAME": self.user,
+                "PYTHONPATH": os.pathsep.join(python_path),
                 "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg", "MPLCONFIGDIR": f"{SANDBOX_HOME}/matplotlib",
                 "IPYTHONDIR": f"{SANDBOX_HOME}/ipython"}
 
