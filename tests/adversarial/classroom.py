@@ -114,9 +114,22 @@ def run_grade(root, package, **kw):
     return rc, out.getvalue()
 
 
-@functools.cache
 def graded_class():
-    """Build and grade the class once; return what the tests look at."""
+    """Build and grade the class once; return what the tests look at (a failure is raised again)."""
+    if isinstance(_graded_class(), Exception):
+        raise _graded_class()
+    return _graded_class()
+
+
+@functools.cache
+def _graded_class():
+    try:
+        return _grade_class()
+    except Exception as error:
+        return error
+
+
+def _grade_class():
     tmp = Path(tempfile.mkdtemp(prefix="tsidedu-class-")).resolve()
     atexit.register(shutil.rmtree, tmp, True)
     students_01 = [s for s in {**adv.EXPECTED, **adv.PIPELINE} if s not in SAMPLE_STUDENTS]
@@ -127,6 +140,7 @@ def graded_class():
               (("submitted", c.submitted), ("solutions", c.source), ("package", package))}
     rc, out = run_grade(c.root, package)
     print(out)
+    assert (c.root / "grades.csv").is_file(), out     # functools.cache keeps no failure: say it once
     after = {name: tree_hash(path) for name, path in
              (("submitted", c.submitted), ("solutions", c.source), ("package", package))}
     with open(c.root / "grades.csv", newline="") as f:
