@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= 2r-computed-torque
 
-.PHONY: demo test test-fast lint lab release grade validate samples bench clean
+.PHONY: demo test test-fast lint bench-grading lab release grade validate samples bench clean
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -49,6 +49,9 @@ student: $(STAMP)       ## the student edition: build/tsidedu-student/ and build
 
 bench: $(STAMP)         ## benchmark ratios (control step vs bare pinocchio, QP vs quadprog)
 	$(PY) benchmarks/run.py
+
+bench-grading: $(STAMP) ## grading throughput: serial vs 2 local workers vs a 2-worker Dask cluster
+	$(PY) benchmarks/grading.py
 
 clean:
 	rm -rf build course/autograded course/feedback course/gradebook.db course/grades.csv
