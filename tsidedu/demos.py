@@ -7,9 +7,9 @@ meshcat recording as a self-contained HTML page and the plots as a PNG under
 ``out/`` and exits. It completes the same way on a machine with no display, or when
 viewers are off (``TSIDEDU_HEADLESS=1``): then nothing starts and only the files are written.
 
-Demos (``DEMOS``):
+Demos (``DEMOS``, names in ``NAMES``, the default ``DEFAULT``):
 
-* ``2r-computed-torque`` -- the fast case of the seed 003 2R study.
+* ``2r-computed-torque`` -- the fast case of the 2R simulation study (Module 7).
 * ``ur5-circle`` -- the UR5 tracking a Cartesian circle, IK + computed torque.
 * ``ur5-torque-limits`` -- a fast UR5 move beyond its torque limits: clipping vs the ID QP.
 """
@@ -24,12 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from . import viz
-from .control import ComputedTorqueController, pd, pd_gravity, perturbed_model, reference_policy
+from .control import ComputedTorqueController, pd, pd_gravity, reference_policy
 from .robots import Planar2R, PinRobot
 from .sim import simulate
-from .trajectory import CircleArc, quintic, via_points
+from .trajectory import CircleArc, joint_reference, quintic, via_points
 
-__all__ = ["DEMOS", "Demo", "DemoResult", "demo", "run"]
+__all__ = ["DEMOS", "NAMES", "DEFAULT", "Demo", "DemoResult", "demo", "run"]
 
 
 @dataclass
@@ -69,6 +69,8 @@ class DemoResult:
 
 
 DEMOS = {}
+#: the demo ``tsidedu demo`` (and ``make demo``) runs without a name
+DEFAULT = "2r-computed-torque"
 
 
 def _register(name):
@@ -79,54 +81,8 @@ def _register(name):
 
 
 # ---------------------------------------------------------------- references
-class _Sampled:
-    """A reference sampled on the simulation grid: ``ref(t) -> (q, qd, qdd)`` for t on (or between) samples."""
-
-    def __init__(self, t, q, qd, qdd):
-        self.t, self.q, self.qd, self.qdd = t, q, qd, qdd
-        self.dt = t[1] - t[0]
-        self.duration = t[-1] - t[0]
-
-    def __call__(self, t):
-        k = np.clip(np.rint((np.asarray(t, dtype=float) - self.t[0]) / self.dt).astype(int), 0, self.t.size - 1)
-        return self.q[k], self.qd[k], self.qdd[k]
-
-
-def _joint_reference(robot, path, T, dt, ik, q_guess=None):
-    """Joint reference of a tip path: q = ik(p, q_previous), qd = J^-1 x', qdd = J^-1 (x'' - J' qd)
-    (seed 003: "desired theta_i(t) and derivatives obtained using inverse kinematics").
-
-    For a 6-D Jacobian the orientation rows ask for zero angular velocity and acceleration.
-    """
-    t = np.arange(int(round(T / dt)) + 1) * dt
-    p, pd_, pdd = (np.asarray(a, dtype=float) for a in path(t))
-    q = np.empty((t.size, robot.nq))
-    qd, qdd = np.empty_like(q), np.empty_like(q)
-    guess = q_guess
-    for k in range(t.size):
-        q[k] = guess = ik(p[k], guess)
-        J = robot.jacobian(q[k])
-        pad = np.zeros(J.shape[0] - p.shape[1])
-        qd[k] = np.linalg.solve(J, np.concatenate([pd_[k], pad]))
-        qdd[k] = np.linalg.solve(J, np.concatenate([pdd[k], pad]) - robot.dJv(q[k], qd[k]))
-    return _Sampled(t, q, qd, qdd)
-
-
-def _pose_ik(robot, rotation, iterations=3):
-    """ik(p, q_guess): Newton steps on the 6-D tip error (position p, fixed ``rotation``)."""
-    import pinocchio as pin
-
-    def ik(p, q):
-        for _ in range(iterations):
-            T = robot.pose(q)
-            err = np.concatenate([p - T[:3, 3], pin.log3(rotation @ T[:3, :3].T)])
-            q = q + np.linalg.solve(robot.jacobian(q), err)
-        return q
-    return ik
-
-
 def _gains(wn, zeta):
-    """Kp = wn^2, Kd = 2 zeta wn (seed 003: gains from the natural frequency and damping)."""
+    """Kp = wn^2, Kd = 2 zeta wn (Module 7: gains from the natural frequency and damping)."""
     wn = np.asarray(wn, dtype=float)
     return wn**2, 2.0 * zeta * wn
 
@@ -143,7 +99,7 @@ def _pd_policy(Kp, Kd, ref, g=None):
 # ---------------------------------------------------------------- the demos
 @_register("2r-computed-torque")
 def _two_link():
-    """2R of the seed 003 study, fast case: computed torque vs PD (and computed torque with 10 % mass / 5 % CoM error).
+    """2R of the Module 7 simulation study, fast case: computed torque vs PD (and computed torque with 10 % mass / 5 % CoM error).
 
     Tip from (0, 0.55) to (0, 1.45) m and back in 2 s (Cartesian cubics), payload
     2.5 kg, omega = (85, 75) rad/s, zeta = 2, Kp = omega^2, Kd = 2 zeta omega; the
@@ -153,12 +109,12 @@ def _two_link():
     low, high = [0.0, 0.55], [0.0, 1.45]
     path = via_points([0.0, 1.0, 2.0], [low, high, low], velocities=np.zeros((3, 2)))
     T, dt = 2.0, 1e-3
-    ref = _joint_reference(robot, path, T, dt, lambda p, guess: robot.ik(p))
+    ref = joint_reference(robot, path, np.arange(int(round(T / dt)) + 1) * dt)
     Kp, Kd = _gains([85.0, 75.0], 2.0)
     q0, v0 = ref.q[0], ref.qd[0]
     laws = {"computed torque": ComputedTorqueController(robot, Kp, Kd).policy(ref),
             "computed torque, 10 % mass / 5 % CoM error":
-                ComputedTorqueController(perturbed_model(robot), Kp, Kd).policy(ref),
+                ComputedTorqueController(robot.perturbed(), Kp, Kd).policy(ref),
             "PD": _pd_policy(Kp, Kd, ref)}
     logs = {label: simulate(robot, law, q0, v0, T, dt) for label, law in laws.items()}
     return Scenario(robot, ref, path, logs, targets=[low, high])
@@ -171,7 +127,7 @@ def _ur5_circle():
     Horizontal circle through the start point, constant tool orientation; the joint
     reference by Newton IK on the 6-D pose. Computed torque: omega = 30 rad/s, zeta = 1
     on every joint; PD + gravity: the same per joint with the inertia M_ii(q0) of the
-    start (seed 004, decentralised control), Kp_i = M_ii omega^2, Kd_i = 2 zeta omega M_ii.
+    start (Mathiassen, Motion control: centralized control), Kp_i = M_ii omega^2, Kd_i = 2 zeta omega M_ii.
     """
     robot = PinRobot.ur5()
     q_start = np.array([0.0, -1.2, 1.5, -1.9, -np.pi / 2, 0.0])
@@ -179,7 +135,8 @@ def _ur5_circle():
     radius, T, dt = 0.15, 3.0, 1e-3
     centre = start[:3, 3] - [radius, 0.0, 0.0]
     path = CircleArc(quintic(0.0, 2 * np.pi, T), centre, radius, np.eye(3))
-    ref = _joint_reference(robot, path, T, dt, _pose_ik(robot, start[:3, :3]), q_start)
+    ref = joint_reference(robot, path, np.arange(int(round(T / dt)) + 1) * dt, q_guess=q_start,
+                          rotation=start[:3, :3])
     Kp, Kd = _gains(np.full(6, 30.0), 1.0)
     inertia = np.diag(robot.M(q_start))
     laws = {"computed torque": ComputedTorqueController(robot, Kp, Kd).policy(ref),
@@ -190,17 +147,6 @@ def _ur5_circle():
     return Scenario(robot, ref, path, logs, targets=[start, centre_frame])
 
 
-def _with_payload(robot, mass):
-    """``robot`` carrying a point mass at its tip frame (the controller knows it)."""
-    import pinocchio as pin
-
-    model = robot.model.copy()
-    frame = model.frames[robot.frame_id]
-    model.inertias[frame.parentJoint] = (model.inertias[frame.parentJoint]
-                                         + pin.Inertia(mass, frame.placement.translation, np.zeros((3, 3))))
-    return PinRobot(model, robot.frame, robot.visual_model, robot.collision_model, name=robot.name)
-
-
 @_register("ur5-torque-limits")
 def _ur5_torque_limits():
     """UR5 with a 5 kg payload, fast move beyond its torque limits: ID QP vs clipped computed torque.
@@ -209,12 +155,12 @@ def _ur5_torque_limits():
     3.15 rad/s velocity limits), the arm stretched out with its rated 5 kg payload:
     computed torque asks for up to 1.5 times the URDF's 150 N m. Clipping each joint's
     torque distorts the acceleration; the inverse-dynamics QP with the torque limits
-    (seed 000 eqs. (7)-(10)) applies the feasible acceleration closest to the desired one.
+    (Del Prete, Joint-Space Control, eqs. (7)-(10)) applies the feasible acceleration closest to the desired one.
     omega = 30 rad/s, zeta = 1.
     """
     from .qp import IDQPController
 
-    robot = _with_payload(PinRobot.ur5(), 5.0)
+    robot = PinRobot.ur5().with_payload(5.0)
     q0 = np.array([0.0, -0.2, 0.2, -np.pi / 2, -np.pi / 2, 0.0])
     qf = q0 + [0.8, -0.8, 0.4, 0.0, 0.0, 0.0]
     T_move, T, dt = 0.5, 1.2, 1e-3
@@ -253,31 +199,32 @@ def _numbers(robot, log, q_ref, p_ref):
             "max_torque": np.abs(log.tau).max(axis=0)}
 
 
+#: the registered demo names, in the order they are listed
+NAMES = tuple(DEMOS)
+
+
 def _has_display():
     if sys.platform in ("darwin", "win32"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _show(name, scenario, out):
-    """Viewer: reference, targets, other controllers' tip paths, the first log played."""
+def _show(name, summary, scenario, out):
+    """Viewer: every controller side by side (the first drives the arm, the others ghost arms),
+    the reference and each tip path, the targets, a title and a caption; the camera fits what moves."""
     robot = scenario.robot
     v = viz.viewer(robot)
     if v.live:       # get_server printed the URL
         print("  (the live view lasts while the demo runs; the HTML recording below stays)")
         if _has_display() and webbrowser.open(v.url, new=2):
             v.wait_for_browser(timeout=20.0)      # the page receives the whole recording on connection
-    p_ref = np.asarray(scenario.p_ref(next(iter(scenario.logs.values())).t)[0])
-    box = np.vstack([np.zeros(p_ref.shape[1]), p_ref])          # the base and the reference path
-    v.set_camera(target=0.5 * (box.min(axis=0) + box.max(axis=0)))
+    labels = list(scenario.logs)
+    v.set_title(f"tsidedu demo {name}", f"{summary} -- compared: " + "; ".join(labels) + ".")
+    p_ref = np.asarray(scenario.p_ref(scenario.logs[labels[0]].t)[0])
     v.show_path(p_ref, "reference")
     for k, target in enumerate(scenario.targets):
         v.show_frame(target, f"target{k}")
-    labels = list(scenario.logs)
-    for k, label in enumerate(labels[1:], start=1):
-        tip = np.array([robot.fk(q) for q in scenario.logs[label].q])
-        v.show_path(tip, f"other{k}", color=[0xFF7F0E, 0x9467BD, 0x8C564B][(k - 1) % 3])
-    v.play(scenario.logs[labels[0]])
+    v.play(scenario.logs)
     return v, v.save_html(out / f"{name}.html")
 
 
@@ -291,7 +238,7 @@ def _report(name, summary, numbers, tau_max):
         print(f"  {'torque limits':44s} {'':16s} {'':15s}  [{', '.join(f'{x:.0f}' for x in tau_max)}]")
 
 
-def demo(name="2r-computed-torque", out="build"):
+def demo(name=DEFAULT, out="build"):
     """Run demo ``name`` (see :data:`DEMOS`) and write ``out/NAME.html`` and ``out/NAME.png``.
 
     Returns a :class:`DemoResult`. An unknown name raises ``ValueError`` listing the demos.
@@ -307,7 +254,7 @@ def demo(name="2r-computed-torque", out="build"):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     scenario = entry.build()
-    viewer, html = _show(name, scenario, out)
+    viewer, html = _show(name, entry.summary, scenario, out)
     numbers = {label: _numbers(scenario.robot, log, scenario.q_ref, scenario.p_ref)
                for label, log in scenario.logs.items()}
     _report(name, entry.summary, numbers, scenario.tau_max)
@@ -320,7 +267,7 @@ def demo(name="2r-computed-torque", out="build"):
     return DemoResult(name, scenario.logs, numbers, {"html": html, "png": png}, viewer)
 
 
-def run(name="2r-computed-torque", out="build"):
+def run(name=DEFAULT, out="build"):
     """``tsidedu demo NAME --out DIR``: :func:`demo`, exit status 0."""
     demo(name, out)
     return 0

@@ -27,8 +27,8 @@ import numpy as np
 
 from .._checks import as_array, as_positive, as_vector
 from ..robots import Planar2R, PinRobot
-from .scene import (COLORS, ROOT, RecordingWindow, _chain, _frame_from_axis, _has_meshes, _Meshes, _pad3,
-                    _Skeleton, _transform, _up_rotation)
+from .scene import (COLORS, CONTROLLER_COLORS, ROOT, RecordingWindow, _chain, _frame_from_axis, _has_meshes,
+                    _Meshes, _pad3, _Skeleton, _transform, _up_rotation)
 from .server import _meshcat, get_server, headless
 
 __all__ = ["viewer", "Viewer", "NullViewer", "CAMERA_PRESETS"]
@@ -37,6 +37,8 @@ __all__ = ["viewer", "Viewer", "NullViewer", "CAMERA_PRESETS"]
 CAMERA_PRESETS = {"front": (0.0, -1.0, 0.25), "iso": (1.0, -1.0, 0.75),
                   "side": (1.0, 0.0, 0.25), "top": (0.0, -0.05, 1.0)}
 _FOV = np.deg2rad(75.0)                 # meshcat's default perspective camera
+_AXES_LENGTH = 0.5                      # meshcat's world axes helper (three.js AxesHelper(0.5))
+_ASPECT = 4 / 3                         # the narrowest viewport framed for (notebook iframes are wider)
 
 
 # ---------------------------------------------------------------- viewers
@@ -78,6 +80,7 @@ class Viewer:
         self.window = self.vis.window
         self.live = window is None
         self._animation = None
+        self.title, self.caption, self.legend = None, None, []
         self.q = q0
         self.failed_meshes = []
         self.vis[ROOT].delete()
@@ -133,7 +136,7 @@ class Viewer:
         return out
 
     def display(self, q):
-        """Show the arm at configuration ``q`` (seed 002: the forward kinematics)."""
+        """Show the arm at configuration ``q`` (its forward kinematics)."""
         self.q = self._q(q)
         for path, T in self.poses(self.q).items():
             self.vis[path].set_transform(T)
@@ -151,29 +154,68 @@ class Viewer:
         idx = np.searchsorted(t, t[0] + np.arange(n) * speed / fps - 1e-12).clip(0, t.size - 1)
         return q[idx], fps
 
-    def play(self, log, speed=1.0, fps=30, wait=None, path=True):
-        """Play a simulation log (``t``, ``q``) at real time times ``speed``.
+    def play(self, log, speed=1.0, fps=30, wait=None, path=True, frame=True):
+        """Play a simulation log (``t``, ``q``) at real time times ``speed``; ``log`` may be a
+        dict ``{label: log}`` to compare controllers side by side: the first drives the arm,
+        each other one a translucent ghost arm in its own colour (matplotlib's C1, C2, ...,
+        as in the plots), all in one animation, with a legend in the recording.
 
         The motion is sent as a meshcat animation (the browser plays it at real speed,
         with play/pause/time controls), kept for :meth:`save_html`; ``path=True``
-        also draws the actual tip path. ``wait`` (default: when a server runs) blocks
-        for the duration of the motion, as a live demo does.
+        also draws each tip path in its controller's colour; ``frame=True`` points the
+        camera at the swept volume of every configuration played (:meth:`frame`).
+        ``wait`` (default: when a server runs) blocks for the duration of the motion.
         """
         import meshcat.animation as ma
 
-        frames, fps = self._frames(log, speed, fps)
+        logs = dict(log) if isinstance(log, dict) else {"": log}
+        if not logs:
+            raise ValueError("log must be a simulation log or a non-empty dict {label: log}")
+        frames = {label: self._frames(one, speed, fps) for label, one in logs.items()}
+        fps = next(iter(frames.values()))[1]
+        ghosts = self._ghosts(len(logs) - 1)
+        n = max(len(q) for q, _ in frames.values())
         anim = ma.Animation(default_framerate=fps)
-        for k, q in enumerate(frames):
-            with anim.at_frame(self.vis, k) as frame:
-                for node, T in self.poses(q).items():
-                    frame[node].set_transform(T)
+        for k in range(n):
+            with anim.at_frame(self.vis, k) as at:
+                for j, (q, _) in enumerate(frames.values()):
+                    qk = q[min(k, len(q) - 1)]
+                    poses = self.poses(qk) if j == 0 else ghosts[j - 1].poses(qk, _chain(self.robot, qk))
+                    for node, T in poses.items():
+                        at[node].set_transform(T)
         self._animation = anim
+        self.legend = [(label or "actual", CONTROLLER_COLORS[j % len(CONTROLLER_COLORS)], j > 0)
+                       for j, label in enumerate(logs)]
         if path:
-            self.show_path([_chain(self.robot, q)[-1] for q in np.asarray(log.q)], "actual")
-        self.q = frames[-1]
+            for j, one in enumerate(logs.values()):
+                tips = [_chain(self.robot, q)[-1] for q in np.asarray(one.q)]
+                self.show_path(tips, "actual" if j == 0 else f"ghost{j}",
+                               color=CONTROLLER_COLORS[j % len(CONTROLLER_COLORS)])
+        if frame:
+            self.frame(np.vstack([np.asarray(one.q, dtype=float)[:: max(1, len(one.q) // 60)]
+                                  for one in logs.values()]))
+        self.q = next(iter(frames.values()))[0][-1]
         self.vis.set_animation(anim, play=True, repetitions=1)
         if self.live if wait is None else wait:
-            time.sleep((len(frames) - 1) / fps)
+            time.sleep((n - 1) / fps)
+
+    def _ghosts(self, count):
+        """``count`` translucent skeleton arms below ``tsidedu/ghosts/k`` (k = 1, 2, ...)."""
+        self.vis[f"{ROOT}/ghosts"].delete()
+        ghosts = []
+        for k in range(1, count + 1):
+            ghost = _Skeleton(self.robot, self.q, CONTROLLER_COLORS[k % len(CONTROLLER_COLORS)],
+                              node=f"{ROOT}/ghosts/{k}", opacity=0.55)
+            ghost.load(self.vis)
+            ghosts.append(ghost)
+        return ghosts
+
+    def set_title(self, title, caption=None):
+        """A page title and a caption (what is compared) shown over the recording (:meth:`html`)."""
+        if not isinstance(title, str) or (caption is not None and not isinstance(caption, str)):
+            raise ValueError(f"title and caption must be text, got {type(title).__name__} "
+                             f"and {type(caption).__name__}")
+        self.title, self.caption = title, caption
 
     def show_path(self, points, name="reference", color=None):
         """Draw a polyline through tip positions ``points`` (N x 2 or N x 3, robot coordinates)."""
@@ -223,7 +265,7 @@ class Viewer:
         ``distance`` of the eye. meshcat's orbit controls turn about the world origin,
         so the robot, grid and axes are shifted to put ``target`` there.
         """
-        planar = isinstance(self.robot, Planar2R) or self.robot.name == "planar2r"
+        planar = self._planar()
         preset = ("front" if planar else "iso") if preset is None else preset
         if preset not in CAMERA_PRESETS:
             raise ValueError(f"preset must be one of {sorted(CAMERA_PRESETS)}, got {preset!r}")
@@ -234,12 +276,45 @@ class Viewer:
         distance = spread * reach / np.tan(_FOV / 2) if distance is None else as_positive(distance, "distance")
         self.root = _transform(R, -R @ centre)
         self.vis[ROOT].set_transform(self.root)
-        for helper in ("/Grid", "/Axes"):
-            self.vis[helper].set_transform(_transform(p=self.root[:3, 3]))
+        self.vis["/Grid"].set_transform(_transform(p=self.root[:3, 3]))
+        triad = min(1.0, 0.2 * min(self._skeleton.lengths) / _AXES_LENGTH)   # never longer than a link
+        self.vis["/Axes"].set_transform(_transform(triad * np.eye(3), self.root[:3, 3]))
+        self.preset = preset
         eye = distance * np.array(CAMERA_PRESETS[preset]) / np.linalg.norm(CAMERA_PRESETS[preset])
         self.camera_position = eye
         self.vis["/Cameras/default"].set_transform(np.eye(4))
         self.vis["/Cameras/default/rotated/<object>"].set_property("position", [eye[0], eye[2], -eye[1]])
+
+    def _planar(self):
+        """True when the arm's points stay in the z = 0 plane (the 2R), asked of the robot."""
+        rng = np.random.default_rng(0)
+        qs = [self.q] + [rng.uniform(-np.pi, np.pi, self.robot.nq) for _ in range(3)]
+        return bool(all(np.abs(_chain(self.robot, q)[:, 2]).max() < 1e-12 for q in qs))
+
+    def frame(self, qs, points=None, preset=None, fill=0.85):
+        """Fit the camera to the swept volume of configurations ``qs`` (N x nq; every joint
+        origin and tip) and extra ``points`` (robot coordinates): the box of all of them is
+        centred and the eye moved along the ``preset`` direction until the farthest point
+        reaches ``fill`` of the half-frame (the taller of width and height, a 4:3 viewport).
+        """
+        qs = np.atleast_2d(as_array(qs, "qs"))
+        if qs.shape[1] != self.robot.nq:
+            raise ValueError(f"qs must hold configurations of {self.robot.nq} joints, got shape {qs.shape}")
+        pts = np.vstack([_chain(self.robot, q) for q in qs]
+                        + ([] if points is None else [_pad3(np.atleast_2d(_coordinates(points, "points")))]))
+        centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        self.set_camera(preset, target=centre, distance=1.0)
+        world = self.to_world(pts)
+        size = max(float(np.ptp(world, axis=0).max()), 0.05 * self._skeleton.reach)
+        lo, hi = 1e-3 * size, 1e3 * size
+        for _ in range(60):                       # bisection: the extent shrinks as the eye moves away
+            mid = np.sqrt(lo * hi)
+            lo, hi = (mid, hi) if _extent(world, mid * self._eye_direction()) > fill else (lo, mid)
+        self.set_camera(self.preset, target=centre, distance=hi)
+
+    def _eye_direction(self):
+        d = np.array(CAMERA_PRESETS[self.preset], dtype=float)
+        return d / np.linalg.norm(d)
 
     def to_world(self, points):
         """meshcat world coordinates of robot-frame ``points`` (N x 2 or N x 3); the camera
@@ -251,7 +326,7 @@ class Viewer:
         """The scene and the last recording as one self-contained HTML page (meshcat's static_html)."""
         if self._animation is not None:
             self.vis.set_animation(self._animation, play=True, repetitions=1_000_000 if loop else 1)
-        return self.vis.static_html()
+        return _with_header(self.vis.static_html(), self.title, self.caption, self.legend)
 
     def save_html(self, path, loop=True):
         """Write :meth:`html` to ``path`` (folders created); it opens offline from file://."""
@@ -278,6 +353,48 @@ class Viewer:
         self.vis[ROOT].delete()
 
 
+def _extent(world, eye, aspect=_ASPECT):
+    """Largest |normalised device coordinate| of ``world`` points seen from ``eye`` (looking at the
+    origin, meshcat's 75 deg vertical field of view, ``aspect`` = width / height); inf behind the eye."""
+    forward = -eye / np.linalg.norm(eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rays = world - eye
+    depth = rays @ forward
+    if (depth <= 0).any():
+        return np.inf
+    f = 1.0 / np.tan(_FOV / 2)
+    return float(max(np.abs(f / aspect * (rays @ right) / depth).max(), np.abs(f * (rays @ up) / depth).max()))
+
+
+def _with_header(page, title, caption, legend):
+    """meshcat's static page with ``title`` as its <title> and a box (top left) holding the
+    title, the caption and one swatch per controller (arm and tip path colour)."""
+    from html import escape
+
+    if title is None and not legend:
+        return page
+    name = escape(title or "tsidedu recording")
+    rows = [f"<div style='font-weight:bold;font-size:18px'>{name}</div>"]
+    if caption:
+        rows.append(f"<div style='max-width:46em'>{escape(caption)}</div>")
+    for label, color, ghost in legend:
+        kind = "ghost arm and tip path" if ghost else "arm and tip path"
+        rows.append(f"<div class='tsidedu-legend'><span style='display:inline-block;width:28px;height:6px;"
+                    f"background:#{color:06x};vertical-align:middle;margin-right:6px'></span>"
+                    f"{escape(label)} <span style='color:#666'>({kind})</span></div>")
+    if legend:
+        rows.append(f"<div class='tsidedu-legend'><span style='display:inline-block;width:28px;height:6px;"
+                    f"background:#{COLORS['reference']:06x};vertical-align:middle;margin-right:6px'></span>"
+                    "reference tip path</div>")
+    box = ("<div id='tsidedu-header' style='position:absolute;top:8px;left:8px;z-index:10;"
+           "font:15px sans-serif;background:rgba(255,255,255,0.85);padding:6px 10px;border-radius:4px;"
+           "pointer-events:none'>" + "".join(rows) + "</div>")
+    page = page.replace("<title>MeshCat</title>", f"<title>{name}</title>", 1)
+    return page.replace("<body>", "<body>" + box, 1)
+
+
 def _checked_options(robot, geometry, q0):
     """The checked initial configuration; the same checks for :class:`Viewer` and :class:`NullViewer`."""
     if not isinstance(robot, (Planar2R, PinRobot)):
@@ -297,7 +414,8 @@ def _coordinates(x, name):
     return a
 
 
-_RECORDED = ("display", "play", "show_path", "show_frame", "show_wall", "set_camera", "clear")
+_RECORDED = ("display", "play", "show_path", "show_frame", "show_wall", "set_camera", "frame",
+             "set_title", "clear")
 
 
 class NullViewer:

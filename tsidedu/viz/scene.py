@@ -14,14 +14,16 @@ import warnings
 
 import numpy as np
 
-from ..robots import Planar2R, PinRobot
+from ..robots import Planar2R
 from .server import _meshcat
 
-__all__ = ["RecordingWindow", "ROOT", "COLORS"]
+__all__ = ["RecordingWindow", "ROOT", "COLORS", "CONTROLLER_COLORS"]
 
 ROOT = "tsidedu"
 COLORS = {"link": 0x4C72B0, "joint": 0x333333, "tip": 0xD62728, "skeleton_fallback": 0xFF8C00,
-          "reference": 0x2CA02C, "actual": 0xD62728, "target": 0x9467BD, "wall": 0x8C8C8C}
+          "reference": 0x555555, "actual": 0x1F77B4, "target": 0x9467BD, "wall": 0x8C8C8C}
+#: one colour per controller of a comparison, matplotlib's C0, C1, ... (the plots use the same)
+CONTROLLER_COLORS = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0x9467BD, 0x8C564B, 0xE377C2)
 
 
 class RecordingWindow:
@@ -106,35 +108,19 @@ def _up_rotation(robot):
 
 
 def _chain(robot, q):
-    """Joint origins (universe first) and tip of the arm at ``q``, robot coordinates (k x 3)."""
-    if isinstance(robot, Planar2R):
-        elbow = robot.l1 * np.array([np.cos(q[0]), np.sin(q[0]), 0.0])
-        return np.array([np.zeros(3), np.zeros(3), elbow, _pad3(robot.fk(q))])
-    import pinocchio as pin
-
-    model, data = robot.model, robot.data
-    pin.forwardKinematics(model, data, q)
-    pin.updateFramePlacement(model, data, robot.frame_id)
-    return np.array([data.oMi[i].translation for i in range(model.njoints)]
-                    + [data.oMf[robot.frame_id].translation])
-
-
-def _chain_parents(robot):
-    if isinstance(robot, Planar2R):
-        return [-1, 0, 1, 2]
-    model = robot.model
-    return [-1] + list(model.parents)[1:] + [model.frames[robot.frame_id].parentJoint]
+    """Joint origins and tip of the arm at ``q``, robot coordinates (k x 3): ``robot.joint_positions``."""
+    return np.asarray(robot.joint_positions(q), dtype=float)
 
 
 class _Skeleton:
-    """Links as cylinders between joint origins, joints as spheres (any robot)."""
+    """Links as cylinders between consecutive points of ``robot.joint_positions``, joints as
+    spheres (any robot); ``node`` is where it hangs in the scene, ``opacity`` < 1 for a ghost arm."""
 
-    def __init__(self, robot, q, color):
-        self.robot, self.color = robot, color
+    def __init__(self, robot, q, color, node=f"{ROOT}/robot", opacity=1.0):
+        self.robot, self.color, self.node, self.opacity = robot, color, node, opacity
         points = _chain(robot, q)
-        parents = _chain_parents(robot)
-        self.segments = [(parents[i], i) for i in range(1, len(points))
-                         if np.linalg.norm(points[i] - points[parents[i]]) > 1e-9]
+        self.segments = [(i - 1, i) for i in range(1, len(points))
+                         if np.linalg.norm(points[i] - points[i - 1]) > 1e-9]
         self.lengths = [float(np.linalg.norm(points[b] - points[a])) for a, b in self.segments]
         self.joints = list(range(1, len(points) - 1))
         self.reach = float(sum(self.lengths))
@@ -143,20 +129,21 @@ class _Skeleton:
         import meshcat.geometry as mg
 
         radius = 0.025 * self.reach
-        link = mg.MeshPhongMaterial(color=self.color)
-        joint = mg.MeshPhongMaterial(color=COLORS["joint"])
+        ghost = {"opacity": self.opacity, "transparent": True} if self.opacity < 1 else {}
+        link = mg.MeshPhongMaterial(color=self.color, **ghost)
+        joint = mg.MeshPhongMaterial(color=COLORS["joint"] if not ghost else self.color, **ghost)
         for k, length in enumerate(self.lengths):
-            vis[f"{ROOT}/robot/link{k}"].set_object(mg.Cylinder(length, radius), link)
+            vis[f"{self.node}/link{k}"].set_object(mg.Cylinder(length, radius), link)
         for j in self.joints:
-            vis[f"{ROOT}/robot/joint{j}"].set_object(mg.Sphere(1.6 * radius), joint)
+            vis[f"{self.node}/joint{j}"].set_object(mg.Sphere(1.6 * radius), joint)
 
     def poses(self, q, points):
         out = {}
         for k, (a, b) in enumerate(self.segments):
-            out[f"{ROOT}/robot/link{k}"] = _transform(_frame_from_axis(points[b] - points[a], 1),
+            out[f"{self.node}/link{k}"] = _transform(_frame_from_axis(points[b] - points[a], 1),
                                                       0.5 * (points[a] + points[b]))
         for j in self.joints:
-            out[f"{ROOT}/robot/joint{j}"] = _transform(p=points[j])
+            out[f"{self.node}/joint{j}"] = _transform(p=points[j])
         return out
 
 
@@ -191,4 +178,6 @@ class _Meshes:
 
 
 def _has_meshes(robot):
-    return isinstance(robot, PinRobot) and robot.visual_model is not None and robot.visual_model.ngeoms > 0
+    """True when the robot brings visual meshes (``robot.visual_model``, None on the 2R)."""
+    model = getattr(robot, "visual_model", None)
+    return model is not None and model.ngeoms > 0
