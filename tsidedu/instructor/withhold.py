@@ -46,6 +46,8 @@ NEEDED = {
     "tsidedu.motor": ("DCMotorLink.*",),                      # the motor of lecture 01's worked examples
     "tsidedu.sim": ("*",),
     "tsidedu.trajectory": ("PiecewisePolynomial.*",),         # the trajectories every lecture tracks
+    "tsidedu.control": ("force_control", "hybrid_force_position", "impedance"),   # 06's simulations and examples
+    "tsidedu.qp": ("id_qp", "IDQPResult.*"),                  # 07's worked examples (limits, KKT, timing)
 }
 
 
