@@ -16,7 +16,6 @@ import os
 import pwd
 import secrets
 import shutil
-import signal
 import socket
 import stat
 import subprocess
@@ -28,6 +27,7 @@ from pathlib import Path
 import nbformat
 import pytest
 import requests
+from _servers import serving
 
 pytestmark = pytest.mark.slow
 
@@ -132,38 +132,18 @@ c.Spawner.environment = {env!r}
 c.Spawner.start_timeout = 180
 c.Spawner.http_timeout = 180
 """)
-    log = root / "jupyterhub.log"
-    with open(log, "w") as out:
-        proc = subprocess.Popen([str(VENV_BIN / "jupyterhub"), "-f", str(config)], cwd=root, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True,
-                                env=dict(os.environ, PATH=f"{VENV_BIN}:{os.environ['PATH']}"))
     base = f"http://127.0.0.1:{port}"
     api = requests.Session()
     api.headers["Authorization"] = f"token {token}"
-    try:
-        for _ in range(240):
-            try:
-                if api.get(f"{base}/hub/api/", timeout=2).ok:
-                    break
-            except requests.ConnectionError:
-                pass
-            assert proc.poll() is None, log.read_text()[-3000:]
-            time.sleep(0.5)
-        else:
-            pytest.fail(f"JupyterHub did not start:\n{log.read_text()[-3000:]}")
+    log = root / "jupyterhub.log"
+    with serving([str(VENV_BIN / "jupyterhub"), "-f", str(config)], ready=f"{base}/hub/api/", log=log,
+                 headers=dict(api.headers), cwd=root, env=dict(os.environ, PATH=f"{VENV_BIN}:{os.environ['PATH']}"),
+                 timeout=180):
         yield base, api, log
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
 
 
 def _start_server(base, api, user, log):
-    api.post(f"{base}/hub/api/users/{user}", json={}).raise_for_status() if api.get(
-        f"{base}/hub/api/users/{user}").status_code == 404 else None
+    """Start ``user``'s single-user server through the hub's REST API; its URL once it is ready."""
     r = api.post(f"{base}/hub/api/users/{user}/server")
     assert r.status_code in (201, 202), r.text
     for _ in range(360):

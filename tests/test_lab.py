@@ -10,14 +10,11 @@ the gradebook is written, and that no page shows the server's token.
 import os
 import secrets
 import shutil
-import signal
 import socket
-import subprocess
-import time
 from pathlib import Path
 
 import pytest
-import requests
+from _servers import serving
 
 pytestmark = pytest.mark.browser
 
@@ -63,29 +60,10 @@ def lab(tmp_path_factory):
     log = root / "lab.log"
     cmd = [str(REPO / ".venv" / "bin" / "jupyter"), "lab", f"--port={port}", f"--ServerApp.root_dir={root}",
            *(["--allow-root"] if os.getuid() == 0 else [])]
-    with open(log, "w") as out:
-        server = subprocess.Popen(cmd, cwd=course, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                  start_new_session=True)
     base = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(120):
-            try:
-                if requests.get(f"{base}/api/status", headers={"Authorization": f"token {token}"},
-                                timeout=2).ok:
-                    break
-            except requests.ConnectionError:
-                pass
-            time.sleep(0.5)
-        else:
-            pytest.fail(f"the lab did not start:\n{log.read_text()[-3000:]}")
+    with serving(cmd, ready=f"{base}/api/status", headers={"Authorization": f"token {token}"}, log=log,
+                 cwd=course, env=env):
         yield base, token, course, log
-    finally:
-        os.killpg(server.pid, signal.SIGTERM)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait()
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +94,7 @@ def test_formgrader_lists_every_lecture_of_the_course(lab, page):
     base, *_ = lab
     names = [row[0].strip() for row in _rows(page, f"{base}/formgrader/manage_assignments")]
     lectures = sorted(p.parent.name for p in REPO.glob("solutions/[0-9][0-9]_*/*.ipynb"))
-    assert sorted(names) == lectures, names
+    assert sorted(n for n in names if n != "_template") == lectures, names   # the template: a draft, never released
 
 
 def test_formgrader_sees_the_submitted_class_and_writes_its_gradebook_in_the_course(lab, page):
