@@ -10,6 +10,7 @@ import contextlib
 import csv
 import io
 import json
+import shutil
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -243,7 +244,7 @@ STUDENTS["h01_pasted_cell"] = ("01_dc_motor", {}, None, set())
 
 
 def _submission(release, lecture, answers, trick, student):
-    nb = nbformat.read(release, as_version=4)
+    nb = nbformat.read(str(release), as_version=4)
     solution = _answers(lecture)
     for cell in nb.cells:
         meta = cell.metadata.get("nbgrader", {})
@@ -284,8 +285,16 @@ def graded(tmp_path_factory):
         path = c.notebook(c.submitted / student, lecture)
         path.parent.mkdir(parents=True, exist_ok=True)
         nbformat.write(_submission(c.notebook(c.release, lecture), lecture, answers, trick, student), path)
+    # the package graded with is a snapshot: the grader checks that it does not change during the run,
+    # and other work may edit the working tree meanwhile
+    from tsidedu.instructor import edition
+
+    snapshot = tmp / "package" / "tsidedu"
+    shutil.copytree(edition.PACKAGE, snapshot, ignore=shutil.ignore_patterns("__pycache__"))
     out = io.StringIO()
-    with contextlib.redirect_stdout(out):
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out):
+        mp.setattr(edition, "PACKAGE", snapshot)
+        mp.setattr(withhold, "PACKAGE", snapshot)
         rc = course.grade(root)
     rows = {}
     if (root / "grades.csv").exists():
@@ -295,7 +304,7 @@ def graded(tmp_path_factory):
 
 
 def _cells(graded, student, lecture):
-    nb = nbformat.read(graded.c.notebook(graded.root / "autograded" / student, lecture), as_version=4)
+    nb = nbformat.read(str(graded.c.notebook(graded.root / "autograded" / student, lecture)), as_version=4)
     return {cell.metadata.nbgrader["grade_id"].removesuffix("_test"): cell for cell in nb.cells
             if cell.metadata.get("nbgrader", {}).get("grade") and not cell.metadata.nbgrader.get("solution")}
 
