@@ -271,8 +271,8 @@ def test_torque_plot_shades_limits(arm2r):
     assert len(shaded) == 2 and not [p for p in ax2.patches if p.get_gid() == "torque-limit"]
     spans = sorted(p.get_y() for p in shaded)
     assert spans[1] == pytest.approx(250.0) and ax1.get_ylim()[1] > 250.0
-    peak = np.abs(log.tau[:, 0]).max()
-    assert f"max {peak:.3g} N m" in ax1.get_legend().get_texts()[0].get_text()
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["hold", "again", "torque limit"]
+    assert ax1.get_legend() is None and ax2.get_legend() is None  # one legend for the figure
     assert len(ax1.get_lines()) == 2 + 2                         # two logs + the two limit lines
     with pytest.raises(ValueError, match="tau_max"):
         viz.plot_torques(log, tau_max=[-1.0, 2.0])
@@ -290,6 +290,28 @@ def test_tracking_error_plots_are_the_errors(arm2r):
     assert x_err[0] == pytest.approx(arm2r.fk(log.q[0])[0] - 2.0)
     with pytest.raises(ValueError, match="q_ref"):
         viz.plot_tracking_error(log, np.zeros((3, 2)))
+
+
+def test_plots_one_legend_readable_text_and_noise_floor(arm2r):
+    """A notebook-column figure (7.5 in), text >= 10 pt, one legend; a panel of 1e-18 rad
+    noise is held at the floor and says so, a real error is autoscaled."""
+    from matplotlib.text import Text
+
+    log = _log(arm2r, T=0.5, q0=[0.3, 0.2])
+    q_ref = log.q.copy()
+    q_ref[:, 1] += 1e-18 * np.sin(40 * log.t)                    # joint 2: numerical noise only
+    q_ref[:, 0] += 0.02 * np.sin(3 * log.t)                      # joint 1: a real error
+    p_ref = np.array([arm2r.fk(q) for q in log.q])
+    fig = viz.plot_tracking({"a": log, "b": log}, q_ref, p_ref, arm2r, tau_max=300.0, title="t")
+    assert fig.get_figwidth() == pytest.approx(7.5)
+    legends = [a.get_legend() for a in fig.get_axes() if a.get_legend()] + fig.legends
+    legends += [leg for sub in fig.subfigs for leg in sub.legends]
+    assert len(legends) == 1 and [t.get_text() for t in legends[0].get_texts()] == ["a", "b", "torque limit"]
+    sizes = {t.get_fontsize() for t in fig.findobj(Text) if t.get_text()}
+    assert min(sizes) >= 10, sizes
+    e1, e2 = fig.get_axes()[:2]
+    assert e2.get_ylim()[1] >= 1e-6 and [t for t in e2.texts if t.get_gid() == "noise-floor"]
+    assert e1.get_ylim()[1] < 0.05 and not [t for t in e1.texts if t.get_gid() == "noise-floor"]
 
 
 def test_step_response_plot_annotates_control_step_info():
@@ -350,15 +372,21 @@ def _run_demo(monkeypatch, tmp_path, name):
     monkeypatch.setenv("TSIDEDU_HEADLESS", "1")
     result = demos.demo(name, out=tmp_path)
     assert result.url is None
-    assert Image.open(result.files["png"]).size[0] > 1000
-    assert_self_contained(result.files["html"].read_text())
+    assert 700 <= Image.open(result.files["png"]).size[0] <= 800      # a notebook column, shown unscaled
+    page = result.files["html"].read_text()
+    assert_self_contained(page)
+    assert f"<title>tsidedu demo {name}</title>" in page                # not "MeshCat"
+    assert page.count("class='tsidedu-legend'") == len(result.logs) + 1  # each controller + the reference
+    v = result.viewer.replay()                                          # every controller is animated:
+    ghosts = {path.split("/")[4] for kind, path in v.window.commands if "/tsidedu/ghosts/" in path}
+    assert len(ghosts) == len(result.logs) - 1                           # the first drives the arm
     return result
 
 
 def test_demo_2r_computed_torque(monkeypatch, tmp_path, capsys):
     result = _run_demo(monkeypatch, tmp_path, "2r-computed-torque")
     ct, pd = result.numbers["computed torque"], result.numbers["PD"]
-    assert ct["max_tip_error"] < 1e-3 < 1e-2 < pd["max_tip_error"]      # seed 003: PD lags, CT tracks
+    assert ct["max_tip_error"] < 1e-3 < 1e-2 < pd["max_tip_error"]      # Module 7: PD lags, CT tracks
     err = result.numbers["computed torque, 10 % mass / 5 % CoM error"]["max_tip_error"]
     assert ct["max_tip_error"] < err < pd["max_tip_error"]
     log = result.logs["computed torque"]

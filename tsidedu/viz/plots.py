@@ -3,7 +3,11 @@
 Each helper draws one row of axes per joint (or coordinate) into a new figure, or
 into ``fig`` (a Figure or a SubFigure, to compose a dashboard), and returns the
 Figure. ``logs`` is one simulation log (``t``, ``q``, ``tau``) or a dict
-``{label: log}`` to compare controllers; the legend gives each one's peak value.
+``{label: log}`` to compare controllers, in matplotlib's colours C0, C1, ... (the
+meshcat recordings use the same ones); a figure has ONE legend, below its axes.
+Sizes are for a notebook column or a projector: 7.5 in wide, text >= 10 pt at 100 dpi.
+A panel whose values are at the noise floor (below 1e-3 of the figure's signal scale, or
+1e-6 in its unit) is not autoscaled to the noise: its y-range is the floor and it says "≈ 0".
 With no display (or when grading) the non-interactive Agg backend is used, so
 nothing ever blocks; in a notebook the inline backend shows the figures.
 """
@@ -19,12 +23,19 @@ from .._checks import as_array, as_robot, as_vector
 from .server import headless
 
 __all__ = ["plot_tracking_error", "plot_cartesian_error", "plot_torques", "plot_tracking",
-           "plot_step_response", "STYLE"]
+           "plot_step_response", "STYLE", "WIDTH"]
 
 #: rcParams shared by every helper
 STYLE = {"axes.grid": True, "grid.alpha": 0.3, "axes.spines.top": False, "axes.spines.right": False,
-         "font.size": 9, "axes.titlesize": 10, "legend.fontsize": 7, "lines.linewidth": 1.4,
-         "figure.dpi": 100, "savefig.dpi": 120, "savefig.bbox": "tight"}
+         "font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "xtick.labelsize": 10,
+         "ytick.labelsize": 10, "legend.fontsize": 10, "figure.titlesize": 11, "lines.linewidth": 1.4,
+         "figure.dpi": 100, "savefig.dpi": 100, "savefig.bbox": "tight"}
+#: figure width [in] of every helper: a notebook column (~750 px at 100 dpi), shown unscaled
+WIDTH = 7.5
+#: smallest y half-range [unit] of a panel; below it a panel shows the floor and says "≈ 0"
+NOISE_FLOOR = 1e-6
+#: a panel whose peak is below this share of the figure's largest peak is at the noise floor
+NOISE_SHARE = 1e-3
 LIMIT_COLOR = "#d62728"
 _LINESTYLES = ("-", "--", "-.", ":")
 
@@ -71,48 +82,83 @@ def _reference(ref, t, name, width):
     return values.reshape(len(t), width)
 
 
-def _margins(fig, top=0.5):
+_LEGEND_ROW = 0.27                      # height [in] of a legend row at 10 pt
+
+
+def _margins(fig, top=0.5, bottom=0.5):
     """Fixed margins in inches (faster than constrained layout, the same for every panel)."""
     w, h = fig.bbox.width / fig.dpi, fig.bbox.height / fig.dpi
-    return {"left": 0.85 / w, "right": 1.0 - 0.15 / w, "top": 1.0 - top / h, "bottom": 0.45 / h,
-            "hspace": 0.35}
+    return {"left": 0.9 / w, "right": 1.0 - 0.15 / w, "top": 1.0 - top / h, "bottom": bottom / h,
+            "hspace": 0.4}
 
 
-def _rows(fig, n, title, xlabel="t [s]"):
+def _legend_rows(entries):
+    return -(-entries // 2)
+
+
+def _rows(fig, n, title, xlabel="t [s]", entries=0):
+    """``n`` stacked axes in ``fig`` (a new figure with room below for a legend of ``entries``)."""
     if fig is not None and not isinstance(fig, matplotlib.figure.FigureBase):
         raise ValueError(f"fig must be None, a matplotlib Figure or SubFigure, got {type(fig).__name__}")
+    legend = _LEGEND_ROW * _legend_rows(entries) if fig is None else 0.0
     with plt.rc_context(STYLE):
-        fig = plt.figure(figsize=(6.4, 1.2 + 1.5 * n)) if fig is None else fig
-        axes = fig.subplots(n, 1, sharex=True, squeeze=False, gridspec_kw=_margins(fig))[:, 0]
+        fig = plt.figure(figsize=(WIDTH, 1.2 + 1.4 * n + legend)) if fig is None else fig
+        axes = fig.subplots(n, 1, sharex=True, squeeze=False,
+                            gridspec_kw=_margins(fig, bottom=0.5 + legend))[:, 0]
     fig.suptitle(title)
     axes[-1].set_xlabel(xlabel)
     return fig, axes
 
 
-def _draw_series(fig, series, names, unit, title):
-    """One axes per column of the series; a line per label, peak |value| in the legend."""
+def _draw_series(fig, series, names, unit, title, extra_entries=0):
+    """One axes per column of the series, a line per label; noise-floor panels held at the
+    floor; one legend for a figure of its own (in a given ``fig`` the caller places it)."""
     n = next(iter(series.values()))[1].shape[1]
-    fig, axes = _rows(fig, n, title)
+    own = fig is None
+    entries = (len(series) + extra_entries) if any(series) else extra_entries
+    fig, axes = _rows(fig, n, title, entries=entries)
+    peaks = np.array([[np.abs(y[:, j]).max() for j in range(n)] for _, y in series.values()])
+    floor = max(NOISE_SHARE * peaks.max(), NOISE_FLOOR)
     with plt.rc_context(STYLE):
         for k, (label, (t, y)) in enumerate(series.items()):
             style = _LINESTYLES[k % len(_LINESTYLES)]
             for j, ax in enumerate(axes):
-                peak = np.abs(y[:, j]).max()
-                ax.plot(t, y[:, j], style, color=f"C{k}", label=f"{label + ': ' if label else ''}max {peak:.3g} {unit}")
+                ax.plot(t, y[:, j], style, color=f"C{k}", label=label or None)
         for j, ax in enumerate(axes):
             ax.set_ylabel(f"{names[j]} [{unit}]")
-            ax.legend(loc="best", framealpha=0.6)
+            if peaks[:, j].max() < floor:
+                ax.set_ylim(-floor, floor)
+                ax.text(0.02, 0.9, f"≈ 0 (|max| {peaks[:, j].max():.1g} {unit})", transform=ax.transAxes,
+                        va="top", gid="noise-floor", fontsize=STYLE["font.size"])
+    if own:
+        _shared_legend(fig)
     return fig.figure
 
 
+def _shared_legend(fig, into=None):
+    """One legend at the bottom of ``into`` (default ``fig``) for all the axes of the figure
+    ``fig``: an entry per distinct label."""
+    handles = {}
+    for ax in fig.get_axes():
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    into = fig if into is None else into
+    for old in list(into.legends):
+        old.remove()
+    if handles:
+        with plt.rc_context(STYLE):
+            into.legend(handles.values(), handles.keys(), loc="lower center", bbox_to_anchor=(0.5, 0.0),
+                        ncol=min(len(handles), 2), frameon=False)
+
+
 def plot_tracking_error(logs, q_ref, fig=None, title="Joint tracking error"):
-    """Joint errors e = q - q_ref per joint (seed 003, "Error in theta_1, theta_2").
+    """Joint errors e = q - q_ref per joint (Module 7, the 2R simulation study: "Error in theta_1, theta_2").
 
     >>> from types import SimpleNamespace
     >>> log = SimpleNamespace(t=np.linspace(0, 1, 11), q=np.zeros((11, 2)))
-    >>> fig = plot_tracking_error(log, np.full((11, 2), 0.01))
-    >>> len(fig.axes), fig.axes[0].get_legend().get_texts()[0].get_text()
-    (2, 'max 0.01 rad')
+    >>> fig = plot_tracking_error({"hold": log}, np.full((11, 2), 0.01))
+    >>> len(fig.axes), [text.get_text() for text in fig.legends[0].get_texts()]
+    (2, ['hold'])
     """
     series = {}
     for label, log in _as_logs(logs, "q").items():
@@ -123,7 +169,7 @@ def plot_tracking_error(logs, q_ref, fig=None, title="Joint tracking error"):
 
 
 def plot_cartesian_error(logs, p_ref, robot, fig=None, title="Tip tracking error"):
-    """Tip position error p - p_ref per coordinate, p = robot.fk(q) (seed 003, "Error in x, y").
+    """Tip position error p - p_ref per coordinate, p = robot.fk(q) (Module 7: "Error in x, y").
 
     >>> from types import SimpleNamespace
     >>> from tsidedu.robots import Planar2R
@@ -152,7 +198,7 @@ def _limits(tau_max, n):
 
 
 def plot_torques(logs, tau_max=None, fig=None, title="Joint torques"):
-    """Joint torques, the region beyond +-tau_max shaded (seed 000, torque limits; seed 003 torque plots).
+    """Joint torques, the region beyond +-tau_max shaded (Del Prete, Joint-Space Control: torque limits; Module 7 torque plots).
 
     ``tau_max`` is a scalar or one bound per joint (inf: no shading for that joint).
 
@@ -165,7 +211,9 @@ def plot_torques(logs, tau_max=None, fig=None, title="Joint torques"):
     logs = _as_logs(logs, "tau")
     series = {label: (log.t, np.asarray(log.tau, dtype=float)) for label, log in logs.items()}
     n = next(iter(series.values()))[1].shape[1]
-    fig = _draw_series(fig, series, [f"tau{j + 1}" for j in range(n)], "N m", title)
+    own = fig is None
+    fig = _draw_series(fig, series, [f"tau{j + 1}" for j in range(n)], "N m", title,
+                       extra_entries=int(tau_max is not None))
     if tau_max is None:
         return fig
     for j, (ax, limit) in enumerate(zip(fig.axes[-n:], _limits(tau_max, n))):
@@ -176,40 +224,54 @@ def plot_torques(logs, tau_max=None, fig=None, title="Joint torques"):
         for lo, hi in ((limit, top), (-top, -limit)):
             ax.axhspan(lo, hi, color=LIMIT_COLOR, alpha=0.12, gid="torque-limit", lw=0)
         ax.axhline(limit, color=LIMIT_COLOR, lw=0.8, ls="--")
-        ax.axhline(-limit, color=LIMIT_COLOR, lw=0.8, ls="--", label=f"limit ±{limit:.3g}")
+        ax.axhline(-limit, color=LIMIT_COLOR, lw=0.8, ls="--", label="torque limit")
+        ax.text(0.98, 0.95, f"±{limit:.3g} N m", transform=ax.transAxes, ha="right", va="top",
+                color=LIMIT_COLOR, gid="limit-value")
         ax.set_ylim(-top, top)
-        ax.legend(loc="upper right")
+    if own:
+        _shared_legend(fig)
     return fig
 
 
 def plot_tracking(logs, q_ref, p_ref, robot, tau_max=None, title=None):
-    """Joint errors, tip errors and torques side by side (the three panels of the seed 003 2R study).
+    """Joint errors, tip errors and torques side by side (the three panels of the Module 7 2R study).
 
     >>> from types import SimpleNamespace
     >>> from tsidedu.robots import Planar2R
     >>> log = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.zeros((2, 2)), tau=np.ones((2, 2)))
     >>> fig = plot_tracking(log, np.zeros((2, 2)), np.array([[2.0, 0.0], [2.0, 0.0]]), Planar2R())
-    >>> [sub.get_suptitle() for sub in fig.subfigs[1].subfigs], len(fig.axes)
-    (['Joint tracking error', 'Tip tracking error', 'Joint torques'], 6)
+    >>> [sub.get_suptitle() for sub in fig.subfigs[1].subfigs], len(fig.get_axes())
+    (['Joint error', 'Tip error', 'Joint torques'], 6)
     """
     n = as_robot(robot, needs=("nv", "fk")).nv
+    entries = (len(logs) if isinstance(logs, dict) else 0) + int(tau_max is not None)
+    foot = _LEGEND_ROW * _legend_rows(entries) + 0.1
+    head = 0.45 if title else 0.0
+    body_height = 1.6 + 1.15 * n
     with plt.rc_context(STYLE):
-        fig = plt.figure(figsize=(15.0, 1.6 + 1.5 * n))
-    head = 0.35 if title else 0.0
-    banner, body = fig.subfigures(2, 1, height_ratios=[head, fig.get_figheight() - head])
+        fig = plt.figure(figsize=(WIDTH, head + body_height + foot))
+    banner, body, footer = fig.subfigures(3, 1, height_ratios=[head, body_height, foot])
     if title:
-        banner.suptitle(title, fontweight="bold", y=0.5, va="center")
+        banner.text(0.5, 0.5, _wrap(title), ha="center", va="center", fontweight="bold",
+                    fontsize=STYLE["figure.titlesize"], transform=banner.transSubfigure)
     left, middle, right = body.subfigures(1, 3)
-    plot_tracking_error(logs, q_ref, fig=left)
-    plot_cartesian_error(logs, p_ref, robot, fig=middle)
-    plot_torques(logs, tau_max, fig=right)
+    plot_tracking_error(logs, q_ref, fig=left, title="Joint error")
+    plot_cartesian_error(logs, p_ref, robot, fig=middle, title="Tip error")
+    plot_torques(logs, tau_max, fig=right, title="Joint torques")
+    _shared_legend(fig, into=footer)
     return fig
+
+
+def _wrap(text, width=80):
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def plot_step_response(t, y, yfinal=None, tol=0.02, fig=None, title="Step response"):
     """Step response with its metrics annotated: rise time, peak and overshoot, settling time
     and the +-tol band, from :func:`tsidedu.response.step_metrics` (``control.step_info`` keys;
-    seed 003, second-order specifications).
+    Module 7, second-order specifications).
 
     Returns the Figure; its axes carry the metrics dict as ``ax.step_metrics``.
 

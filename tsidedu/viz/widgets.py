@@ -139,7 +139,7 @@ def _spec(name, spec):
 
 def gain_sliders(simulate_fn, viewer=None, plot_fn=None, **ranges):
     """Sliders for ω_n, ζ, model error and torque limit (or any keyword of ``simulate_fn``) that
-    re-simulate and replay on change (seed 003: gains from ω_n and ζ, Kp = ω_n², Kd = 2 ζ ω_n).
+    re-simulate and replay on change (Module 7: gains from ω_n and ζ, Kp = ω_n², Kd = 2 ζ ω_n).
 
     ``ranges`` maps each keyword of ``simulate_fn`` to ``(value, min, max[, step])``
     (default :data:`DEFAULT_RANGES`); returns a :class:`GainSliders`, which displays as its widget.
