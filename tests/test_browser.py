@@ -3,7 +3,8 @@
 (a) the live meshcat page of the 2R and of the UR5 shows the arm (pixels that differ from
     the same scene without the arm, inside the arm's projected region);
 (b) each demo's HTML recording opens from file:// with every non-file request blocked,
-    needs none, and shows the arm;
+    needs none, carries its title and legend, its arms and tip paths fill >= 1/3 of a
+    1280 x 720 frame in both dimensions, and every controller's arm moves;
 (c) JupyterLab on 127.0.0.1 with a token runs a small lecture-like notebook: meshcat
     inline in its iframe, a matplotlib image, no error output; then JupyterLab, its
     kernel and the kernel's meshcat server are stopped.
@@ -148,24 +149,80 @@ def test_live_meshcat_page_shows_the_arm(context, robot_name, q, min_pixels):
 
 
 # ---------------------------------------------------------------- (b) the HTML recordings
+REC_WIDTH, REC_HEIGHT = 1280, 720                                 # a projector / a full-screen browser
+_SEEK = ("t => { const a = viewer.animator; a.pause(); a.seek(t); a.mixer.update(0);"
+         " viewer.set_dirty(); }")
+_VISIBLE = "([path, on]) => viewer.handle_command({type: 'set_property', path, property: 'visible', value: on})"
+
+
+def _changed(a_png, b_png, threshold=40):
+    a = np.asarray(Image.open(a_png).convert("RGB"), dtype=int)
+    b = np.asarray(Image.open(b_png).convert("RGB"), dtype=int)
+    changed = np.abs(a - b).max(axis=2) > threshold
+    changed[:30] = False                                          # meshcat's "Open Controls" bar
+    return changed
+
+
+def _bbox_share(mask):
+    """(width share, height share) of the bounding box of the True pixels of ``mask``."""
+    ys, xs = np.nonzero(mask)
+    if xs.size == 0:
+        return 0.0, 0.0
+    return (xs.max() - xs.min() + 1) / mask.shape[1], (ys.max() - ys.min() + 1) / mask.shape[0]
+
+
+def _arms(result):
+    """meshcat paths of each controller's arm: the first drives the robot (and its tip), the others ghosts."""
+    return [["/meshcat/tsidedu/robot", "/meshcat/tsidedu/tip"]] + [
+        [f"/meshcat/tsidedu/ghosts/{k}"] for k in range(1, len(result.logs))]
+
+
 @pytest.mark.parametrize("name", sorted(demos.DEMOS))
-def test_demo_recording_opens_offline_and_shows_the_arm(context, tmp_path, monkeypatch, name):
+def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, monkeypatch, name):
+    """Offline from file://, the arms (with their tip paths) fill >= 1/3 of a 1280 x 720 frame in
+    both dimensions, and every controller's arm moves (one arm shown at a time, two instants)."""
     monkeypatch.setenv("TSIDEDU_HEADLESS", "1")
     result = demos.demo(name, out=tmp_path)
     blank = result.viewer.replay()                              # the demo's scene and camera,
     blank.clear()                                                # without the arm
-    robot = blank.robot
     empty_html = blank.save_html(tmp_path / "empty.html")
     page = _page(context, ("file://",))
+    page.set_viewport_size({"width": REC_WIDTH, "height": REC_HEIGHT})
     page.goto(empty_html.as_uri())
-    page.wait_for_selector("canvas")
+    page.wait_for_selector("canvas", state="attached")
     empty = _shoot(page, f"empty-{name}", lambda p: True)
     page.goto(result.files["html"].as_uri())
-    page.wait_for_selector("canvas")
-    played = next(iter(result.logs.values())).q
-    _assert_arm_shown(page, f"demo-{name}", empty, blank, robot, played[:: max(1, len(played) // 40)], 1500)
+    page.wait_for_selector("canvas", state="attached")
+    assert page.title() == f"tsidedu demo {name}"
+    legend = page.locator(".tsidedu-legend")
+    assert legend.count() == len(result.logs) + 1
+    duration = float(next(iter(result.logs.values())).t[-1])
+    swept = np.zeros((REC_HEIGHT, REC_WIDTH), dtype=bool)
+    for k, t in enumerate((0.0, 0.5 * duration, duration)):
+        page.evaluate(_SEEK, t)
+        shot = _shoot(page, f"demo-{name}-{k}", lambda p: _changed(p, empty).sum() > 1500)
+        swept |= _changed(shot, empty)
+    share = _bbox_share(swept)
+    print(f"{name}: arms and paths fill {share[0]:.2f} x {share[1]:.2f} of the frame")
+    assert min(share) >= 1 / 3, f"{name}: the arms fill only {share} of the frame (see {shot})"
+    arms = _arms(result)
+    moving = 0
+    for k, paths in enumerate(arms):
+        for j, other in enumerate(arms):
+            for path in other:
+                page.evaluate(_VISIBLE, [path, j == k])
+        page.evaluate(_VISIBLE, ["/meshcat/tsidedu/paths", False])
+        shots = []
+        for t in (0.0, 0.5 * duration):
+            page.evaluate(_SEEK, t)
+            page.wait_for_timeout(700)
+            shots.append(SHOTS / f"demo-{name}-arm{k}-{len(shots)}.png")
+            page.screenshot(path=str(shots[-1]))
+        moving += int(_changed(*shots).sum() > 200)
+    assert moving == len(result.logs), f"{name}: {moving} of {len(result.logs)} controllers' arms move"
     assert page.blocked == [], f"the recording asked the network for {page.blocked[:3]}"
     page.close()
+    (SHOTS / f"demo-{name}-plots.png").write_bytes(result.files["png"].read_bytes())   # for docs/img
 
 
 # ---------------------------------------------------------------- (c) JupyterLab
