@@ -343,6 +343,11 @@ class _Kernel:
             return self.send(getattr(self.target(r["target"]), r["name"]))
         if op == "bind":
             return self.bind(self.target(r["target"]), decode(r["values"], self.handle, rebuild=True))
+        if op == "unset":
+            namespace = getattr(getattr(self.target(r["target"]), "__func__", None), "__globals__", None) or \
+                getattr(self.target(r["target"]), "__globals__", self.namespace)
+            namespace.pop(r["name"], None)
+            return self.send(None)
         if op == "unbind":
             namespace, saved = self.bound.pop()
             namespace.update(saved)

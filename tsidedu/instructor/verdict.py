@@ -111,14 +111,38 @@ class KernelProxy(Handle):
 
     def _tsidedu_bind_globals(self, values):
         """Bind ``values`` (name -> grader callable) in the function's globals; returns the undo."""
-        self._peer.request({"op": "bind", "target": self._ref(), "values": self._peer.send(values)})
+        self._peer.request({"op": "bind", "target": self._number, "values": self._peer.send(values)})
         return lambda: self._peer.request({"op": "unbind"})
 
     def _tsidedu_global(self, name):
         return self._peer.value_of(name)
 
-    def _ref(self):
-        return self._number
+    @property
+    def __globals__(self):
+        """The function's globals in the kernel, for test cells that bind reused helpers themselves."""
+        return _KernelGlobals(self)
+
+
+class _KernelGlobals:
+    """``fn.__globals__`` of a kernel function: read, update (grader callables bound) and pop names."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __contains__(self, name):
+        return self.fn._peer.request({"op": "describe", "names": [name]})[name].get("kind") != "missing"
+
+    def __getitem__(self, name):
+        desc = self.fn._peer.request({"op": "describe", "names": [name]})[name]
+        if desc.get("kind") == "missing":
+            raise KeyError(name)
+        return desc.get("value")
+
+    def update(self, values):
+        self.fn._peer.request({"op": "bind", "target": self.fn._number, "values": self.fn._peer.send(dict(values))})
+
+    def pop(self, name, *default):
+        self.fn._peer.request({"op": "unset", "target": self.fn._number, "name": name})
 
 
 class KernelPeer:
@@ -416,7 +440,7 @@ class VerdictExecute(RobustExecute):
         lecture = (self.resources.get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
         cell.outputs = run_test_cell(cell.source, self.km.get_connection_info(session=False),
                                      timeout=self.timeout or 120, restart=self._after_timeout, workdir=workdir,
-                                     lecture=lecture)
+                                     lecture=lecture, grade_id=cell.metadata.get("nbgrader", {}).get("grade_id", ""))
         return cell, self.resources
 
     def _after_timeout(self):
@@ -442,7 +466,7 @@ class OverwriteKnownCells(OverwriteCells):
         return cell, resources
 
 
-def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, lecture=None):
+def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, lecture=None, grade_id=""):
     """Run one test cell's ``source`` here against the kernel; its nbformat outputs.
 
     ``workdir``: the kernel's working folder, where the channel's unix socket goes;
@@ -451,7 +475,7 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
     """
     peer = KernelPeer(connection_info, time.monotonic() + timeout, workdir)
     if lecture:
-        peer.grant = _grantable(lecture, source)
+        peer.grant = _grantable(lecture, source, grade_id)
     stdout, outputs, kernel_text, timed_out = io.StringIO(), [], "", False
     try:
         peer.start()
@@ -479,15 +503,17 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
     return ([new_output("stream", name="stdout", text=text)] if text else []) + outputs
 
 
-def _grantable(lecture, source):
-    """Dotted names of ``lecture``'s withheld references that the test ``source`` is not graded against."""
+def _grantable(lecture, source, grade_id=""):
+    """Dotted names of ``lecture``'s withheld references that the test ``source`` is not graded against
+    (or that its exercise invites, :data:`tsidedu.instructor.withhold.INVITED`)."""
     from tsidedu.instructor import withhold
 
     try:
         names = {f"{m}.{n}" for m, ns in withhold.withheld(lecture).items() for n in ns}
     except (OSError, ValueError):
         return set()
-    return names - {f"{m}.{n}" for m, n in withhold._cell_references(source)}
+    invited = set(withhold.INVITED.get(lecture, {}).get(grade_id, ()))
+    return (names - {f"{m}.{n}" for m, n in withhold._cell_references(source)}) | (names & invited)
 
 
 def _execute(source, namespace):

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import nbformat
 
-__all__ = ["prepare_package", "references", "withheld", "lectures", "NEEDED", "THIRD_PARTY"]
+__all__ = ["prepare_package", "references", "withheld", "lectures", "NEEDED", "THIRD_PARTY", "INVITED"]
 
 PACKAGE = Path(__file__).resolve().parents[1]
 SOLUTIONS = PACKAGE.parent / "solutions"
@@ -37,6 +37,11 @@ THIRD_PARTY = {
                     "control.StateSpace.sample",
                     "control.TransferFunction.sample", "scipy.signal.cont2discrete",
                     "scipy.signal.StateSpace.to_discrete"),
+}
+
+#: references a test is built on that its exercise invites the answer to use (granted in that test cell only)
+INVITED = {
+    "05_operational_space": {"os_null_space_test": ("tsidedu.control.task_inertia",)},
 }
 
 #: references the rest of the package or the lecture's own notebook runs on: not withheld
@@ -230,7 +235,9 @@ def _withhold(dotted):
             return
 
         def stub(*args, **kwargs):
-            raise NotImplementedError(f"{{dotted}} is not available while grading {lecture}: write it yourself")
+            from tsidedu.grading.channel import Withheld
+
+            raise Withheld(f"{{dotted}} is not available while grading {lecture}: write it yourself")
 
         stub.__name__ = parts[-1]
         setattr(owner, parts[-1], stub)
