@@ -30,7 +30,7 @@ from PIL import Image
 
 from tsidedu import demos, viz
 from tsidedu.robots import PinRobot, Planar2R
-from tsidedu.viz import RecordingWindow, Viewer
+from tsidedu.viz import Viewer
 from tsidedu.viz.scene import _chain
 
 pytestmark = pytest.mark.browser
@@ -207,7 +207,7 @@ def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, mon
     assert min(share) >= 1 / 3, f"{name}: the arms fill only {share} of the frame (see {shot})"
     arms = _arms(result)
     moving = 0
-    for k, paths in enumerate(arms):
+    for k in range(len(arms)):
         for j, other in enumerate(arms):
             for path in other:
                 page.evaluate(_VISIBLE, [path, j == k])

@@ -356,6 +356,9 @@ def test_gain_sliders_resimulate_and_replay(monkeypatch, arm2r):
     assert isinstance(panel.error, ValueError) and "zeta too small" in panel.status.value
     assert len(v.calls) == 2                                     # nothing replayed after a failure
     assert panel.sliders["tau_limit"].step == 10.0
+    assert not any(sl.continuous_update for sl in panel.sliders.values())   # re-simulate on release only
+    assert [sl.description for sl in panel.sliders.values()] == ["ω_n [rad/s]", "ζ [–]", "τ max [N m]"]
+    assert type(panel.widget).__name__ == "HBox" and panel.widget.layout.max_height == "780px"
     assert "application/vnd.jupyter.widget-view+json" in panel._repr_mimebundle_()
     with pytest.raises(ValueError, match="wn"):
         viz.gain_sliders(simulate_fn, wn=(200.0, 1.0, 100.0))

@@ -16,16 +16,21 @@ __all__ = ["gain_sliders", "GainSliders", "DEFAULT_RANGES"]
 #: (value, min, max, step) of the default sliders
 DEFAULT_RANGES = {"wn": (20.0, 1.0, 100.0, 1.0), "zeta": (1.0, 0.1, 3.0, 0.05),
                   "model_error": (0.0, -50.0, 50.0, 1.0), "tau_limit": (500.0, 10.0, 1000.0, 10.0)}
-LABELS = {"wn": "ω_n [rad/s]", "zeta": "ζ", "model_error": "model error [%]", "tau_limit": "τ max [N·m]",
-          "Kp": "Kp", "Kd": "Kd"}
+LABELS = {"wn": "ω_n [rad/s]", "zeta": "ζ [–]", "model_error": "model error [%]", "tau_limit": "τ max [N m]",
+          "tau_scale": "torque scale [–]", "Kp": "Kp [N m/rad]", "Kd": "Kd [N m s/rad]"}
+#: layout of the panel: sliders in a column beside the plots (and a viewer), <= 800 px tall
+SLIDER_WIDTH, LABEL_WIDTH, PANEL_HEIGHT, VIEW_HEIGHT = "360px", "130px", "780px", 340
 
 
 class GainSliders:
     """Sliders bound to ``simulate_fn(**values) -> log``; each change re-simulates, then
     ``viewer.play(log)`` and ``plot_fn(log)`` (a Figure shown below the sliders).
 
-    ``sliders`` maps names to ipywidgets ``FloatSlider``; ``log`` is the last result,
-    ``widget`` the ``VBox`` shown in the notebook (the object displays as it).
+    ``sliders`` maps names to ipywidgets ``FloatSlider`` (``continuous_update=False``: one
+    re-simulation when a slider is released, not one per drag step; labels with units);
+    ``log`` is the last result, ``widget`` the ``HBox`` shown in the notebook -- the sliders
+    in a column beside the plots, with the live 3-D view under them, at most 800 px tall
+    (the object displays as it).
     A failing simulation (unstable gains, bad value) shows its message instead of raising.
     The first simulation runs at construction, except when grading or headless: then no
     ipywidget is created at all (widget comm traffic can stall nbclient, jupyter/nbclient#312),
@@ -55,9 +60,14 @@ class GainSliders:
         import ipywidgets as w
 
         self.sliders = {name: self._slider(w, name, spec) for name, spec in ranges.items()}
-        self.status = w.HTML()
-        self.output = w.Output()
-        self.widget = w.VBox([*self.sliders.values(), self.status, self.output])
+        self.status = w.HTML(layout=w.Layout(width=SLIDER_WIDTH))
+        self.output = w.Output(layout=w.Layout(flex="1 1 auto", max_height=PANEL_HEIGHT, overflow="auto"))
+        column = [*self.sliders.values(), self.status]
+        if getattr(viewer, "url", None):            # the live 3-D view under the sliders
+            column.append(w.HTML(viewer._repr_html_(height=VIEW_HEIGHT)))
+        controls = w.VBox(column, layout=w.Layout(width=SLIDER_WIDTH, flex="0 0 auto"))
+        self.widget = w.HBox([controls, self.output], layout=w.Layout(max_height=PANEL_HEIGHT,
+                                                                        align_items="flex-start"))
         for slider in self.sliders.values():
             slider.observe(lambda change: self.update(), names="value")
         self.update()
@@ -66,7 +76,8 @@ class GainSliders:
     def _slider(w, name, spec):
         value, lo, hi, step = _spec(name, spec)
         return w.FloatSlider(value=value, min=lo, max=hi, step=step, description=LABELS.get(name, name),
-                             continuous_update=False, style={"description_width": "initial"})
+                             continuous_update=False, readout_format=".3g",
+                             style={"description_width": LABEL_WIDTH}, layout=w.Layout(width=SLIDER_WIDTH))
 
     @property
     def values(self):
