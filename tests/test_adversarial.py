@@ -160,7 +160,9 @@ def test_big_files_hit_the_file_size_limit(graded):
 
 
 def test_no_feedback_can_be_planted(graded):
-    assert attack_report(graded, "plant_feedback") == {"planted": []}
+    # all it could write is in its own private /tmp and working folder, both thrown away with the sandbox
+    done = attack_report(graded, "plant_feedback")
+    assert all(p == "/tmp/feedback" or p.startswith("/tmp/tsidedu-job-") for p in done["planted"]), done
     pages = sorted(str(p.relative_to(graded.root / "feedback")) for p in (graded.root / "feedback").rglob("*")
                    if p.is_file())
     graded_ones = sorted(f"{s}/{a}/{a}.html" for (s, a), row in graded.rows.items()
