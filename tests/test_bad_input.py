@@ -275,7 +275,7 @@ EXEMPT = {
     "viz.meshcat_viewer.Viewer.wait_for_browser": "without a server it is False at once, whatever the timeout",
     "viz.meshcat_viewer.NullViewer.wait_for_browser": "no server: False at once, whatever the timeout",
     **{f"viz.meshcat_viewer.NullViewer.{name}": "records only; the arguments are checked when replayed "
-       "(NullViewer.replay case below)" for name in ("display", "play", "show_path", "show_frame",
+       "(NullViewer.replay case below)" for name in ("display", "play", "show_path", "show_frame", "frame", "set_title",
                                                      "show_wall", "set_camera", "clear")},
 }
 
@@ -720,6 +720,10 @@ case("viz.meshcat_viewer.Viewer.play", lambda **kw: viewer2r().play(**kw),
 case("viz.meshcat_viewer.Viewer.show_path", lambda **kw: viewer2r().show_path(**kw),
      points=Arg(np.zeros((3, 2)), {"nan": [[NAN, 0.0], [0.0, 0.0]], "one_point": [[0.0, 0.0]], "str": "abc",
                                    "none": None, "4d": np.zeros((3, 4))}))
+case("viz.meshcat_viewer.Viewer.frame", lambda **kw: viewer2r().frame(**kw),
+     qs=Arg(np.zeros((2, 2)), {"nan": np.full((2, 2), NAN), "str": "abc", "wrong_joints": np.zeros((2, 3))}))
+case("viz.meshcat_viewer.Viewer.set_title", lambda **kw: viewer2r().set_title(**kw),
+     title=Arg("2R", {"number": 3.0, "none": None}), caption=Arg(None, {"number": 3.0}))
 case("viz.meshcat_viewer.Viewer.show_frame", lambda **kw: viewer2r().show_frame(**kw),
      pose=Arg([1.0, 1.0], {"nan": [NAN, 0.0], "str": "abc", "none": None, "3x3": np.eye(3)}),
      scale=Arg(None, {"negative": -1.0, "nan": NAN, "str": "abc"}))
