@@ -87,6 +87,7 @@ import weakref
 
 import numpy as np
 import quadprog
+from scipy.linalg.lapack import dposv
 
 from ._checks import as_gain, as_inertia, as_matrix, as_positive, as_robot, as_vector
 
@@ -539,25 +540,27 @@ class _IDSolver(_Solver):
         self._lam, self._tol = np.zeros(m), np.zeros(m)
 
     def _remember(self, iact):
-        self._W = np.sort(iact - 1) if iact.size else None
+        if iact.size:
+            self._W = np.sort(iact - 1)
+            self._W_ineq = self._W >= self.program.meq
+        else:
+            self._W = None
 
     def _warm_start(self, a_des):
         """(a, lambda, iact) from the previous active set W if it passes the KKT test, else None.
 
-        a = a_des + A^T lambda_W with (A A^T) lambda_W = b_W - A a_des, A the rows W of
-        C^T; accepted on primal feasibility (tolerance WARM_TOL (1 + |b|)) and
-        lambda_W >= 0 on the inequalities (module docstring, "Warm start").
+        a = a_des + A^T lambda_W with (A A^T) lambda_W = b_W - A a_des (LAPACK's Cholesky
+        solve dposv: A A^T is positive definite when the rows W are independent, else
+        None), A the rows W of C^T; accepted on primal feasibility (tolerance WARM_TOL
+        (1 + |b|)) and lambda_W >= 0 on the inequalities (module docstring, "Warm start").
         """
         W = self._W
         if W is None:
             return None
         prog = self.program
-        A, bW = prog.CT[W], prog.b[W]
-        try:
-            lam_W = np.linalg.solve(A.dot(A.T), bW - A.dot(a_des))
-        except np.linalg.LinAlgError:
-            return None
-        if _smallest(lam_W[W >= prog.meq], initial=0.0) < 0.0:
+        A = prog.CT[W]
+        _, lam_W, info = dposv(A.dot(A.T), prog.b[W] - A.dot(a_des))
+        if info or _smallest(lam_W[self._W_ineq], initial=0.0) < 0.0:
             return None
         x = A.T.dot(lam_W)
         x += a_des
