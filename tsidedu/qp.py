@@ -68,8 +68,8 @@ sufficient (Del Prete, Joint-Space Control, the ID program (7)-(15)): for every 
 a', f(a') - f(a) >= grad f(a)^T (a' - a) = lambda_W^T A (a' - a)
 = sum_r lambda_r (C_r^T a' - b_r) >= 0, each term being >= 0 on an inequality
 (lambda_r >= 0, C_r^T a' >= b_r) and 0 on an equality; f strictly convex makes a the
-unique optimum, i.e. quadprog's answer.  With tol = ``WARM_TOL (1 + |b|)`` a is that
-optimum for bounds moved by at most tol.  Otherwise (the active set changed, A A^T
+unique optimum, i.e. quadprog's answer.  With tol = ``WARM_TOL (1 + ||b||_2)`` a is
+that optimum for bounds moved by at most tol.  Otherwise (the active set changed, A A^T
 singular) quadprog solves the step; ``IDQPResult.solved_by`` says which path did.
 
 KKT residual.  With quadprog's multipliers lambda (one per column of C) the optimality
@@ -101,6 +101,7 @@ BOUNDS = ("tau_min", "tau_max", "i_min", "i_max", "v_min", "v_max", "q_min", "q_
 RELAX = 1e-9
 
 _smallest = np.minimum.reduce          # the ufunc method: ndarray.min adds a Python-level wrapper
+_largest = np.maximum.reduce
 
 #: relative tolerance of the warm start's primal feasibility test (module docstring)
 WARM_TOL = 1e-11
@@ -536,15 +537,12 @@ class _IDSolver(_Solver):
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        m = self.program.m
-        self._lam, self._tol = np.zeros(m), np.zeros(m)
+        self._lam = np.zeros(self.program.m)
 
     def _remember(self, iact):
-        if iact.size:
-            self._W = np.sort(iact - 1)
-            self._W_ineq = self._W >= self.program.meq
-        else:
-            self._W = None
+        meq = self.program.meq
+        self._W = iact - 1 if iact.size else None
+        self._W_ineq = np.flatnonzero(self._W >= meq) if meq and iact.size else None
 
     def _warm_start(self, a_des):
         """(a, lambda, iact) from the previous active set W if it passes the KKT test, else None.
@@ -552,26 +550,25 @@ class _IDSolver(_Solver):
         a = a_des + A^T lambda_W with (A A^T) lambda_W = b_W - A a_des (LAPACK's Cholesky
         solve dposv: A A^T is positive definite when the rows W are independent, else
         None), A the rows W of C^T; accepted on primal feasibility (tolerance WARM_TOL
-        (1 + |b|)) and lambda_W >= 0 on the inequalities (module docstring, "Warm start").
+        (1 + ||b||)) and lambda_W >= 0 on the inequalities (module docstring, "Warm start").
         """
         W = self._W
         if W is None:
             return None
         prog = self.program
-        A = prog.CT[W]
-        _, lam_W, info = dposv(A.dot(A.T), prog.b[W] - A.dot(a_des))
-        if info or _smallest(lam_W[self._W_ineq], initial=0.0) < 0.0:
+        A, b = prog.CT.take(W, axis=0), prog.b
+        r = b.take(W)
+        r -= A.dot(a_des)
+        _, lam_W, info = dposv(A.dot(A.T), r)
+        ineq = lam_W if self._W_ineq is None else lam_W.take(self._W_ineq)
+        if info or _smallest(ineq, initial=0.0) < 0.0:
             return None
         x = A.T.dot(lam_W)
         x += a_des
-        s, tol = prog._slack, self._tol
+        s, tol = prog._slack, WARM_TOL * (1.0 + math.sqrt(b.dot(b)))
         np.dot(prog.CT, x, out=s)
-        s -= prog.b
-        np.abs(prog.b, out=tol)
-        tol += 1.0
-        tol *= WARM_TOL
-        s += tol
-        if _smallest(s) < 0.0 or (s[W] > 2.0 * tol[W]).any():
+        s -= b
+        if _smallest(s) < -tol or _largest(np.abs(s.take(W))) > tol:
             return None
         lam = self._lam
         lam.fill(0.0)
