@@ -717,7 +717,7 @@ def test_skipping_the_qp_when_a_des_meets_every_limit_gives_the_qp_answer(ur5, r
             np.testing.assert_array_equal(res.dv, a_des)
             assert res.cost == 0.0 and res.kkt_residual == 0.0
             assert not any(res.active[name].any() for name in BOUNDS)
-        outcomes.append((feasible, by_ctrl.solved_by == "shortcut"))
+        outcomes.append((feasible, by_ctrl.iterations == 0))
         skipped += feasible
         solved += not feasible
     assert skipped >= 50 and solved >= 50
@@ -727,109 +727,3 @@ def test_skipping_the_qp_when_a_des_meets_every_limit_gives_the_qp_answer(ur5, r
     for feasible, took in outcomes:
         assert took == (feasible and wait == 0)
         wait = SHORTCUT_EVERY - 1 if (wait == 0 and not feasible) else max(wait - 1, 0)
-
-
-def hand_built_qp(M, h, a_des, tau_lo, tau_hi, v=None, v_lo=None, v_hi=None, dt=None):
-    """quadprog on a program written out here: pinned torques and velocities first (meq), then the boxes."""
-    n = len(h)
-    eye = np.eye(n)
-    rows, b, eq_rows, eq_b = [], [], [], []
-    for j in range(n):
-        if tau_lo[j] == tau_hi[j]:
-            eq_rows.append(M[j]), eq_b.append(tau_lo[j] - h[j])
-        else:
-            rows += [M[j], -M[j]]
-            b += [tau_lo[j] - h[j], h[j] - tau_hi[j]]
-        if v_lo is not None and v_lo[j] == v_hi[j]:
-            eq_rows.append(eye[j]), eq_b.append((v_lo[j] - v[j]) / dt)
-        elif v_lo is not None:
-            rows += [eye[j], -eye[j]]
-            b += [(v_lo[j] - v[j]) / dt, (v[j] - v_hi[j]) / dt]
-    CT = np.array(eq_rows + rows)
-    return quadprog.solve_qp(np.eye(n), a_des, CT.T, np.array(eq_b + b), len(eq_rows))[0]
-
-
-def warm_started_run(robot, ctrl, limits, q0, qf, steps, rng, dt=1e-3, kick=0.0):
-    """Drive ctrl along a PD-tracked quintic (own Euler steps); every step against hand_built_qp.
-
-    ``kick`` adds random noise to a_des so that the active set changes now and then.
-    Returns the solved_by labels and whether the reported active set changed from the step before.
-    """
-    traj = quintic(q0, qf, 0.6 * steps * dt)
-    q, v = np.array(q0, float), np.zeros(robot.nv)
-    labels, changed, before = [], [], None
-    for k in range(steps):
-        q_r, v_r, a_r = traj(min(k * dt, traj.duration))
-        a_des = a_r - 40.0 * (v - v_r) - 400.0 * (q - q_r) + kick * rng.normal(size=robot.nv)
-        res = ctrl(q, v, a_des)
-        M, h = robot.dynamics(q, v)
-        x = hand_built_qp(M, h, a_des, v=v, dt=dt, **limits)
-        np.testing.assert_allclose(res.dv, x, rtol=0, atol=1e-8)
-        np.testing.assert_allclose(res.tau, M @ x + h, rtol=0, atol=1e-8)
-        assert res.kkt_residual < 1e-7
-        act = tuple(np.concatenate([res.active[name] for name in BOUNDS]))
-        labels.append(res.solved_by)
-        changed.append(before is not None and act != before)
-        before = act
-        v = v + dt * res.dv
-        q = q + dt * v
-    return labels, changed
-
-
-@pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
-def test_warm_start_equals_quadprog_along_a_trajectory_with_active_limits(robot_name, request, rng):
-    """A fast quintic under tight torque limits: the previous active set is accepted in most steps,
-    quadprog takes over where it changes; every torque is quadprog's on the hand-built program."""
-    robot = request.getfixturevalue(robot_name)
-    n = robot.nv
-    tau_hi = np.array([400.0, 150.0]) if n == 2 else 0.6 * np.asarray(robot.tau_max, float)
-    limits = dict(tau_lo=-tau_hi, tau_hi=tau_hi)
-    ctrl = IDQPController(robot, -tau_hi, tau_hi)
-    q0 = np.zeros(n) if n == 2 else np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
-    labels, changed = warm_started_run(robot, ctrl, limits, q0, q0 + 1.5, 600, rng, kick=20.0)
-    warm = np.array([lab == "warm start" for lab in labels])
-    after_warm = [lab for prev, lab in zip(warm, labels[1:]) if prev]
-    assert warm.mean() > 0.3, "the warm start is accepted in most steps with active limits"
-    assert after_warm.count("quadprog") >= 3, "and rejected (quadprog instead) when the set changes"
-    assert sum(changed) >= 3, "the active set changes along the way"
-
-
-@pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
-def test_warm_start_on_random_nearby_states_equals_quadprog(robot_name, request, rng):
-    """Random states, each a small random step from the last (and now and then a jump): the
-    controller's answer is quadprog's on the hand-built program whichever path gave it."""
-    robot = request.getfixturevalue(robot_name)
-    tau_hi = np.array([400.0, 150.0]) if robot.nv == 2 else 0.5 * np.asarray(robot.tau_max, float)
-    ctrl = IDQPController(robot, -tau_hi, tau_hi)
-    labels = []
-    for k in range(300):
-        if k % 25 == 0:
-            (q, v), a_des = random_state(robot, rng), rng.normal(0.0, 150.0, robot.nv)
-        q, v = q + 1e-3 * rng.normal(size=robot.nq), v + 1e-2 * rng.normal(size=robot.nv)
-        a_des = a_des + rng.normal(0.0, 5.0, robot.nv)
-        res = ctrl(q, v, a_des)
-        M, h = robot.dynamics(q, v)
-        x = hand_built_qp(M, h, a_des, -tau_hi, tau_hi)
-        np.testing.assert_allclose(res.tau, M @ x + h, rtol=0, atol=1e-8)
-        labels.append(res.solved_by)
-    assert labels.count("warm start") > 100 and labels.count("quadprog") >= 10
-
-
-def test_warm_start_handles_pinned_joints(arm2r, ur5, rng):
-    """Equal bounds are quadprog's meq rows: a passive joint (tau_min = tau_max = 0) and a locked one
-    (v_min = v_max = 0) stay in every warm-start active set; answers equal quadprog's."""
-    for robot, passive, locked in ((arm2r, 1, None), (ur5, 4, 2)):
-        n, dt = robot.nv, 1e-3
-        tau_hi = np.asarray(robot.tau_max, float).copy()
-        tau_lo = -tau_hi
-        tau_lo[passive] = tau_hi[passive] = 0.0
-        limits = dict(tau_lo=tau_lo, tau_hi=tau_hi)
-        kw = {}
-        if locked is not None:
-            v_hi = np.where(np.arange(n) == locked, 0.0, 3.0)
-            limits.update(v_lo=-v_hi, v_hi=v_hi)
-            kw = dict(v_min=-v_hi, v_max=v_hi, dt=dt)
-        ctrl = IDQPController(robot, tau_lo, tau_hi, **kw)
-        q0 = np.full(n, 0.3)
-        labels, _ = warm_started_run(robot, ctrl, limits, q0, q0 + 0.8, 300, rng, dt=dt, kick=5.0)
-        assert labels.count("warm start") > 100 and "quadprog" in labels

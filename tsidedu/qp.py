@@ -51,27 +51,6 @@ conditions below hold with every multiplier zero.  The program then returns tau 
 M a_des + h (computed torque, eq. (8)) without calling quadprog (``iterations == 0``);
 :class:`IDQPController` skips the test for ``SHORTCUT_EVERY`` steps after it failed.
 
-Warm start (ID).  :class:`IDQPController` remembers the active set W of its previous
-step (the columns of C quadprog, or the warm start, held with equality, the ``meq``
-equalities among them) and first solves the program with W as equalities alone: with
-A = (rows W of C^T), G = I,
-
-    a = a_des + A^T lambda_W,   (A A^T) lambda_W = b_W - A a_des,
-
-a least-squares step of |W| unknowns (for a torque or current bound a row of A is
-+-row j of M, for a velocity or position bound +-e_j).  It is accepted only if KKT
-holds: stationarity a - a_des - A^T lambda_W = 0 by construction, primal feasibility
-C^T a - b >= -tol on every column (and |C^T a - b| <= tol on W, which checks the solve),
-dual feasibility lambda_r >= 0 on the inequalities of W (equalities take either sign),
-complementarity since lambda = 0 off W.  For a convex program these conditions are
-sufficient (Del Prete, Joint-Space Control, the ID program (7)-(15)): for every feasible
-a', f(a') - f(a) >= grad f(a)^T (a' - a) = lambda_W^T A (a' - a)
-= sum_r lambda_r (C_r^T a' - b_r) >= 0, each term being >= 0 on an inequality
-(lambda_r >= 0, C_r^T a' >= b_r) and 0 on an equality; f strictly convex makes a the
-unique optimum, i.e. quadprog's answer.  With tol = ``WARM_TOL (1 + ||b||_2)`` a is
-that optimum for bounds moved by at most tol.  Otherwise (the active set changed, A A^T
-singular) quadprog solves the step; ``IDQPResult.solved_by`` says which path did.
-
 KKT residual.  With quadprog's multipliers lambda (one per column of C) the optimality
 conditions are: stationarity G x - g - C lambda = 0, primal feasibility (C^T x - b = 0
 on the equality columns, >= 0 on the others), dual feasibility lambda >= 0 and
@@ -87,12 +66,11 @@ import weakref
 
 import numpy as np
 import quadprog
-from scipy.linalg.lapack import dposv
 
 from ._checks import as_gain, as_inertia, as_matrix, as_positive, as_robot, as_vector
 
-__all__ = ["BOUNDS", "RELAX", "SHORTCUT_EVERY", "WARM_TOL", "QPInfeasible", "IDQPResult", "id_qp",
-           "IDQPController", "tsid_qp", "TSIDController", "diff_ik"]
+__all__ = ["BOUNDS", "RELAX", "SHORTCUT_EVERY", "QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp",
+           "TSIDController", "diff_ik"]
 
 #: the bounds of Del Prete, Joint-Space Control, eqs. (10)-(15)
 BOUNDS = ("tau_min", "tau_max", "i_min", "i_max", "v_min", "v_max", "q_min", "q_max")
@@ -101,10 +79,6 @@ BOUNDS = ("tau_min", "tau_max", "i_min", "i_max", "v_min", "v_max", "q_min", "q_
 RELAX = 1e-9
 
 _smallest = np.minimum.reduce          # the ufunc method: ndarray.min adds a Python-level wrapper
-_largest = np.maximum.reduce
-
-#: relative tolerance of the warm start's primal feasibility test (module docstring)
-WARM_TOL = 1e-11
 
 #: a controller whose a_des failed the shortcut test tries it again this many steps later
 SHORTCUT_EVERY = 8
@@ -318,9 +292,8 @@ class IDQPResult:
     ``status`` is ``"optimal"`` or ``"infeasible"``; when infeasible ``tau``, ``dv``,
     ``cost`` and ``kkt_residual`` are None (never a made-up torque).  ``dv`` is the
     acceleration, ``cost`` the objective at the solution (to rounding), ``iterations``
-    quadprog's count (0 when quadprog was not called); ``solved_by`` is ``"shortcut"``
-    (the unconstrained optimum met every limit), ``"warm start"`` (the previous active
-    set passed the KKT test) or ``"quadprog"`` (module docstring).  ``active`` maps each name of ``BOUNDS`` ("tau_min",
+    quadprog's count (0 when the unconstrained optimum met every limit and quadprog was
+    not called, module docstring).  ``active`` maps each name of ``BOUNDS`` ("tau_min",
     "tau_max", "i_min", ... "q_max") to a boolean array over the joints: True where that
     bound holds with equality as a constraint of the solution (in quadprog's final
     active set, or pinning the joint together with its opposite bound).
@@ -329,13 +302,12 @@ class IDQPResult:
     ``tau`` does not pay for them).
     """
 
-    __slots__ = ("status", "tau", "dv", "solved_by", "_program", "_iact", "_iters", "_qp", "_f", "_offset",
+    __slots__ = ("status", "tau", "dv", "_program", "_iact", "_iters", "_qp", "_f", "_offset",
                  "_active", "_cost", "_kkt", "__weakref__")
 
     def __init__(self, status, program, tau=None, dv=None, iters=None, iact=None, qp=None, f=None,
-                 offset=None, solved_by="quadprog"):
+                 offset=None):
         self.status, self.tau, self.dv, self._program = status, tau, dv, program
-        self.solved_by = solved_by
         self._iters, self._iact = iters, iact       # quadprog's counts; active columns, 1-based
         self._qp = qp                               # (G, g, C^T, b, lambda) as solved, or None
         self._f, self._offset = f, offset           # cost = 2 f + offset (f None: from G, g; offset None: g.g)
@@ -412,7 +384,6 @@ class _Solver:
         self._copy = copy                 # a controller reuses its arrays: results copy them in time
         self._last = _nobody              # weak reference to the latest result
         self._test_in = 0                 # steps until a_des is tested against the limits (ID)
-        self._W = None                    # previous active set (rows of C^T), None: no warm start
         self.G = np.eye(n)
 
     def _release(self, v, q):
@@ -445,14 +416,9 @@ class _Solver:
         """
         prog = self.program
         prog.update(M, h, v, q)
-        warm = None
         if unconstrained and self._shortcut(g):
-            x, f, iters, lam, iact, how = g, None, None, prog.lam0, None, "shortcut"
-        elif (warm := self._warm_start(g)) is not None:
-            x, lam, iact = warm
-            f, iters, how = None, None, "warm start"
+            x, f, iters, lam, iact = g, None, None, prog.lam0, None
         else:
-            how = "quadprog"
             try:
                 x, f, _, iters, lam, iact = quadprog.solve_qp(G, g, prog.qp_C, prog.qp_b, prog.meq,
                                                               self.factorized)
@@ -461,26 +427,17 @@ class _Solver:
                     x, f, _, iters, lam, iact = _quadprog(G, g, prog.qp_C, prog.qp_b, prog.meq,
                                                           self.factorized)
                 except (_Inconsistent, _NotPositiveDefinite) as exc:
-                    self._W = None
                     return self._failure(exc, G, g)
-            self._remember(iact)
         tau = M.dot(x)
         tau += h
         if not (math.isfinite(tau.dot(tau)) and (f is None or math.isfinite(f))     # NaN in M, h, g
                 and (not prog.needs_v or math.isfinite(prog.b.dot(prog.b)))):      # NaN in v, q
             raise _NotFinite
         res = IDQPResult("optimal", prog, tau, x, iters, iact,
-                         (G, g, prog.CT, prog.b, lam if prog.m else lam[:0]), f, offset, how)
+                         (G, g, prog.CT, prog.b, lam if prog.m else lam[:0]), f, offset)
         if self._copy:
             self._last = weakref.ref(res)
         return res
-
-    def _warm_start(self, g):
-        """The solution from the previous active set, or None (no warm start here: TSID)."""
-        return None
-
-    def _remember(self, iact):
-        """Keep quadprog's active set for the next step's warm start (ID only)."""
 
     def _failure(self, exc, G, g):
         if not (self.program.finite() and np.isfinite(G).all() and np.isfinite(g).all()):
@@ -534,46 +491,6 @@ class _IDSolver(_Solver):
     """
 
     factorized = True
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._lam = np.zeros(self.program.m)
-
-    def _remember(self, iact):
-        meq = self.program.meq
-        self._W = iact - 1 if iact.size else None
-        self._W_ineq = np.flatnonzero(self._W >= meq) if meq and iact.size else None
-
-    def _warm_start(self, a_des):
-        """(a, lambda, iact) from the previous active set W if it passes the KKT test, else None.
-
-        a = a_des + A^T lambda_W with (A A^T) lambda_W = b_W - A a_des (LAPACK's Cholesky
-        solve dposv: A A^T is positive definite when the rows W are independent, else
-        None), A the rows W of C^T; accepted on primal feasibility (tolerance WARM_TOL
-        (1 + ||b||)) and lambda_W >= 0 on the inequalities (module docstring, "Warm start").
-        """
-        W = self._W
-        if W is None:
-            return None
-        prog = self.program
-        A, b = prog.CT.take(W, axis=0), prog.b
-        r = b.take(W)
-        r -= A.dot(a_des)
-        _, lam_W, info = dposv(A.dot(A.T), r)
-        ineq = lam_W if self._W_ineq is None else lam_W.take(self._W_ineq)
-        if info or _smallest(ineq, initial=0.0) < 0.0:
-            return None
-        x = A.T.dot(lam_W)
-        x += a_des
-        s, tol = prog._slack, WARM_TOL * (1.0 + math.sqrt(b.dot(b)))
-        np.dot(prog.CT, x, out=s)
-        s -= b
-        if _smallest(s) < -tol or _largest(np.abs(s.take(W))) > tol:
-            return None
-        lam = self._lam
-        lam.fill(0.0)
-        lam[W] = lam_W
-        return x, lam, W + 1
 
     def _fast(self, M, h, a_des, v=None, q=None):
         if a_des.shape != self._n1 or h.shape != self._n1 or M.shape != self._nn:
@@ -688,10 +605,7 @@ class IDQPController(_Controller):
     when a_des meets every limit (computed torque is then the optimum, module
     docstring).  That test runs every step while it passes and, once it fails, again
     ``SHORTCUT_EVERY`` steps later (in between quadprog is called, with the same
-    answer).  When limits bind, the previous step's active set is tried first (warm
-    start: a |W| x |W| solve checked against the KKT conditions, module docstring) and
-    quadprog only solves the steps where it fails.  Results equal :func:`id_qp` on the
-    same data; ``result.solved_by`` names the path.
+    answer).  Results equal :func:`id_qp` on the same data.
 
     * ``solve(M, h, a_des, v=None, q=None)``: the program for given model terms;
     * ``__call__(q, v, a_des)``: M(q), h(q, v) from ``robot.dynamics``, then ``solve``;
