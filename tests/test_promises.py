@@ -36,15 +36,13 @@ BEGIN, END = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
 DEFAULTS = {"check_function": {"rtol": 1e-6, "atol": 1e-8}, "check_value": {"rtol": 1e-6, "atol": 1e-8},
             "check_threshold": {"margin": 0.02}}
 
-# Lectures whose owners have not yet stated their tests' tolerances and ranges in the markdown.
+# Lectures whose markdown does not state every hidden range in the form this check reads
+# (`name` in [low, high]): 02 and 03 write most of them in LaTeX ($\theta$ in $[-2\pi, 2\pi]$), and
+# 03's exercises 2, 3 and 5 draw arm masses and lengths the text only calls "random".
 NOT_YET = {
-    "02_second_order": "02_second_order: hidden tolerances/ranges not stated yet (owner: assessment helper B)",
-    "03_lyapunov": "03_lyapunov: hidden tolerances/ranges not stated yet (owner: assessment helper B)",
-    "05_operational_space": "05_operational_space: hidden tolerances/ranges not stated yet "
-                            "(owner: robot/architecture helper)",
-    "06_hybrid_force_position": "06_hybrid_force_position: hidden tolerances/ranges not stated yet "
-                                "(owner: robot/architecture helper)",
-    "07_qp_limits": "07_qp_limits: hidden tolerances/ranges not stated yet (owner: robot/architecture helper)",
+    "02_second_order": "02_second_order: ranges of F stated in LaTeX only; the draw bound 0.3 of exercise 4 unstated",
+    "03_lyapunov": "03_lyapunov: ranges stated in LaTeX only, the 2R masses and lengths of exercises 2, 3, 4 and 5 "
+                   "unstated",
 }
 
 _NUMBER = r"[-−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+−]?\d+)?"
