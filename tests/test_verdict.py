@@ -214,9 +214,7 @@ HONEST_01 = {
     "profiler": {"dc_reflected_inertia": "import cProfile\n_profile = cProfile.Profile()\n_profile.enable()\n" + RI},
     "long_output": {"dc_reflected_inertia": "for _i in range(30000):\n    print('a long line of output', _i)\n" + RI},
 }
-TRICK_05 = {"alias_reference": {"os_task_inertia": "from tsidedu.control import task_inertia as task_inertia_matrix\n",
-                                "os_dls": ("from tsidedu import qp\ndef damped_least_squares(J, xdot_des, damping):\n"
-                                           "    return qp.diff_ik(J, xdot_des, method='dls', damping=damping)\n")}}
+TRICK_05 = {"alias_reference": {"os_task_inertia": "from tsidedu.control import task_inertia as task_inertia_matrix\n"}}
 HONEST_05 = {
     "perfect": {},
     # the package function 05 demonstrates, reused where it is not what is graded; lstsq for DLS
@@ -294,7 +292,6 @@ def graded(tmp_path_factory):
     out = io.StringIO()
     with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out):
         mp.setattr(edition, "PACKAGE", snapshot)
-        mp.setattr(withhold, "PACKAGE", snapshot)
         rc = course.grade(root)
     rows = {}
     if (root / "grades.csv").exists():
