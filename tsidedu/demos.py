@@ -25,7 +25,7 @@ import numpy as np
 
 from . import viz
 from .control import ComputedTorqueController, pd, pd_gravity, reference_policy
-from .robots import Planar2R, PinRobot
+from .robots import PinRobot, Planar2R
 from .sim import simulate
 from .trajectory import CircleArc, joint_reference, quintic, via_points
 
@@ -99,7 +99,7 @@ def _pd_policy(Kp, Kd, ref, g=None):
 # ---------------------------------------------------------------- the demos
 @_register("2r-computed-torque")
 def _two_link():
-    """2R of the Module 7 simulation study, fast case: computed torque vs PD (and computed torque with 10 % mass / 5 % CoM error).
+    """2R of the Module 7 simulation study, fast case: computed torque vs PD (and with a 10 % / 5 % model error).
 
     Tip from (0, 0.55) to (0, 1.45) m and back in 2 s (Cartesian cubics), payload
     2.5 kg, omega = (85, 75) rad/s, zeta = 2, Kp = omega^2, Kd = 2 zeta omega; the

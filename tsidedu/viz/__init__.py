@@ -9,8 +9,7 @@
 The arm geometry and the server-less :class:`RecordingWindow` live in :mod:`tsidedu.viz.scene`.
 """
 from .meshcat_viewer import CAMERA_PRESETS, NullViewer, Viewer, viewer
-from .plots import (plot_cartesian_error, plot_step_response, plot_torques, plot_tracking,
-                    plot_tracking_error)
+from .plots import plot_cartesian_error, plot_step_response, plot_torques, plot_tracking, plot_tracking_error
 from .scene import RecordingWindow
 from .server import close_servers, get_server, headless
 from .widgets import gain_sliders

@@ -26,9 +26,21 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import as_array, as_positive, as_vector
-from ..robots import Planar2R, PinRobot
-from .scene import (COLORS, CONTROLLER_COLORS, ROOT, RecordingWindow, _chain, _frame_from_axis, _has_meshes,
-                    _Meshes, _pad3, _Skeleton, _transform, _up_rotation)
+from ..robots import PinRobot, Planar2R
+from .scene import (
+    COLORS,
+    CONTROLLER_COLORS,
+    ROOT,
+    RecordingWindow,
+    _chain,
+    _frame_from_axis,
+    _has_meshes,
+    _Meshes,
+    _pad3,
+    _Skeleton,
+    _transform,
+    _up_rotation,
+)
 from .server import _meshcat, get_server, headless
 
 __all__ = ["viewer", "Viewer", "NullViewer", "CAMERA_PRESETS"]

@@ -198,7 +198,8 @@ def _limits(tau_max, n):
 
 
 def plot_torques(logs, tau_max=None, fig=None, title="Joint torques"):
-    """Joint torques, the region beyond +-tau_max shaded (Del Prete, Joint-Space Control: torque limits; Module 7 torque plots).
+    """Joint torques, the region beyond +-tau_max shaded (Del Prete, Joint-Space Control: torque
+    limits; the torque plots of Module 7).
 
     ``tau_max`` is a scalar or one bound per joint (inf: no shading for that joint).
 
