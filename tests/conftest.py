@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from tsidedu.robots import Planar2R, PinRobot
+from tsidedu.robots import PinRobot, Planar2R
 
 
 @pytest.fixture

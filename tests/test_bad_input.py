@@ -257,7 +257,6 @@ def case(qual, call, *extra, no_bad="", skip_valid="", **args):
 
 #: names with no bad-input row, and why
 EXEMPT = {
-    "grading.check_no_reference": "kept for old test cells; checks nothing (references are withheld while grading)",
     "sim.SimulationDiverged": "exception class: the documented error of simulate",
     "qp.QPInfeasible": "exception class: the documented error of infeasible programs",
     "robots.Robot": "typing.Protocol: the interface Planar2R and PinRobot implement (both have rows)",

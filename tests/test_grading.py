@@ -9,7 +9,6 @@ from tsidedu.control import computed_torque, pd
 from tsidedu.grading import (
     check_function,
     check_limits,
-    check_no_reference,
     check_tracking,
     check_value,
     random_inputs,
@@ -112,7 +111,7 @@ def test_check_function_student_errors_become_readable_failures():
 def test_check_function_silences_warnings_of_a_correct_answer(recwarn):
     def noisy(x):
         import warnings
-        warnings.warn("ill-conditioned", RuntimeWarning)
+        warnings.warn("ill-conditioned", RuntimeWarning, stacklevel=2)
         return 2 * x
 
     check_function(noisy, lambda x: 2 * x, [(1.0,)])
@@ -204,25 +203,20 @@ def test_check_limits_on_a_saturated_simulation():
     peak = np.abs(log.tau).max(axis=0)
     check_limits(log, -peak, peak)
     check_limits(log, None, peak)
-    with pytest.raises(AssertionError, match=r"^torque on joint \d is -?\d+(\.\d+)? N·m at t=\d.*(above|below) the limit"):
+    with pytest.raises(AssertionError,
+                       match=r"^torque on joint \d is -?\d+(\.\d+)? N·m at t=\d.*(above|below) the limit"):
         check_limits(log, -0.5 * peak, 0.5 * peak)
     check_limits(log, -arm.v_max if np.isfinite(arm.v_max).all() else None, None, field="v")
-    with pytest.raises(AssertionError, match=r"^velocity of joint 1 is 0\.5 rad/s at t=0 s, above the limit 0\.1 rad/s$"):
+    with pytest.raises(AssertionError,
+                       match=r"^velocity of joint 1 is 0\.5 rad/s at t=0 s, above the limit 0\.1 rad/s$"):
         check_limits(log, None, [0.1, 10.0], field="v", units="rad/s", label="velocity of joint {}")
 
 
 def test_grading_exports_the_documented_api():
     assert set(grading.__all__) == {"random_state", "random_inputs", "random_spd", "check_function",
                                     "check_value", "check_threshold", "check_constraint_rows", "check_tracking",
-                                    "check_limits", "check_no_reference"}
+                                    "check_limits"}
     assert all(callable(getattr(grading, name)) for name in grading.__all__)
-
-
-def test_check_no_reference_is_kept_for_old_test_cells_and_checks_nothing():
-    def jacobian(q):                       # a helper named like a package method: an honest answer
-        return Planar2R().jacobian(q)
-
-    assert check_no_reference(jacobian, "jacobian", Planar2R.jacobian, hint="closed form") is None
 
 
 def test_an_unimplemented_exercise_is_one_line_without_a_chained_traceback():

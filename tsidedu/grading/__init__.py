@@ -41,18 +41,11 @@ number as partial credit. The checks return None and silence Python warnings rai
 while the functions under test run, so a correct answer that warns keeps its points.
 """
 from tsidedu.grading.behaviour import check_limits, check_tracking
-from tsidedu.grading.checks import (
-                                    check_constraint_rows,
-                                    check_function,
-                                    check_no_reference,
-                                    check_threshold,
-                                    check_value,
-)
+from tsidedu.grading.checks import check_constraint_rows, check_function, check_threshold, check_value
 from tsidedu.grading.inputs import random_inputs, random_spd, random_state
 
 __all__ = ["random_state", "random_inputs", "random_spd", "check_function", "check_value",
-           "check_threshold", "check_constraint_rows", "check_tracking", "check_limits",
-           "check_no_reference"]
+           "check_threshold", "check_constraint_rows", "check_tracking", "check_limits"]
 
 for _name in __all__:                     # documented, and listed, where test cells import them from
     globals()[_name].__module__ = __name__

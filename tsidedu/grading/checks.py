@@ -13,7 +13,7 @@ _float = float
 
 
 def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, atol=1e-8,
-                   units="", label="result", forbid=(), substitute=None):
+                   units="", label="result", substitute=None):
     """Assert that ``student_fn(*args)`` equals ``reference_fn(*args)`` for every argument set.
 
     Parameters
@@ -34,10 +34,6 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
         reference helper, so that a wrong earlier answer does not cost this one its points
         (no cascade). A failure says that the error is in the answer itself, and whether the
         notebook's own helper is wrong too; a pass with a wrong helper prints a note naming it.
-
-    forbid : accepted and ignored: while a lecture is graded the references are not in the
-        student's kernel at all (:mod:`tsidedu.instructor.withhold`); kept so that older
-        test cells run.
 
     Each function gets its own copy of the arguments, so an answer that modifies its
     inputs in place cannot change the expected value. Warnings raised while the functions
@@ -252,18 +248,6 @@ def check_constraint_rows(C, b, points, inside, *, label="constraints C^T x >= b
         if accepted != truth:
             verb, side = ("accept", "outside") if accepted else ("reject", "inside")
             raise AssertionError(f"{label} {verb} x = {_fmt(x, units)}, which is {side} the feasible set{tail}")
-
-
-def check_no_reference(student_fn, *forbidden, hint=""):
-    """Kept for test cells written before references were withheld; checks nothing, returns None.
-
-    Reading an answer's code for the names of package functions marked honest answers down
-    (a helper named ``jacobian``, a recursive function) and missed aliases. While a lecture is
-    graded the reference implementations are not in the student's kernel at all
-    (:mod:`tsidedu.instructor.withhold`), so a call of one fails by itself. Remove the call
-    from the test cell.
-    """
-    return None
 
 
 def _named_arguments(args, names):
