@@ -68,7 +68,8 @@ def test_autograde_gives_the_exact_expected_scores(graded):
 def test_export_has_one_row_per_student_and_assignment(graded):
     keys = {(s, a) for s in graded.c.students() for a in graded.c.assignments
             if (graded.c.submitted / s / a).is_dir()}
-    assert sorted(graded.rows) == sorted(keys)
+    assert keys <= set(graded.rows)          # nbgrader exports every student x assignment pair,
+    assert all(float(graded.rows[k]["score"]) == 0 for k in set(graded.rows) - keys)   # 0 when not submitted
 
 
 def test_feedback_html_for_every_graded_submission(graded):
