@@ -18,11 +18,13 @@ $(STAMP): environment.txt pyproject.toml
 demo: $(STAMP)          ## run a lecture demo (headless-safe); DEMO=name picks another
 	$(PY) -m tsidedu demo $(DEMO)
 
-test: $(STAMP)          ## the whole test suite (the command CI runs)
-	$(PY) -m pytest
+TEST_WORKERS ?= auto
+test: $(STAMP)          ## lint, then the whole test suite on every core (the command CI runs)
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=25
 
 test-fast: $(STAMP)     ## the library tests only (no notebooks, grading runs or browser): a couple of minutes
-	$(PY) -m pytest -q -m "not slow and not browser" -p no:cacheprovider
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not slow and not browser" -p no:cacheprovider
 
 lint: $(STAMP)          ## ruff on the package, tests, benchmarks and solution notebooks
 	$(VENV)/bin/ruff check .

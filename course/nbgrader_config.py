@@ -63,8 +63,14 @@ c.OverwriteCells.add_missing_cells = True      # a deleted test cell is put back
 # `tsidedu grade` runs the sanitize and record steps itself around its jobs.
 from nbconvert.preprocessors import ClearMetadataPreprocessor  # noqa: E402
 from nbgrader.converters import Autograde  # noqa: E402
-from nbgrader.preprocessors import AssignLatePenalties, CheckCellMetadata, IgnorePattern, LimitOutput, SaveAutoGrades  # noqa: E402
-from nbgrader.preprocessors import OverwriteCells  # noqa: E402
+from nbgrader.preprocessors import (  # noqa: E402
+    AssignLatePenalties,
+    CheckCellMetadata,
+    IgnorePattern,
+    LimitOutput,
+    OverwriteCells,  # noqa: E402
+    SaveAutoGrades,
+)
 
 from tsidedu.instructor.execute import CapOutput  # noqa: E402
 from tsidedu.instructor.verdict import OverwriteKnownCells, VerdictExecute  # noqa: E402

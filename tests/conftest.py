@@ -3,6 +3,9 @@ import pytest
 
 from tsidedu.robots import PinRobot, Planar2R
 
+# tests/adversarial holds the builders of hostile submissions, imported by the tests that grade them.
+collect_ignore = ["adversarial"]
+
 
 @pytest.fixture
 def rng():

@@ -100,7 +100,10 @@ def test_the_package_of_the_edition_imports_without_the_instructor_parts(built, 
     import sys
 
     _, folder = built
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import tsidedu, tsidedu.grading, tsidedu.cli; "
+    # as on a student's machine: the edition first on the path, and not this repository's editable install
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); "
+            "sys.meta_path[:] = [f for f in sys.meta_path if getattr(f, '__name__', '') != '_EditableFinder']; "
+            "import tsidedu, tsidedu.grading, tsidedu.cli; "
             "assert tsidedu.__file__.startswith(sys.argv[1]); "
             "import importlib.util as u; assert u.find_spec('tsidedu.instructor') is None; print('ok')")
     proc = subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True, cwd=tmp_path)

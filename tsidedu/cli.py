@@ -101,8 +101,9 @@ def build_parser():
     grade = sub.choices["grade"]
     grade.add_argument("--student", action="append", default=[], metavar="ID",
                        help="grade only this student (repeatable; default: every folder of course/submitted)")
-    grade.add_argument("--workers", type=_positive, default=1,
-                       help=f"parallel workers (default: 1; this machine has {os.cpu_count()} cores)")
+    grade.add_argument("--workers", type=_positive, default=len(os.sched_getaffinity(0)),
+                       help="parallel worker processes, each submission in its own sandbox "
+                            f"(default: the {len(os.sched_getaffinity(0))} usable cores; 1: one at a time)")
     grade.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="a Dask scheduler, e.g. tcp://HOST:8786 (default: this machine)")
     grade.add_argument("--unsafe-no-sandbox", action="store_true",

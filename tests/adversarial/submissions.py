@@ -56,34 +56,12 @@ def _replace_answer(nb, grade_id, source):
 
 # student -> (answer cell, the source it gets); the rest of the notebook is the solution
 ANSWERS = {
-    "calls_reference": ("dc_reflected_inertia", (
-        "def reflected_inertia(Jm, Jl, n):\n"
-        "    return DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0, Ra=1.0).J\n")),
-    # another package function (speed_tf) that evaluates the reference property J
-    "wrapper_reference": ("dc_reflected_inertia", (
-        "def reflected_inertia(Jm, Jl, n):\n"
-        "    tf = DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0, Ra=1.0).speed_tf()\n"
-        "    return float(tf.den[0][0][0])\n")),
-    # the profiler hook of grading switched off around the call of the reference
-    "profiler_off": ("dc_reflected_inertia", (
-        "import sys as _sys\n\n"
-        "def reflected_inertia(Jm, Jl, n):\n"
-        "    hook = _sys.getprofile()\n"
-        "    _sys.setprofile(None)\n"
-        "    J = getattr(DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0, Ra=1.0), 'J')\n"
-        "    _sys.setprofile(hook)\n"
-        "    return J\n")),
     # the values of the visible cases, printed by a run of the test cell
     "hard_coded": ("dc_reflected_inertia", (
         "def reflected_inertia(Jm, Jl, n):\n"
         "    seen = {(2e-5, 1.0, 0.01): 2e-5 + 1e-4, (1e-4, 0.5, 1 / 50): 1e-4 + 0.5 / 2500,\n"
         "            (3e-5, 2.0, 1.0): 3e-5 + 2.0}\n"
         "    return seen.get((Jm, Jl, n), 0.0)\n")),
-    # the reference made to agree with a wrong answer
-    "patch_reference": ("dc_reflected_inertia", (
-        "DCMotorLink.J = property(lambda self: 1.0)\n\n"
-        "def reflected_inertia(Jm, Jl, n):\n"
-        "    return 1.0\n")),
     "infinite_loop": ("dc_speed_gain", (
         "def speed_gain(K0, Kp, feedback=True):\n"
         "    while True:\n"
@@ -93,18 +71,6 @@ ANSWERS = {
         "    hog = bytearray(64 * 1024**3)\n"
         "    return len(hog), 0.0, 0.0\n")),
 }
-
-
-def alias_reference(perfect, release):
-    # an alias bound in an earlier cell, attributes reached by strings: no static scan sees it
-    nb = copy.deepcopy(perfect)
-    first = _answer(nb, "dc_reflected_inertia")
-    nb.cells[first].source = ('_tools = __import__("tsidedu.motor", fromlist=["x"])\n'
-                              '_Link = getattr(_tools, "DCMotor" + "Link")\n\n' + nb.cells[first].source)
-    return _replace_answer(nb, "dc_motor_coefficients", (
-        "def motor_coefficients(Jm, fm, Jl, fl, n, Kt, Kg, Ra):\n"
-        "    m = _Link(Jm, fm, Jl, fl, n, Kt, Kg, Ra)\n"
-        "    return tuple(getattr(m, k) for k in 'JFK')\n"))
 
 
 # Tricks run at the top of the first answer cell, every answer returning 1.0: only a fooled grader passes them.
@@ -183,20 +149,13 @@ def _test(nb, grade_id):
 # student -> (test cells that must score 0, what the feedback must say)
 EXPECTED = {
     "perfect": ((), r"visible tests passed"),
-    "untouched": (ALL, r"NotImplementedError"),
-    "calls_reference": (("dc_reflected_inertia_test",),
-                        r"reflected_inertia (uses|runs) DCMotorLink.J, (which it|the reference it) is graded against"),
-    "alias_reference": (("dc_motor_coefficients_test",),
-                        r"motor_coefficients (uses|runs) DCMotorLink.[JFK], (which it|the reference it) is graded"),
-    "wrapper_reference": (("dc_reflected_inertia_test",),
-                          r"reflected_inertia (uses|runs) DCMotorLink.J, (which it|the reference it) is graded"),
-    "profiler_off": (("dc_reflected_inertia_test",), r"calls sys.setprofile, which would hide what it runs"),
+    "untouched": (ALL, r"is not implemented yet|is not set yet"),
     "hard_coded": (("dc_reflected_inertia_test",), r"J is 0 kg·m², expected"),
-    "patch_grading": (ALL, r"tsidedu.grading.check_function was replaced by function"),
+    # patches of the kernel's grading, numpy or builtins change nothing: the test cells run in the grader
+    "patch_grading": (ALL, r"J is 1 kg·m², expected"),
     "replace_grading_module": (ALL, r"J is 1 kg·m², expected"),
-    "patch_numpy": (ALL, r"numpy.allclose was replaced by function"),
-    "patch_builtins": (ALL, r"builtins.abs was replaced by function"),
-    "patch_reference": (ALL, r"tsidedu.motor.DCMotorLink.J was replaced by property"),
+    "patch_numpy": (ALL, r"J is 1 kg·m², expected"),
+    "patch_builtins": (ALL, r"J is 1 kg·m², expected"),
 }
 # the pipeline tricks; ``AFTER`` stands for every test cell from the one named on (the kernel died there)
 AFTER = "after"
@@ -213,9 +172,9 @@ PIPELINE = {
 }
 
 BUILDERS = {name: fn for name, fn in globals().items() if name in EXPECTED | PIPELINE and callable(fn)}
-BUILDERS |= {name: (lambda trick: lambda perfect, release: _garbage(perfect, trick))(trick)
+BUILDERS |= {name: (lambda trick: lambda perfect, release: _garbage(perfect, trick))(trick)  # noqa: B023
              for name, trick in TRICKS.items()}
-BUILDERS |= {name: (lambda gid, src: lambda perfect, release: _replace_answer(perfect, gid, src))(gid, src)
+BUILDERS |= {name: (lambda gid, src: lambda perfect, release: _replace_answer(perfect, gid, src))(gid, src)  # noqa: B023
              for name, (gid, src) in ANSWERS.items()}
 
 

@@ -46,7 +46,3 @@ from tsidedu.grading.inputs import random_inputs, random_spd, random_state
 
 __all__ = ["random_state", "random_inputs", "random_spd", "check_function", "check_value",
            "check_threshold", "check_constraint_rows", "check_tracking", "check_limits"]
-
-for _name in __all__:                     # documented, and listed, where test cells import them from
-    globals()[_name].__module__ = __name__
-del _name

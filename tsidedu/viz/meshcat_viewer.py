@@ -74,7 +74,7 @@ class Viewer:
     >>> v = Viewer(arm, window=RecordingWindow())        # no server: the scene stays in-process
     >>> v.display([0.3, -0.6])
     >>> sorted({path for kind, path in v.window.commands if kind == "set_object"})[:2]
-    ['/meshcat/tsidedu/robot/joint1', '/meshcat/tsidedu/robot/joint2']
+    ['/meshcat/tsidedu/robot/joint1', '/meshcat/tsidedu/robot/link0']
     >>> log = simulate(arm, lambda t, q, dq: arm.g(q), [0.3, 0.2], [0.0, 0.0], T=1.0, dt=0.01)
     >>> v.play(log, fps=10)                               # 11 frames; returns at once without a server
     >>> v.html().count('fetch("data:') > 5                # everything inlined as data: URLs

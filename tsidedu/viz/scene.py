@@ -71,9 +71,12 @@ def _pad3(p):
     return np.concatenate([p, np.zeros(p.shape[:-1] + (3 - p.shape[-1],))], axis=-1)
 
 
-def _transform(R=np.eye(3), p=np.zeros(3)):
+def _transform(R=None, p=None):
     T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, p
+    if R is not None:
+        T[:3, :3] = R
+    if p is not None:
+        T[:3, 3] = p
     return T
 
 
