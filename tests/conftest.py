@@ -14,7 +14,7 @@ def rng():
 
 @pytest.fixture(scope="session")
 def arm2r():
-    """The 2R of the seed 003 simulation study, with its 2.5 kg payload."""
+    """The 2R of the Module 7 simulation study, with its 2.5 kg payload."""
     return Planar2R(payload=2.5)
 
 

@@ -19,7 +19,7 @@ from tsidedu.sim import simulate
 
 
 def reflected_inertia(Jm, Jl, n):
-    """J = Jm + Jl / n^2 (seed 003, gear reduction), written independently of the package."""
+    """J = Jm + Jl / n^2 (Module 7, gear reduction), written independently of the package."""
     return Jm + Jl / n**2
 
 

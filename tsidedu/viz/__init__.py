@@ -1,4 +1,4 @@
-"""Visualisation for the course: meshcat viewers, matplotlib plots, notebook sliders (SPEC section 6).
+"""Visualisation for the course: meshcat viewers, matplotlib plots, notebook sliders.
 
 * :func:`viewer` -- the 2R (links, joints, tip) or the UR5 (its meshes) in meshcat, on one
   server per kernel bound to 127.0.0.1 (:mod:`tsidedu.viz.server`); a :class:`NullViewer`

@@ -1,4 +1,4 @@
-"""meshcat views of the course arms: the 2R as simple geometry, the UR5 with its meshes (SPEC section 6).
+"""meshcat views of the course arms: the 2R as simple geometry, the UR5 with its meshes.
 
 :func:`viewer` returns a :class:`Viewer` on the process's meshcat server
 (:mod:`tsidedu.viz.server`, 127.0.0.1) or, when grading or in headless tests, a

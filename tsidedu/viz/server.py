@@ -1,4 +1,4 @@
-"""One meshcat server per process (kernel), bound to 127.0.0.1, closed at exit (SPEC section 6).
+"""One meshcat server per process (kernel), bound to 127.0.0.1, closed at exit.
 
 meshcat-python's ``ZMQWebSocketBridge`` (the ``meshcat-server`` command) binds its
 ZMQ socket to ``host`` (127.0.0.1) but starts its web/websocket server with

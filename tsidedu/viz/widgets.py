@@ -1,4 +1,4 @@
-"""Notebook sliders for live demos: change a gain, re-simulate, replay (SPEC section 1, lecturers).
+"""Notebook sliders for live demos: change a gain, re-simulate, replay.
 
 >>> panel = gain_sliders(lambda wn, zeta: {"wn": wn, "zeta": zeta}, wn=(10.0, 1.0, 50.0), zeta=(1.0, 0.1, 2.0))
 >>> panel.sliders["wn"].value = 20.0          # what dragging the slider does
