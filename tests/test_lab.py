@@ -7,6 +7,7 @@ reads what an instructor sees: Formgrader's list of assignments and students, wh
 the gradebook is written, and that no page shows the server's token.
 """
 
+import json
 import os
 import secrets
 import shutil
@@ -112,3 +113,31 @@ def test_no_page_shows_the_server_token(lab, page):
         page.wait_for_timeout(1500)
         assert token not in page.content(), url
     assert "Unwritable directory" not in log.read_text(), "the exchange folder is missing"
+
+
+@pytest.fixture(scope="module")
+def student_lab(tmp_path_factory):
+    """The student edition's lab, started the way its Makefile starts it; (base URL, token, edition)."""
+    from tsidedu.instructor.edition import student_edition
+
+    edition = student_edition(tmp_path_factory.mktemp("edition"))
+    port, token = _free_port(), secrets.token_hex(16)
+    env = dict(os.environ, JUPYTER_CONFIG_DIR=str(edition / "jupyter"), JUPYTER_TOKEN=token, PYTHONPATH=str(edition),
+               PATH=f"{REPO / '.venv' / 'bin'}:{os.environ['PATH']}")
+    cmd = [str(REPO / ".venv" / "bin" / "jupyter"), "lab", "--ip=127.0.0.1", "--no-browser", f"--port={port}",
+           f"--ServerApp.root_dir={edition}", *(["--allow-root"] if os.getuid() == 0 else [])]
+    base = f"http://127.0.0.1:{port}"
+    with serving(cmd, ready=f"{base}/api/status", headers={"Authorization": f"token {token}"},
+                 log=edition.parent / "lab.log", cwd=edition, env=env):
+        yield base, token, edition
+
+
+def test_the_student_lab_has_validate_and_no_instructor_extensions(student_lab, page):
+    base, token, _ = student_lab
+    page.goto(f"{base}/lab/tree/lectures/01_dc_motor/01_dc_motor.ipynb?token={token}")
+    config = json.loads(page.locator("#jupyter-config-data").text_content())
+    disabled = set(config.get("disabledExtensions", []))          # the server lists what page_config.json switched off
+    assert {"@jupyter/nbgrader:formgrader", "@jupyter/nbgrader:create-assignment"} <= disabled
+    assert "@jupyter/nbgrader:validate-assignment" not in disabled
+    page.get_by_role("button", name="Validate").first.wait_for(timeout=120_000)
+    assert page.get_by_text("Formgrader").count() == 0

@@ -7,13 +7,17 @@ LMS) holding what students get and nothing else:
 - ``tsidedu/`` -- the package without its instructor-only parts (:data:`INSTRUCTOR_ONLY`:
   this subpackage, the ``tsidedu.course`` facade);
 - ``environment.txt``, ``README.md`` (how to work and check), ``Makefile`` (``make lab``,
-  ``make test`` = ``nbgrader validate`` of the lectures, the Validate button's check).
+  ``make test`` = ``nbgrader validate`` of the lectures, the Validate button's check);
+- ``nbgrader_config.py`` (Validate runs cells with the grader's time limit) and ``jupyter/`` (the
+  lab's configuration: nbgrader's instructor extensions -- Formgrader, Create Assignment, the
+  course and assignment lists -- are switched off; the Validate button stays).
 
 Never ``solutions/``, hidden tests, ``course/`` (submissions, gradebook, grades). The kernels of
 a grading run import the same package files (:func:`kernel_package`), as a read-only copy.
 """
 from __future__ import annotations
 
+import json
 import shutil
 import zipfile
 from pathlib import Path
@@ -61,11 +65,23 @@ $(STAMP): environment.txt
 \ttouch $@
 
 lab: $(STAMP)   ## JupyterLab on 127.0.0.1 in this folder
-\tPYTHONPATH=$(CURDIR) $(VENV)/bin/jupyter lab --ip=127.0.0.1 --no-browser --ServerApp.root_dir=$(CURDIR)
+\tPYTHONPATH=$(CURDIR) JUPYTER_CONFIG_DIR=$(CURDIR)/jupyter $(VENV)/bin/jupyter lab --ip=127.0.0.1 --no-browser \\
+\t    --ServerApp.root_dir=$(CURDIR)
 
 test: $(STAMP)  ## run your notebooks as the grader does; LECTURE=01_dc_motor checks one
 \tPYTHONPATH=$(CURDIR) $(VENV)/bin/nbgrader validate lectures/$(LECTURE)/$(LECTURE).ipynb
 """
+
+# Validate in the student's lab runs like the grader: the same time limit per cell, interrupted when it is over.
+NBGRADER_CONFIG = """\
+c = get_config()  # noqa: F821
+c.Execute.timeout = 120
+c.Execute.interrupt_on_timeout = True
+"""
+
+# nbgrader's lab plugins that only an instructor uses; the student keeps "@jupyter/nbgrader:validate-assignment".
+INSTRUCTOR_PLUGINS = ("@jupyter/nbgrader:formgrader", "@jupyter/nbgrader:create-assignment",
+                      "@jupyter/nbgrader:course-list", "@jupyter/nbgrader:assignment-list")
 
 
 def package_files(package=None):
@@ -108,6 +124,11 @@ def student_edition(out, repo=REPO):
     shutil.copy2(repo / "environment.txt", folder / "environment.txt")
     (folder / "README.md").write_text(README, encoding="utf-8")
     (folder / "Makefile").write_text(MAKEFILE, encoding="utf-8")
+    (folder / "nbgrader_config.py").write_text(NBGRADER_CONFIG, encoding="utf-8")
+    (folder / "jupyter" / "labconfig").mkdir(parents=True)
+    (folder / "jupyter" / "labconfig" / "page_config.json").write_text(
+        json.dumps({"disabledExtensions": {name: True for name in INSTRUCTOR_PLUGINS}}, indent=1) + "\n",
+        encoding="utf-8")
     with zipfile.ZipFile(out / f"{EDITION}.zip", "w", zipfile.ZIP_DEFLATED) as z:
         for path in sorted(folder.rglob("*")):
             if path.is_file():
