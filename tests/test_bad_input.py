@@ -801,15 +801,15 @@ _RNG = grading.random_state(0)
 _STUDENT_LOG = (("log_str", {"log": "abc"}, Fails("log")), ("log_none", {"log": None}, Fails("log")),
                 ("log_nan", {"log": _wrong_log(q=np.full_like(LOG.q, NAN), tau=np.full_like(LOG.tau, NAN))},
                  Fails("joint 1")))
-case("grading.random_state", grading.random_state, seed=Arg(0, {"negative": -1, "str": "abc", "float": 1.5}))
-case("grading.random_inputs", lambda rng, count, **ranges: grading.random_inputs(rng, count, **ranges),
+case("grading.inputs.random_state", grading.random_state, seed=Arg(0, {"negative": -1, "str": "abc", "float": 1.5}))
+case("grading.inputs.random_inputs", lambda rng, count, **ranges: grading.random_inputs(rng, count, **ranges),
      ("range_str", {"x": "abc"}, Raises("x")),
      ("range_inverted", {"x": (1.0, 0.0)}, Raises("x")),
      ("range_nan", {"x": (NAN, 1.0)}, Raises("x")),
      rng=Arg(_RNG, {"str": "abc", "none": None}), count=Arg(2, {"negative": -1, "str": "abc", "float": 1.5}),
      x=Arg((0.0, 1.0)))
 _SQUARE = lambda x: x * x  # noqa: E731
-case("grading.check_function", grading.check_function,
+case("grading.checks.check_function", grading.check_function,
      ("answer_wrong", {"student_fn": lambda x: x + 1.0}, Fails("expected")),
      ("answer_not_callable", {"student_fn": 3.0}, Fails("must be a function")),
      ("answer_nan", {"student_fn": lambda x: NAN}, Fails("expected")),
@@ -817,33 +817,33 @@ case("grading.check_function", grading.check_function,
      ("names_wrong_count", {"names": ("a", "b")}, Raises("names")),
      student_fn=Arg(lambda x: x * x), reference_fn=fn(_SQUARE), inputs=Arg([(2.0,)], {"none": None, "number": 3.0}),
      rtol=nonneg(1e-6), atol=nonneg(1e-8))
-case("grading.check_value", grading.check_value,
+case("grading.checks.check_value", grading.check_value,
      ("answer_wrong", {"value": 2.0}, Fails("expected")),
      ("answer_str", {"value": "abc"}, Fails("must be a number")),
      ("answer_nan", {"value": NAN}, Fails("expected")),
      ("answer_wrong_shape", {"value": [1.0, 1.0]}, Fails("shape")),
      value=Arg(1.0), expected=Arg(1.0, {"nan": NAN, "str": "abc", "none": None}), rtol=nonneg(1e-6),
      atol=nonneg(1e-8))
-case("grading.check_tracking", grading.check_tracking, *_STUDENT_LOG,
+case("grading.behaviour.check_tracking", grading.check_tracking, *_STUDENT_LOG,
      ("off_track", {"bound": 1e-9, "reference": np.zeros_like(LOG.q)}, Fails("tracking error")),
      ("after_end", {"after": 10.0}, Raises("after")),
      log=Arg(LOG), reference=Arg(LOG.q, {"wrong_shape": np.zeros((3, 3)), "str": "abc"}),
      bound=scalar(1e-6, 0.0, strict=False, array=False), after=real(0.0))
-case("grading.check_limits", grading.check_limits, *_STUDENT_LOG,
+case("grading.behaviour.check_limits", grading.check_limits, *_STUDENT_LOG,
      ("beyond", {"high": 0.0}, Fails("above the limit")),
      ("low_above_high", {"low": 1e4, "high": -1e4}, Raises("low")),
      log=Arg(LOG), low=Arg(-1e4, {"nan": NAN, "str": "abc", "wrong_size": [0.0] * 3}),
      high=Arg(1e4, {"nan": NAN, "str": "abc"}), field=Arg("tau", {"unknown": "nonsense", "number": 3.0}),
      tol=nonneg(1e-9))
-case("grading.random_spd", grading.random_spd,
+case("grading.inputs.random_spd", grading.random_spd,
      rng=Arg(_RNG, {"str": "abc", "none": None}), n=Arg(2, {"zero": 0, "str": "abc", "float": 1.5}),
      eig_range=Arg((0.5, 5.0), {"zero_low": (0.0, 1.0), "inverted": (2.0, 1.0), "nan": (NAN, 1.0), "str": "abc"}))
-case("grading.check_threshold", grading.check_threshold,
+case("grading.checks.check_threshold", grading.check_threshold,
      ("too_large", {"value": 3.0}, Fails("too large")),
      ("answer_nan", {"value": NAN}, Fails("positive finite")),
      ("answer_str", {"value": "abc"}, Fails("one number")),
      value=Arg(2.0), holds=fn(lambda x: x < 2.0), margin=nonneg(0.02, none=False))
-case("grading.check_constraint_rows", grading.check_constraint_rows,
+case("grading.checks.check_constraint_rows", grading.check_constraint_rows,
      ("rows_wrong", {"b": -np.full(4, 3.0)}, Fails("accept")),
      ("answer_str", {"C": "abc"}, Fails("arrays of numbers")),
      ("answer_wrong_shape", {"b": np.zeros(3)}, Fails("m entries")),

@@ -128,12 +128,13 @@ def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size):
             args += ["--symlink", os.readlink(path), path]
         elif os.path.isdir(path):
             args += ["--ro-bind", path, path]
+    # the private /tmp first: a Python or venv that lives under /tmp is bound on top of it, not hidden by it
+    args += ["--perms", "01777", "--size", str(tmp_size), "--tmpfs", "/tmp"]
     prefixes = sorted(p for p in {sys.base_prefix, sys.prefix, *_python_roots()}
                       if not any(p.startswith(s + "/") for s in SYSTEM))
     args += _parents(prefixes)
     for prefix in prefixes:
         args += ["--ro-bind", prefix, prefix]
-    args += ["--perms", "01777", "--size", str(tmp_size), "--tmpfs", "/tmp"]
     args += ["--setenv", "JPY_PARENT_PID", "1"]   # its parent is bwrap's init: no parent poller, no banner
     mounts = [str(p) for p in [*binds, cwd]]
     args += _parents([*mounts, *([f"{PACKAGE_MOUNT}/tsidedu"] if package is not None else [])])
