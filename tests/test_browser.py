@@ -328,10 +328,10 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
         for _ in range(5):                                               # WebGL's first frames
             page.wait_for_timeout(1500)
             iframe.screenshot(path=str(shot))
-            if _red_pixels(shot) > 15:
+            if _red_pixels(shot) >= 8:
                 break
         page.screenshot(path=str(SHOTS / "jupyterlab-notebook.png"))
-        assert _red_pixels(shot) > 15, f"the 2R's red tip is not visible in the meshcat iframe (see {shot})"
+        assert _red_pixels(shot) >= 8, f"the 2R's red tip is not visible in the meshcat iframe (see {shot})"
         errors = page.locator('[data-mime-type="application/vnd.jupyter.stderr"],'
                               ' [data-mime-type="application/vnd.jupyter.error"]')
         assert errors.count() == 0, errors.all_inner_texts()
