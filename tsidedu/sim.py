@@ -38,6 +38,17 @@ class SimLog:
     def __len__(self):
         return len(self.t)
 
+    def every(self, k):
+        """The log at every ``k``-th sample (e.g. the states a graded run evaluates V along).
+
+        >>> log = SimLog(*(np.arange(10.0)[:, None] for _ in range(5)))
+        >>> log.every(4).t.ravel()
+        array([0., 4., 8.])
+        """
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"k must be a positive integer, got {k!r}")
+        return SimLog(self.t[::k], self.q[::k], self.v[::k], self.tau[::k], self.f_ext[::k])
+
 
 def torque_limits(robot, tau_limits):
     """Return (tau_min, tau_max) from ``tau_limits``.

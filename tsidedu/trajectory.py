@@ -313,11 +313,12 @@ class Orientation(TimeLawPath):
             if not isinstance(r, Rotation):
                 raise ValueError(f"{name} must be a scipy Rotation (see slerp() for quaternions), "
                                  f"got {type(r).__name__}")
-        self._slerp = Slerp([0.0, 1.0], Rotation.concatenate([r0, r1]))
+        self.key_quaternions = np.vstack([r0.as_quat(), r1.as_quat()])     # plain state: (x, y, z, w) rows
         self.axis_angle = r0.apply((r0.inv() * r1).as_rotvec())   # theta k in {0}
 
     def _path(self, sigma, dsigma, ddsigma):
-        quat = self._slerp(np.clip(np.ravel(sigma), 0.0, 1.0)).as_quat().reshape(np.shape(sigma) + (4,))
+        slerp_ = Slerp([0.0, 1.0], Rotation.from_quat(self.key_quaternions))
+        quat = slerp_(np.clip(np.ravel(sigma), 0.0, 1.0)).as_quat().reshape(np.shape(sigma) + (4,))
         return quat, dsigma[..., None] * self.axis_angle, ddsigma[..., None] * self.axis_angle
 
 

@@ -27,7 +27,7 @@ import types
 
 import numpy as np
 
-__all__ = ["encode", "decode", "serve", "withheld", "Withheld", "ChannelError", "MAX_MESSAGE"]
+__all__ = ["encode", "decode", "serve", "withheld", "Withheld", "ChannelError", "MAX_MESSAGE", "REFERENCE_SOCKET"]
 
 MAX_MESSAGE = 64 * 1024**2          # characters of one message
 _DTYPES = {"b": "bool", "i": "int64", "u": "int64", "f": "float64", "c": "complex128"}
@@ -41,23 +41,70 @@ class Withheld(RuntimeError):
     """A reference implementation called while its lecture is graded (it is not in the kernel)."""
 
 
-_ACTIVE = []            # the kernel's agent while the grader runs a test cell
+_ACTIVE = []            # the kernel's agent while the grader runs a test cell (or serves a worked example)
+_NOTED = set()          # withheld references the grader computed for a worked example (said once each)
+_UNSERVED = object()
+
+#: the environment variable naming the grader's socket for worked examples (set in grading kernels only)
+REFERENCE_SOCKET = "TSIDEDU_REFERENCE_SOCKET"
 
 
 def withheld(name, lecture, arguments):
     """What a withheld reference does (its body in the grading kernel's package copy).
 
     During a test cell the grader may compute it on its side -- when that test is not graded
-    against it (a worked step an exercise invites); otherwise :class:`Withheld`.
+    against it (a worked step an exercise invites). During a worked example (a cell that is
+    neither an answer nor a test) the grader computes it, and the cell says so once. Otherwise,
+    and in answer cells, :class:`Withheld`.
     """
     message = f"{name} is not available while grading {lecture}: write it yourself"
-    if not _ACTIVE:
+    if _ACTIVE:
+        answer = _ACTIVE[-1].exchange({"callback": {"op": "reference", "name": name,
+                                                    "arguments": _ACTIVE[-1].send(dict(arguments))}})
+        if "error" in answer:
+            raise Withheld(message)
+        return decode(answer["ok"], _ACTIVE[-1].handle, rebuild=True)
+    value = _worked_example(name, dict(arguments))
+    if value is _UNSERVED:
         raise Withheld(message)
-    answer = _ACTIVE[-1].exchange({"callback": {"op": "reference", "name": name,
-                                                "arguments": _ACTIVE[-1].send(dict(arguments))}})
-    if "error" in answer:
-        raise Withheld(message)
-    return decode(answer["ok"], _ACTIVE[-1].handle, rebuild=True)
+    return value
+
+
+def _worked_example(name, arguments):
+    """``name(**arguments)`` computed by the grader for a worked example, or ``_UNSERVED``."""
+    import os
+    import socket
+
+    path = os.environ.get(REFERENCE_SOCKET)
+    if not path:
+        return _UNSERVED
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        sock.connect(path)
+    except OSError:
+        sock.close()
+        return _UNSERVED
+
+    def ask(text):
+        send_frame(sock, text)
+        return recv_frame(sock)
+
+    agent = _Kernel(sys.modules["__main__"].__dict__, ask, rebuildable=True)
+    _ACTIVE.append(agent)
+    try:
+        answer = agent.exchange({"callback": {"op": "reference", "name": name, "arguments": agent.send(arguments)}})
+        if "ok" not in answer:
+            return _UNSERVED
+        value = decode(answer["ok"], agent.handle, rebuild=True)
+    except (ChannelError, OSError, _End):
+        return _UNSERVED
+    finally:
+        _ACTIVE.remove(agent)
+        sock.close()
+    if name not in _NOTED:
+        _NOTED.add(name)
+        print(f"[grading] {name}, which you write in this lecture, is computed by the grader for this worked example")
+    return value
 
 
 class Handle:
@@ -296,8 +343,9 @@ class _End(Exception):
 class _Kernel:
     """The kernel's end: notebook objects by handle, calls into the grader's callables."""
 
-    def __init__(self, namespace, ask):
+    def __init__(self, namespace, ask, rebuildable=False):
         self.namespace, self.ask, self.objects, self.bound = namespace, ask, {}, []
+        self.rebuildable = rebuildable     # package objects sent by their state (to a worked example's peer)
 
     def keep(self, obj):
         self.objects[id(obj)] = obj
@@ -309,7 +357,7 @@ class _Kernel:
         return self.objects[int(tag["id"])]
 
     def send(self, value):
-        return encode(value, self.keep, "kernel")
+        return encode(value, self.keep, "kernel", rebuildable=self.rebuildable)
 
     def exchange(self, message):
         """Send ``message`` (a dict) in a prompt; serve requests until an answer comes back."""

@@ -46,7 +46,7 @@ import tempfile
 from pathlib import Path
 
 from jupyter_client.manager import AsyncKernelManager
-from traitlets import Bool, Integer, Unicode
+from traitlets import Bool, Dict, Integer, Unicode
 
 __all__ = ["SandboxedKernelManager", "GRADER_USER", "SandboxUnavailable", "check", "grader_user",
            "INSTALL_HELP"]
@@ -189,6 +189,7 @@ class SandboxedKernelManager(AsyncKernelManager):
     file_size = Integer(64 * 1024**2, help="bytes per file the kernel writes (hard limit)").tag(config=True)
     cpu_seconds = Integer(900, help="CPU seconds per kernel (hard limit)").tag(config=True)
     tmp_size = Integer(256 * 1024**2, help="bytes of the kernel's private /tmp").tag(config=True)
+    kernel_env = Dict(help="more environment variables for the kernel (the grader's worked-example socket)")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -228,13 +229,13 @@ class SandboxedKernelManager(AsyncKernelManager):
         else:
             python_path = [str(Path(self.package).parent)] if self.package else []
         if not self.sandbox:
-            return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg"}
+            return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg", **self.kernel_env}
         keep = {k: env[k] for k in ("LANG", "LC_ALL", "TZ", "NBGRADER_EXECUTION", "TSIDEDU_HEADLESS") if k in env}
         path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
         return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "USER": self.user, "LOGNAME": self.user,
                 "PYTHONPATH": os.pathsep.join(python_path),
                 "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg", "MPLCONFIGDIR": f"{SANDBOX_HOME}/matplotlib",
-                "IPYTHONDIR": f"{SANDBOX_HOME}/ipython"}
+                "IPYTHONDIR": f"{SANDBOX_HOME}/ipython", **self.kernel_env}
 
     async def _async_interrupt_kernel(self):
         """Interrupt over the control channel (a signal would reach bwrap, not the kernel)."""

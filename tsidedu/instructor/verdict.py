@@ -38,9 +38,11 @@ import importlib.util
 import io
 import json
 import os
+import select
 import symtable
 import sys
 import tempfile
+import threading
 import time
 
 import zmq
@@ -48,7 +50,17 @@ from jupyter_client.blocking import BlockingKernelClient
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import OverwriteCells
 
-from tsidedu.grading.channel import ChannelError, Handle, _constant, _error, decode, encode, recv_frame, send_frame
+from tsidedu.grading.channel import (
+    REFERENCE_SOCKET,
+    ChannelError,
+    Handle,
+    _constant,
+    _error,
+    decode,
+    encode,
+    recv_frame,
+    send_frame,
+)
 
 try:                                              # where the sandbox helper keeps it
     from tsidedu.instructor.execute import RobustExecute
@@ -152,12 +164,16 @@ class KernelPeer:
         self.kc = BlockingKernelClient()
         self.kc.load_connection_info(connection_info)
         self.kc.start_channels()
-        self.deadline, self.callbacks, self.pending, self.msg_id = deadline, {}, None, None
         self.poller = zmq.Poller()
         self.poller.register(self.kc.stdin_channel.socket, zmq.POLLIN)
         self.poller.register(self.kc.shell_channel.socket, zmq.POLLIN)
-        self.listener, self.conn, self.calls = _listen(workdir) if workdir else (None, None), None, 0
-        self.grant = set()           # withheld references this test cell may have computed here
+        self._conversation(deadline, _listen(workdir) if workdir else (None, None), None)
+
+    def _conversation(self, deadline, listener, conn):
+        self.deadline, self.callbacks, self.pending, self.msg_id = deadline, {}, None, None
+        self.listener, self.conn, self.calls = listener, conn, 0
+        self.grant = set()           # withheld references this conversation may have computed here
+        self.rebuild = False         # accept package objects the kernel describes by their state
 
     # -- the conversation -------------------------------------------------------------------
     def start(self):
@@ -183,6 +199,21 @@ class KernelPeer:
             return self.drain()
         finally:
             self.close()
+
+    def settle(self, seconds):
+        """After an interrupt: end the kernel's loop; whether its reply came within ``seconds``."""
+        if self.conn is not None:
+            with contextlib.suppress(OSError):
+                self.conn.shutdown(2)                 # a loop waiting for the grader ends (channel closed)
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            try:
+                reply = self.kc.get_shell_msg(timeout=left)
+            except Exception:                     # noqa: BLE001 - queue.Empty: no reply in time
+                return False
+            if reply["parent_header"].get("msg_id") == self.msg_id:
+                return True
+        return False
 
     def close(self):
         self.kc.stop_channels()
@@ -257,17 +288,18 @@ class KernelPeer:
             raise ChannelError("the kernel answered with something that is not the channel's data")
         if "error" in reply:
             raise _kernel_exception(reply["error"] if isinstance(reply["error"], dict) else {})
-        return decode(reply.get("ok"), self.handle)
+        return decode(reply.get("ok"), self.handle, rebuild=self.rebuild)
 
     def answer(self, request):
         """Run a callback of the kernel on a grader object (a reference policy, a robot)."""
         try:
             if request["op"] == "reference":
-                arguments = decode(request["arguments"], self.handle)
+                arguments = decode(request["arguments"], self.handle, rebuild=self.rebuild)
                 return {"ok": self.send(self.reference(str(request["name"]), arguments))}
             target = self.callbacks[int(request["target"])]
             if request["op"] == "call":
-                value = target(*decode(request["args"], self.handle), **decode(request["kwargs"], self.handle))
+                args = decode(request["args"], self.handle, rebuild=self.rebuild)
+                value = target(*args, **decode(request["kwargs"], self.handle, rebuild=self.rebuild))
             elif request["op"] == "getattr" and not str(request["name"]).startswith("_"):
                 value = getattr(target, str(request["name"]))
             else:
@@ -348,6 +380,83 @@ class KernelPeer:
         return "".join(chunks)
 
 
+class ReferencePeer(KernelPeer):
+    """The grader's end of one conversation a worked example's withheld call opens (a unix socket).
+
+    The kernel's :func:`tsidedu.grading.channel.withheld` connects, asks for one reference and
+    answers the calls it makes into the notebook (a V(q, v), a robot) until the value is back.
+    """
+
+    def __init__(self, conn, deadline, grant):
+        self.kc = None
+        self._conversation(deadline, (None, None), conn)
+        self.grant, self.rebuild = set(grant), True       # a worked example's objects: rebuilt here, used for it
+
+    def serve(self):
+        """Answer the kernel's one request for a reference (through its callbacks)."""
+        first = self.prompt()
+        if "callback" not in first or not isinstance(first["callback"], dict) \
+                or first["callback"].get("op") != "reference":
+            raise ChannelError("a worked example's connection must ask for a reference")
+        self.reply(self.answer(first["callback"]))
+
+    def wait(self, source):
+        left = self.deadline - time.monotonic()
+        if left <= 0 or not select.select([source], [], [], left)[0]:
+            raise TimeoutError("the worked example was still running after the time limit")
+
+    def close(self):
+        self.conn.close()
+
+
+class WorkedExamples:
+    """Withheld references computed in the grader for a lecture's worked examples.
+
+    While a cell that is neither an answer nor a test runs (:meth:`open`), a withheld function
+    it calls is computed here from the arguments the kernel sends (plain data; anything else
+    stays in the kernel and is called back), so a worked example shows what it shows in the
+    lab. Answer and test cells get nothing from here. ``names``: the dotted names withheld.
+    """
+
+    def __init__(self, workdir, names):
+        self.listener, self.path = _listen(workdir)
+        self.names, self.deadline = set(names), 0.0
+        self._open, self._stop = threading.Event(), threading.Event()
+        self._thread = threading.Thread(target=self._run, name="tsidedu-worked-examples", daemon=True)
+        if self.listener is not None:
+            self._thread.start()
+
+    @contextlib.contextmanager
+    def open(self, timeout):
+        """Serve the references during a ``with`` block of at most ``timeout`` seconds."""
+        self.deadline = time.monotonic() + timeout
+        self._open.set()
+        try:
+            yield
+        finally:
+            self._open.clear()
+
+    def _run(self):
+        while not self._stop.is_set():
+            if not select.select([self.listener], [], [], 0.2)[0]:
+                continue
+            with contextlib.suppress(OSError):
+                conn, _ = self.listener.accept()
+                with contextlib.closing(conn):
+                    if self._open.is_set():
+                        with contextlib.suppress(ChannelError, TimeoutError, OSError, ValueError, KeyError):
+                            ReferencePeer(conn, self.deadline, self.names).serve()
+
+    def close(self):
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        if self.listener is not None:
+            self.listener.close()
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+
+
 def _split(name):
     """("tsidedu.control", "task_inertia") of "tsidedu.control.task_inertia" (classes are capitalised)."""
     parts = name.split(".")
@@ -419,23 +528,36 @@ class VerdictExecute(RobustExecute):
         lecture = ((resources or {}).get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
         with tempfile.TemporaryDirectory(prefix="tsidedu-withheld-") as tmp:
             os.chmod(tmp, 0o755)                  # readable by the sandbox's user, written by no one else
-            self._package = None
+            self._package = self._worked = None
             if lecture in withhold.lectures():
                 self._package = withhold.prepare_package(lecture, tmp)
+                names = {f"{m}.{n}" for m, ns in withhold.withheld(lecture).items() for n in ns}
+                self._worked = WorkedExamples(workdir, names) if names else None
             else:
                 self.log.warning("no test cells of %r in %s: its references are NOT withheld from the kernel",
                                  lecture, withhold.SOLUTIONS)
-            return super().preprocess(nb, resources, km)
+            try:
+                return super().preprocess(nb, resources, km)
+            finally:
+                if self._worked is not None:
+                    self._worked.close()
 
     def create_kernel_manager(self):
         km = super().create_kernel_manager()
         if getattr(self, "_package", None) is not None and km.has_trait("package"):
             km.package = str(self._package)
+        worked = getattr(self, "_worked", None)
+        if worked is not None and worked.path is not None and km.has_trait("kernel_env"):
+            km.kernel_env = {REFERENCE_SOCKET: worked.path}
         return km
 
     def preprocess_cell(self, cell, resources, index):
         if not is_test_cell(cell):
-            return super().preprocess_cell(cell, resources, index)
+            worked = getattr(self, "_worked", None)
+            if worked is None or cell.get("metadata", {}).get("nbgrader", {}).get("solution"):
+                return super().preprocess_cell(cell, resources, index)
+            with worked.open(self.timeout if self.timeout and self.timeout > 0 else 3600):
+                return super().preprocess_cell(cell, resources, index)
         workdir = (self.resources.get("metadata") or {}).get("path") or os.getcwd()
         lecture = (self.resources.get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
         cell.outputs = run_test_cell(cell.source, self.km.get_connection_info(session=False),
@@ -443,10 +565,18 @@ class VerdictExecute(RobustExecute):
                                      lecture=lecture, grade_id=cell.metadata.get("nbgrader", {}).get("grade_id", ""))
         return cell, self.resources
 
-    def _after_timeout(self):
-        """A test that timed out leaves the kernel inside the student's code: restart it."""
-        self.log.warning("a test cell timed out in the student's code: restarting the kernel")
-        self._restart()
+    def _after_timeout(self, peer):
+        """A test that timed out leaves the kernel inside the student's code: interrupt it.
+
+        The notebook's state survives for the next cells, as after an answer cell's timeout;
+        a kernel that ignores the interrupt is killed and restarted.
+        """
+        from jupyter_core.utils import run_sync
+
+        run_sync(self.km.interrupt_kernel)()
+        if not peer.settle(10.0):
+            self.log.warning("a test cell timed out and the kernel ignored the interrupt: restarting it")
+            self._restart()
 
 
 class OverwriteKnownCells(OverwriteCells):
@@ -494,8 +624,10 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
         outputs.append(_error_output(type(exc).__name__, str(exc), exc))
     finally:
         if timed_out and restart is not None:
-            peer.close()
-            restart()
+            try:
+                restart(peer)
+            finally:
+                peer.close()
         else:
             with contextlib.suppress(Exception):
                 kernel_text = peer.stop()
