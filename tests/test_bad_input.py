@@ -790,7 +790,8 @@ _SLIDER_BAD = {"str": "abc", "three_strings": ("a", "b", "c"), "value_outside": 
 for _qual, _make in (("viz.widgets.gain_sliders", viz.gain_sliders),
                      ("viz.widgets.GainSliders", viz_widgets.GainSliders)):
     case(_qual, _make, simulate_fn=fn(lambda wn: wn), plot_fn=Arg(None, {"not_callable": 3.0}),
-         viewer=Arg(None, {"str": "abc", "number": 3.0}), wn=Arg((20.0, 1.0, 100.0), _SLIDER_BAD))
+         viewer=Arg(None, {"str": "abc", "number": 3.0}), labels=Arg(None, {"str": "abc", "number_label": {"wn": 3.0}}),
+         wn=Arg((20.0, 1.0, 100.0), _SLIDER_BAD))
 
 
 # ================================================================== grading

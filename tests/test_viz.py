@@ -362,6 +362,9 @@ def test_gain_sliders_resimulate_and_replay(monkeypatch, arm2r):
     assert "application/vnd.jupyter.widget-view+json" in panel._repr_mimebundle_()
     with pytest.raises(ValueError, match="wn"):
         viz.gain_sliders(simulate_fn, wn=(200.0, 1.0, 100.0))
+    labelled = viz.gain_sliders(lambda F_d, wn: _log(arm2r, T=0.1), labels={"F_d": "F_d [N]"},
+                                F_d=(20.0, 5.0, 60.0), wn=(20.0, 1.0, 100.0))
+    assert [sl.description for sl in labelled.sliders.values()] == ["F_d [N]", "ω_n [rad/s]"]   # given, default
     monkeypatch.setenv("NBGRADER_EXECUTION", "autograde")         # grading: no simulation up front
     graded = viz.gain_sliders(simulate_fn, wn=(20.0, 1.0, 100.0), zeta=(1.0, 0.1, 3.0),
                               tau_limit=(300.0, 10.0, 500.0))

@@ -27,7 +27,8 @@ class GainSliders:
     ``viewer.play(log)`` and ``plot_fn(log)`` (a Figure shown below the sliders).
 
     ``sliders`` maps names to ipywidgets ``FloatSlider`` (``continuous_update=False``: one
-    re-simulation when a slider is released, not one per drag step; labels with units);
+    re-simulation when a slider is released, not one per drag step); ``labels`` maps names
+    to the text shown, with units (``{"F_d": "F_d [N]"}``; default :data:`LABELS`, else the name);
     ``log`` is the last result, ``widget`` the ``HBox`` shown in the notebook -- the sliders
     in a column beside the plots, with the live 3-D view under them, at most 800 px tall
     (the object displays as it).
@@ -37,7 +38,7 @@ class GainSliders:
     the sliders are plain :class:`Setting` values and the panel displays as a line saying so.
     """
 
-    def __init__(self, simulate_fn, viewer=None, plot_fn=None, **ranges):
+    def __init__(self, simulate_fn, viewer=None, plot_fn=None, labels=None, **ranges):
         if not callable(simulate_fn):
             raise ValueError(f"simulate_fn must be callable (**values) -> log, got {type(simulate_fn).__name__}")
         if plot_fn is not None and not callable(plot_fn):
@@ -48,7 +49,10 @@ class GainSliders:
         ranges = {k: v for k, v in (ranges or DEFAULT_RANGES).items() if v is not None}
         if not ranges:
             raise ValueError("give at least one slider range, e.g. wn=(20, 1, 100)")
+        if labels is not None and not (isinstance(labels, dict) and all(isinstance(v, str) for v in labels.values())):
+            raise ValueError(f"labels must be None or a dict name -> text, got {labels!r}")
         self.simulate_fn, self.viewer, self.plot_fn = simulate_fn, viewer, plot_fn
+        self.labels = {name: {**LABELS, **(labels or {})}.get(name, name) for name in ranges}
         self.log = None
         self.error = None
         self.live = not headless()
@@ -59,7 +63,7 @@ class GainSliders:
             return
         import ipywidgets as w
 
-        self.sliders = {name: self._slider(w, name, spec) for name, spec in ranges.items()}
+        self.sliders = {name: self._slider(w, self.labels[name], name, spec) for name, spec in ranges.items()}
         self.status = w.HTML(layout=w.Layout(width=SLIDER_WIDTH))
         self.output = w.Output(layout=w.Layout(flex="1 1 auto", max_height=PANEL_HEIGHT, overflow="auto"))
         column = [*self.sliders.values(), self.status]
@@ -73,9 +77,9 @@ class GainSliders:
         self.update()
 
     @staticmethod
-    def _slider(w, name, spec):
+    def _slider(w, label, name, spec):
         value, lo, hi, step = _spec(name, spec)
-        return w.FloatSlider(value=value, min=lo, max=hi, step=step, description=LABELS.get(name, name),
+        return w.FloatSlider(value=value, min=lo, max=hi, step=step, description=label,
                              continuous_update=False, readout_format=".3g",
                              style={"description_width": LABEL_WIDTH}, layout=w.Layout(width=SLIDER_WIDTH))
 
@@ -95,7 +99,7 @@ class GainSliders:
             return
         if not self.live:
             return
-        self.status.value = ", ".join(f"{LABELS.get(k, k)} = {v:.4g}" for k, v in self.values.items())
+        self.status.value = ", ".join(f"{self.labels[k]} = {v:.4g}" for k, v in self.values.items())
         if self.viewer is not None:
             self.viewer.play(self.log, wait=False)
         if self.plot_fn is not None:
@@ -113,7 +117,7 @@ class GainSliders:
 
     def _repr_mimebundle_(self, **kwargs):
         if not self.live:
-            names = ", ".join(LABELS.get(k, k) for k in self.sliders)
+            names = ", ".join(self.labels[k] for k in self.sliders)
             return {"text/plain": f"[sliders {names}: live in JupyterLab, not shown while grading or headless]"}
         return self.widget._repr_mimebundle_(**kwargs)
 
@@ -148,11 +152,12 @@ def _spec(name, spec):
     return value, lo, hi, step
 
 
-def gain_sliders(simulate_fn, viewer=None, plot_fn=None, **ranges):
+def gain_sliders(simulate_fn, viewer=None, plot_fn=None, labels=None, **ranges):
     """Sliders for ω_n, ζ, model error and torque limit (or any keyword of ``simulate_fn``) that
     re-simulate and replay on change (Module 7: gains from ω_n and ζ, Kp = ω_n², Kd = 2 ζ ω_n).
 
     ``ranges`` maps each keyword of ``simulate_fn`` to ``(value, min, max[, step])``
-    (default :data:`DEFAULT_RANGES`); returns a :class:`GainSliders`, which displays as its widget.
+    (default :data:`DEFAULT_RANGES`) and ``labels`` names to the text shown, with units (default
+    :data:`LABELS`); returns a :class:`GainSliders`, which displays as its widget.
     """
-    return GainSliders(simulate_fn, viewer, plot_fn, **ranges)
+    return GainSliders(simulate_fn, viewer, plot_fn, labels, **ranges)
