@@ -42,7 +42,10 @@ while the functions under test run, so a correct answer that warns keeps its poi
 """
 from tsidedu.grading.behaviour import check_limits, check_tracking
 from tsidedu.grading.checks import check_constraint_rows, check_function, check_threshold, check_value
+from tsidedu.grading.display import show_checks_briefly
 from tsidedu.grading.inputs import random_inputs, random_spd, random_state
 
 __all__ = ["random_state", "random_inputs", "random_spd", "check_function", "check_value",
            "check_threshold", "check_constraint_rows", "check_tracking", "check_limits"]
+
+show_checks_briefly()  # inside IPython a failed check shows its message, not a traceback (.display)
