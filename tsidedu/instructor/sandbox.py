@@ -245,6 +245,9 @@ class SandboxedKernelManager(AsyncKernelManager):
         else:
             await super()._async_interrupt_kernel()
 
+    # AsyncKernelManager binds interrupt_kernel to KernelManager's function, not to an override
+    interrupt_kernel = _async_interrupt_kernel
+
     async def _async_cleanup_resources(self, restart=False):
         await super()._async_cleanup_resources(restart=restart)
         if not restart and self._socket_dir is not None:

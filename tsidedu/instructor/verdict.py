@@ -174,6 +174,7 @@ class KernelPeer:
         self.listener, self.conn, self.calls = listener, conn, 0
         self.grant = set()           # withheld references this conversation may have computed here
         self.rebuild = False         # accept package objects the kernel describes by their state
+        self.expired = False         # the deadline passed while waiting for the kernel
 
     # -- the conversation -------------------------------------------------------------------
     def start(self):
@@ -258,6 +259,7 @@ class KernelPeer:
         while True:
             left = self.deadline - time.monotonic()
             if left <= 0:
+                self.expired = True
                 raise TimeoutError("the test was still running after the time limit (an infinite loop?)")
             events = dict(self.poller.poll(min(left, 1.0) * 1000))
             if key in events:
@@ -606,7 +608,7 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
     peer = KernelPeer(connection_info, time.monotonic() + timeout, workdir)
     if lecture:
         peer.grant = _grantable(lecture, source, grade_id)
-    stdout, outputs, kernel_text, timed_out = io.StringIO(), [], "", False
+    stdout, outputs, kernel_text = io.StringIO(), [], ""
     try:
         peer.start()
         namespace = {"__name__": "__main__", "__builtins__": builtins}
@@ -615,17 +617,19 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
             result = _execute(source, namespace)
         if result is not None:
             outputs.append(new_output("execute_result", data={"text/plain": repr(result)}, execution_count=None))
-    except TimeoutError as exc:
-        timed_out = True
-        outputs.append(_error_output("CellTimeoutError", str(exc)))
+    except TimeoutError:
+        pass                                      # said below, whoever caught it first
     except ChannelError as exc:
         outputs.append(_error_output("GradingChannelError", str(exc)))
     except Exception as exc:                      # noqa: BLE001 - the test failed: its message
         outputs.append(_error_output(type(exc).__name__, str(exc), exc))
     finally:
-        if timed_out and restart is not None:
+        if peer.expired:                          # the student's code ran past the limit (a check may have caught it)
+            why = f"the cell was still running after the time limit ({timeout:g} s): an endless loop?"
+            outputs = [_error_output("CellTimeoutError", why + " The kernel was interrupted")]
             try:
-                restart(peer)
+                if restart is not None:
+                    restart(peer)
             finally:
                 peer.close()
         else:

@@ -1,0 +1,51 @@
+"""The sandboxed kernel manager itself: an interrupt reaches the kernel inside bubblewrap.
+
+(The whole grading sandbox is attacked through the real pipeline in tests/test_adversarial.py.)
+"""
+import time
+
+import pytest
+from jupyter_client.blocking import BlockingKernelClient
+from jupyter_core.utils import run_sync
+
+from tsidedu.instructor import sandbox
+
+
+@pytest.fixture
+def kernel(tmp_path):
+    try:
+        sandbox.check()
+    except sandbox.SandboxUnavailable as exc:
+        pytest.skip(f"no sandbox here: {exc}")
+    tmp_path.chmod(0o777)
+    km = sandbox.SandboxedKernelManager(kernel_name="python3")
+    run_sync(km.start_kernel)(cwd=str(tmp_path))
+    kc = BlockingKernelClient()
+    kc.load_connection_info(km.get_connection_info(session=False))
+    kc.start_channels()
+    try:
+        kc.wait_for_ready(timeout=60)
+        yield km, kc
+    finally:
+        kc.stop_channels()
+        run_sync(km.shutdown_kernel)(now=True)
+
+
+def reply_to(kc, msg_id, timeout):
+    end = time.monotonic() + timeout
+    while True:
+        reply = kc.get_shell_msg(timeout=max(0.0, end - time.monotonic()))
+        if reply["parent_header"].get("msg_id") == msg_id:
+            return reply["content"]
+
+
+def test_interrupt_breaks_an_endless_loop_and_keeps_the_notebook_state(kernel):
+    km, kc = kernel
+    assert reply_to(kc, kc.execute("answer = 42"), 30)["status"] == "ok"
+    loop = kc.execute("while True:\n    pass")
+    time.sleep(1.0)
+    run_sync(km.interrupt_kernel)()           # a signal would reach bwrap, not the kernel: the control channel
+    content = reply_to(kc, loop, 10)
+    assert content["status"] == "error" and content["ename"] == "KeyboardInterrupt"
+    check = kc.execute("assert answer == 42")
+    assert reply_to(kc, check, 30)["status"] == "ok"
