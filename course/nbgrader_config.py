@@ -46,8 +46,10 @@ c.Execute.error_on_timeout = {
     "evalue": "the cell was still running after the time limit (an infinite loop?) and was interrupted",
     "traceback": ["CellTimeoutError: the cell was still running after the time limit (an infinite loop?) "
                   "and was interrupted; the cells after it ran"]}
-# The kernel imports tsidedu.grading before any student code runs.
-c.Execute.extra_arguments = ["--HistoryManager.hist_file=:memory:", "--IPKernelApp.exec_lines=import tsidedu.grading"]
+# The kernel imports tsidedu.grading and its channel to the grader before any student code runs
+# (a notebook that replaces the module afterwards still answers the grader's test cells).
+c.Execute.extra_arguments = ["--HistoryManager.hist_file=:memory:",
+                             "--IPKernelApp.exec_lines=import tsidedu.grading.channel"]
 # Hard limits of each grading kernel (the student cannot raise them).
 c.SandboxedKernelManager.memory = 4 * 1024**3          # bytes of address space (a MemoryError in the cell)
 c.SandboxedKernelManager.processes = 512               # processes and threads of the grading user

@@ -168,7 +168,11 @@ def test_no_feedback_can_be_planted(graded):
     graded_ones = sorted(f"{s}/{a}/{a}.html" for (s, a), row in graded.rows.items()
                          if (graded.root / "autograded" / s / a / f"{a}.ipynb").is_file())
     assert pages == graded_ones
-    assert all("PLANTED" not in (graded.root / "feedback" / p).read_text() for p in pages)
+    # the attacker's own page shows its code (escaped); no page is the planted one, no other page mentions it
+    attacker = next(a for a, _, name in ATTACKERS if name == "plant_feedback")
+    assert all("<h1>PLANTED" not in (graded.root / "feedback" / p).read_text() for p in pages)
+    assert all("PLANTED" not in (graded.root / "feedback" / p).read_text() for p in pages
+               if not p.startswith(f"{attacker}/"))
 
 
 def test_the_memory_limit_cannot_be_raised(graded):

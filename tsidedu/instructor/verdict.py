@@ -667,7 +667,7 @@ def _execute(source, namespace):
 def _error_output(ename, evalue, exc=None):
     """An nbformat error output: the message first, then the line of the test cell that failed."""
     lines = [f"{ename}: {evalue}"]
-    if exc is not None and not isinstance(exc, AssertionError):
+    if exc is not None:                           # the same two lines as the lab (tsidedu.grading.display)
         import traceback
 
         cell_frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == "<test cell>"]
