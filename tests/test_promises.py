@@ -12,7 +12,8 @@ graded test cell of every solution notebook this reads, from the part after
 
 and asserts that each one is stated: by the exercise's markdown (the cells since the previous
 test cell), written as ``rtol=1e-8`` and ``name in [low, high]`` (several names may share one
-range: "`v0`, `vf` in [-60, 60]"), or by the visible part of the same test cell. A hidden
+range: "`v0`, `vf` in [-60, 60]"; LaTeX as the student reads it, ``$\\theta$ in $[-2\\pi, 2\\pi]$``,
+``$[10^{-4}, 3\\cdot 10^{-3}]$``, "30 %"), or by the visible part of the same test cell. A hidden
 tolerance must be at least the smallest stated one of its kind, a named range must lie
 inside a stated range of that name, and an unnamed range's end points must be numbers the
 markdown or the visible test states.
@@ -36,14 +37,6 @@ BEGIN, END = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
 DEFAULTS = {"check_function": {"rtol": 1e-6, "atol": 1e-8}, "check_value": {"rtol": 1e-6, "atol": 1e-8},
             "check_threshold": {"margin": 0.02}}
 
-# Lectures whose markdown does not state every hidden range in the form this check reads
-# (`name` in [low, high]): 02 and 03 write most of them in LaTeX ($\theta$ in $[-2\pi, 2\pi]$), and
-# 03's exercises 2, 3 and 5 draw arm masses and lengths the text only calls "random".
-NOT_YET = {
-    "02_second_order": "02_second_order: ranges of F stated in LaTeX only; the draw bound 0.3 of exercise 4 unstated",
-    "03_lyapunov": "03_lyapunov: ranges stated in LaTeX only, the 2R masses and lengths of exercises 2, 3, 4 and 5 "
-                   "unstated",
-}
 
 _NUMBER = r"[-−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+−]?\d+)?"
 _TOKEN = rf"(?:{_NUMBER}|[-−]?\\pi|[-−]?π)"
@@ -87,8 +80,24 @@ def _value(token):
     return float(token)
 
 
+def plain(text):
+    """The markdown as a student reads it: LaTeX numbers, names and intervals as plain text.
+
+    ``$J$`` and ``$\\theta$`` become `` `J` `` and `` `theta` ``, ``$[10^{-4}, 3\\cdot 10^{-3}]$`` becomes
+    ``[1e-4, 3e-3]``, ``2\\pi`` a number, and a percentage also states its fraction (``30 %`` states 0.3).
+    """
+    text = re.sub(rf"({_NUMBER})\s*\\(?:cdot|times)\s*10\^\{{?([-−]?\d+)\}}?", r"\1e\2", text)
+    text = re.sub(r"(?<![\d.])10\^\{?([-−]?\d+)\}?", r"1e\1", text)
+    text = re.sub(r"(?<![\w.])(\d+\.?\d*)\s*\\pi", lambda m: repr(float(m.group(1)) * math.pi), text)
+    text = re.sub(r"\$\\?([A-Za-z]\w*)\$", r"`\1`", text)
+    text = re.sub(r"\$(\[[^$\]]*\])\$", r"\1", text)
+    percents = [float(x.replace("−", "-")) / 100.0 for x in re.findall(rf"({_NUMBER})\s*(?:\\,)?\s*\\?%", text)]
+    return text + "".join(f" {x!r}" for x in percents)
+
+
 def stated_in_markdown(text):
     """The promises a markdown text states: ``rtol=...``, ``name in [a, b]`` and every number."""
+    text = plain(text)
     out = Promises()
     for kind, number in re.findall(rf"\b(rtol|atol|margin)\s*=\s*({_NUMBER})", text):
         out.add_tolerance(kind, _value(number))
@@ -264,13 +273,7 @@ def notebook_report(nb):
     return report
 
 
-def _param(path):
-    lecture = path.parent.name
-    marks = [pytest.mark.xfail(reason=NOT_YET[lecture], strict=False)] if lecture in NOT_YET else []
-    return pytest.param(path, id=lecture, marks=marks)
-
-
-@pytest.mark.parametrize("path", [_param(p) for p in SOLUTIONS])
+@pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.parent.name)
 def test_hidden_tests_stay_within_what_the_notebook_states(path):
     report = notebook_report(nbformat.read(path, as_version=4))
     assert report == {}, "\n".join(f"{gid}: {why}" for gid, items in report.items() for why in items)
