@@ -470,6 +470,8 @@ case("lecture.limits_for", lecture.limits_for,
      robot=robot(ARM), reference=fn(trajectory.quintic([0.0, 0.0], [1.0, 0.5], 1.0)), T=pos(1.0),
      fraction=real(0.5), samples=pos(11))
 case("viz.arm.draw_arm", lambda **kw: draw_arm(plt.gca(), **kw), robot=robot(ARM), q=vec(Q))
+case("sim.SimLog.every", lambda **kw: LOG.every(**kw),
+     k=Arg(2, {"zero": 0, "negative": -1, "float": 2.5, "bool": True, "str": "abc", "none": None}))
 case("sim.torque_limits", sim.torque_limits,
      ("inverted_pair", {"tau_limits": ([1.0, 1.0], [-1.0, -1.0])}, Raises("tau_min")),
      ("negative", {"tau_limits": [-1.0, 1.0]}, Raises("tau_min")),

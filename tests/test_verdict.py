@@ -10,6 +10,7 @@ import contextlib
 import csv
 import io
 import json
+import re
 import shutil
 from pathlib import Path
 from types import SimpleNamespace
@@ -324,7 +325,8 @@ def test_each_student_scores_exactly_what_was_solved(graded, student):
 def test_a_withheld_reference_says_so_in_the_first_line(graded):
     out = _cells(graded, "t01_calls_reference", "01_dc_motor")["dc_zoh"].outputs
     error = next(o for o in out if o.output_type == "error")
-    assert error.traceback == [f"AssertionError: {error.evalue}"]
+    assert error.traceback[0] == f"AssertionError: {error.evalue}" and len(error.traceback) == 2
+    assert re.fullmatch(r"\(in the test cell, line \d+\)", error.traceback[1])       # where, as in the lab
     assert error.evalue.startswith("zoh raised Withheld: ") or "not available while grading 01_dc_motor" in error.evalue
     assert "write it yourself" in error.evalue
 
