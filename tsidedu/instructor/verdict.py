@@ -533,7 +533,7 @@ class VerdictExecute(RobustExecute):
             self._package = self._worked = None
             if lecture in withhold.lectures():
                 self._package = withhold.prepare_package(lecture, tmp)
-                names = {f"{m}.{n}" for m, ns in withhold.withheld(lecture).items() for n in ns}
+                names = withhold.withheld_names(lecture)
                 self._worked = WorkedExamples(workdir, names) if names else None
             else:
                 self.log.warning("no test cells of %r in %s: its references are NOT withheld from the kernel",
@@ -645,7 +645,7 @@ def _grantable(lecture, source, grade_id=""):
     from tsidedu.instructor import withhold
 
     try:
-        names = {f"{m}.{n}" for m, ns in withhold.withheld(lecture).items() for n in ns}
+        names = withhold.withheld_names(lecture)
     except (OSError, ValueError):
         return set()
     invited = set(withhold.INVITED.get(lecture, {}).get(grade_id, ()))

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import nbformat
 
-__all__ = ["prepare_package", "references", "withheld", "lectures", "NEEDED", "THIRD_PARTY", "INVITED"]
+__all__ = ["prepare_package", "references", "withheld", "withheld_names", "lectures",
+           "NEEDED", "THIRD_PARTY", "INVITED"]
 
 PACKAGE = Path(__file__).resolve().parents[1]
 SOLUTIONS = PACKAGE.parent / "solutions"
@@ -82,6 +83,11 @@ def withheld(lecture, solutions=SOLUTIONS):
         if names:
             out[module] = names
     return out
+
+
+def withheld_names(lecture, solutions=SOLUTIONS):
+    """:func:`withheld` as dotted names (``"tsidedu.trajectory.cubic"``)."""
+    return {f"{module}.{name}" for module, names in withheld(lecture, solutions).items() for name in names}
 
 
 def _matches(name, pattern):
