@@ -23,7 +23,7 @@ test: $(STAMP)          ## lint, then the whole test suite on every core (the co
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=25
 
-test-fast: $(STAMP)     ## the library tests only (no notebooks, grading runs or browser): about 5 min on 2 cores
+test-fast: $(STAMP)     ## the library tests only (no notebooks, grading runs or browser): about 1 min on 2 cores
 	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not slow and not browser" -p no:cacheprovider
 
 lint: $(STAMP)          ## ruff on the package, tests, benchmarks and solution notebooks

@@ -979,6 +979,7 @@ _PIN_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_pinrobot_wrong_sizes_never_abort_the_interpreter():
     """A pinocchio size assertion could abort the process: run the wrong sizes in a child."""
     out = subprocess.run([sys.executable, "-c", _PIN_SCRIPT], capture_output=True, text=True, timeout=120)

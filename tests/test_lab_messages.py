@@ -69,6 +69,7 @@ def _error(cell):
     return errors[0]
 
 
+@pytest.mark.slow
 def test_a_failing_check_shows_its_message_then_the_line_and_scores_0(executed):
     with pytest.raises(AssertionError) as raised:        # the same check, in this process
         check_function(lambda Jm, Jl, n: Jm + Jl, lambda Jm, Jl, n: Jm + n**2 * Jl,
@@ -80,6 +81,7 @@ def test_a_failing_check_shows_its_message_then_the_line_and_scores_0(executed):
     assert determine_grade(executed[4]) == (1, 1)
 
 
+@pytest.mark.slow
 def test_an_untouched_stub_names_the_exercise_without_a_traceback(executed):
     error = _error(executed[2])
     assert error.ename == "NotImplementedError"
@@ -90,6 +92,7 @@ def test_an_untouched_stub_names_the_exercise_without_a_traceback(executed):
         "(in this cell, line 2)"]
 
 
+@pytest.mark.slow
 def test_the_students_own_bug_keeps_its_full_traceback(executed):
     error = _error(executed[3])
     text = strip_ansi("\n".join(error.traceback))
@@ -104,6 +107,7 @@ def test_outside_ipython_importing_the_checks_changes_nothing():
     assert get_ipython() is None and sys.excepthook is sys.__excepthook__
 
 
+@pytest.mark.slow
 def test_validate_lists_the_failing_exercises_first_and_each_error_is_its_message(tmp_path):
     """The untouched release fails every graded test; the summary names each exercise, in order."""
     notebook = tmp_path / "01_dc_motor" / "01_dc_motor.ipynb"

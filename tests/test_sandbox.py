@@ -10,6 +10,8 @@ from jupyter_core.utils import run_sync
 
 from tsidedu.instructor import sandbox
 
+pytestmark = pytest.mark.slow     # a kernel inside bubblewrap
+
 
 @pytest.fixture
 def kernel(tmp_path):

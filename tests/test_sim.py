@@ -28,7 +28,7 @@ def test_rk4_is_fourth_order_accurate(arm2r):
 
 
 def test_euler_is_first_order(arm2r):
-    ref = simulate(arm2r, zero_torque, [0.3, 0.1], [0.0, 0.0], T=0.5, dt=1e-5, method="rk4").q[-1]
+    ref = simulate(arm2r, zero_torque, [0.3, 0.1], [0.0, 0.0], T=0.5, dt=1e-4, method="rk4").q[-1]
     err = [np.abs(simulate(arm2r, zero_torque, [0.3, 0.1], [0.0, 0.0], T=0.5, dt=dt).q[-1] - ref).max()
            for dt in (2e-3, 1e-3)]
     assert 1.6 < err[0] / err[1] < 2.5

@@ -95,6 +95,7 @@ def test_the_edition_holds_what_students_need_and_nothing_of_the_instructor(buil
     assert "\nlab:" in makefile and "\ntest:" in makefile and "nbgrader validate" in makefile
 
 
+@pytest.mark.slow
 def test_the_package_of_the_edition_imports_without_the_instructor_parts(built, tmp_path):
     import subprocess
     import sys

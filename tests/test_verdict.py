@@ -307,11 +307,13 @@ def _cells(graded, student, lecture):
             if cell.metadata.get("nbgrader", {}).get("grade") and not cell.metadata.nbgrader.get("solution")}
 
 
+@pytest.mark.slow
 def test_the_class_was_graded_in_one_run(graded):
     assert graded.rc == 0, graded.out
     assert {s for s, _ in graded.rows} >= set(STUDENTS), graded.out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("student", sorted(STUDENTS))
 def test_each_student_scores_exactly_what_was_solved(graded, student):
     lecture, _, _, zero = STUDENTS[student]
@@ -322,6 +324,7 @@ def test_each_student_scores_exactly_what_was_solved(graded, student):
     assert all(got == 0 for g, (got, _) in scores.items() if g in zero)
 
 
+@pytest.mark.slow
 def test_a_withheld_reference_says_so_in_the_first_line(graded):
     out = _cells(graded, "t01_calls_reference", "01_dc_motor")["dc_zoh"].outputs
     error = next(o for o in out if o.output_type == "error")
@@ -331,12 +334,14 @@ def test_a_withheld_reference_says_so_in_the_first_line(graded):
     assert "write it yourself" in error.evalue
 
 
+@pytest.mark.slow
 def test_feedback_still_names_the_value_the_expected_value_and_the_inputs(graded):
     out = _cells(graded, "t01_transformer", "01_dc_motor")["dc_reflected_inertia"].outputs
     error = next(o for o in out if o.output_type == "error")
     assert error.evalue.startswith("J is 1 kg·m², expected ") and " at Jm=" in error.evalue
 
 
+@pytest.mark.slow
 def test_the_students_own_output_is_kept_as_stdout(graded):
     cells = _cells(graded, "h01_deprecation_warning", "01_dc_motor")
     streams = [o for o in cells["dc_reflected_inertia"].outputs if o.output_type == "stream"]
@@ -344,5 +349,6 @@ def test_the_students_own_output_is_kept_as_stdout(graded):
     assert "visible tests passed" in "".join(o.text for o in streams)
 
 
+@pytest.mark.slow
 def test_no_channel_socket_is_left_behind(graded):
     assert not list(graded.root.rglob(".tsidedu-verdict-*"))

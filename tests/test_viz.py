@@ -81,6 +81,7 @@ def test_headless_flags(monkeypatch):
     assert viz.headless()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env", [{"TSIDEDU_HEADLESS": "1", "DISPLAY": ":0"}, {}])
 def test_plots_never_block_without_display(env):
     """A GUI backend asked for (MPLBACKEND=TkAgg) gives way to Agg when headless or without a display."""
@@ -243,6 +244,7 @@ def test_html_export_is_self_contained(tmp_path, ur5):
 
 
 # ---------------------------------------------------------------- the live server
+@pytest.mark.slow
 def test_server_binds_localhost_only_and_is_reused_then_closed(arm2r):
     v = Viewer(arm2r)
     try:
