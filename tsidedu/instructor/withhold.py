@@ -19,6 +19,7 @@ dynamics), plus :data:`THIRD_PARTY`. The test cells themselves run in the grader
 from __future__ import annotations
 
 import ast
+import functools
 import importlib
 import inspect
 import shutil
@@ -64,7 +65,15 @@ def lectures(solutions=SOLUTIONS):
 
 def references(lecture, solutions=SOLUTIONS):
     """``{module: {qualified name}}`` of the package references ``lecture``'s test cells grade against."""
-    nb = nbformat.read(Path(solutions) / lecture / f"{lecture}.ipynb", as_version=4)
+    path = Path(solutions) / lecture / f"{lecture}.ipynb"
+    st = path.stat()
+    return {module: set(names) for module, names in _references(str(path), st.st_mtime_ns, st.st_size).items()}
+
+
+@functools.lru_cache(maxsize=32)
+def _references(path, mtime_ns, size):
+    """:func:`references` of the notebook at ``path`` as it is at ``mtime_ns``/``size`` (read once per version)."""
+    nb = nbformat.read(path, as_version=4)
     found = {}
     for cell in nb.cells:
         meta = cell.get("metadata", {}).get("nbgrader", {})
