@@ -131,11 +131,12 @@ def execute_submission(job):
     return result
 
 
-def run_jobs(jobs, on_result=None, workers=1, scheduler=None):
+def run_jobs(jobs, on_result=None, workers=1, scheduler=None, total=None):
     """Execute ``jobs``; call ``on_result(job, result)`` in this process as each finishes; return the results.
 
-    The one call site of a grading run. Serial here; with ``workers != 1`` or a ``scheduler``
-    address the jobs go to ``tsidedu.instructor.jobs.run_jobs(jobs, on_result, workers, scheduler)``.
+    The one call site of a grading run. ``jobs`` may be an iterator (drawn one job at a time),
+    ``total`` its length at most. Serial here; with ``workers != 1`` or a ``scheduler`` address
+    the jobs go to ``tsidedu.instructor.jobs.run_jobs(jobs, on_result, workers, scheduler, total=total)``.
     """
     if workers != 1 or scheduler:
         try:
@@ -143,7 +144,8 @@ def run_jobs(jobs, on_result=None, workers=1, scheduler=None):
         except ImportError:
             raise ValueError("--workers/--scheduler need tsidedu.instructor.jobs (parallel grading), "
                              "which this installation does not have; grade with --workers 1") from None
-        return parallel.run_jobs(jobs, on_result=on_result, workers=workers, scheduler=scheduler)
+        return parallel.run_jobs(jobs, on_result=on_result, workers=workers, scheduler=scheduler,
+                                 total=total)
     results = []
     for job in jobs:
         results.append(execute_submission(job))

@@ -6,11 +6,12 @@ On a temporary copy of the course (``submitted/`` and ``solutions/`` are only re
 2. per submission, in this process, nbgrader's ``autograde`` *sanitize* step (test cells restored
    from the gradebook, kernelspec reset, outputs cleared) makes a :class:`~tsidedu.instructor.execute.Job`;
 3. :func:`~tsidedu.instructor.execute.run_jobs` executes the jobs (serial, or ``--workers`` /
-   ``--scheduler`` through ``tsidedu.instructor.jobs``); after each one the :class:`Guard
-   <tsidedu.instructor.integrity.Guard>` checks that the package, ``solutions/``, ``submitted/``
-   and the working gradebook are bit-identical;
-4. this process alone writes the gradebook: nbgrader's ``autograde`` *record* step over the
-   executed notebooks (``SaveAutoGrades``, late penalties), ``generate_feedback``, ``export``;
+   ``--scheduler`` through ``tsidedu.instructor.jobs``), drawing each job as a worker is free;
+4. as each result comes back, this process alone writes the gradebook: nbgrader's ``autograde``
+   *record* step on that executed notebook (``SaveAutoGrades``, late penalties), then its
+   ``generate_feedback``; around each of its own writes the :class:`Guard
+   <tsidedu.instructor.integrity.Guard>` checks that the package, ``solutions/``, ``submitted/``,
+   ``autograded/`` and the working gradebook changed by nothing else; at the end ``export``;
 5. :func:`~tsidedu.instructor.integrity.cross_check` compares the job's scores, the autograded
    notebooks, the gradebook and ``grades.csv``; feedback pages are size-capped;
 6. ``autograded/``, ``feedback/``, ``gradebook.db`` and ``grades.csv`` replace those of the course.
@@ -30,6 +31,7 @@ import warnings
 from pathlib import Path
 
 import nbformat
+from tqdm import tqdm
 
 from .course import (
     execute_preprocessors,
@@ -95,7 +97,7 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
         try:
             results, failures = _grade(w, todo, kernel_package(), not unsafe_no_sandbox, workers, scheduler,
                                        watched)
-            whole_run.check("the run")
+            whole_run.check("at the end of the run")
         except IntegrityError as error:
             print(f"\nINTEGRITY CHECK FAILED: {error}")
             return 2
@@ -107,31 +109,44 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
 
 
 def _grade(w, todo, package, sandbox, workers, scheduler, watched):
-    """Sanitize, execute, record, give feedback, export, cross-check; return (submissions, failed steps)."""
+    """Sanitize, execute, record, give feedback, export, cross-check; return (submissions, failed steps).
+
+    One submission at a time flows through this process -- sanitized as the workers ask for
+    work, recorded and given its feedback page as its result comes back -- so the bookkeeping
+    overlaps with the execution of the others. The :class:`Guard` is checked before each of
+    this process's own writes and re-taken after them: a change made by anything else between
+    two of them stops the run.
+    """
     with _tool_path():
-        reports, jobs = {}, []
-        for s, a in todo:
-            job, why = _sanitize(w, s, a, package, sandbox)
-            reports[(s, a)] = Submission(s, a, why=why)
-            if job is not None:
-                jobs.append(job)
+        reports = {(s, a): Submission(s, a) for s, a in todo}
         guard = Guard({**watched, "the gradebook": w.root / "gradebook.db", "autograded/": w.autograded})
-        done = iter(range(1, len(jobs) + 1))
+        failures, done = [], iter(range(1, len(todo) + 1))
+
+        def jobs():
+            for s, a in todo:
+                with guard.writing(f"before preparing {a} / {s}"):
+                    job, reports[(s, a)].why = _sanitize(w, s, a, package, sandbox)
+                if job is not None:
+                    yield job
+                else:
+                    with tqdm.external_write_mode():
+                        print(f"[{next(done)}/{len(todo)}] {a} / {s}: NOT GRADED: {reports[(s, a)].why}", flush=True)
 
         def on_result(job, result):
-            guard.check(f"{job.student} / {job.assignment}")
+            name = f"{job.assignment} / {job.student}"
             report = reports[(job.student, job.assignment)]
             report.why, report.seconds = result.why, result.seconds
-            if not result.why:
-                _stage(w, result)
-            print(f"[{next(done)}/{len(jobs)}] {job.assignment} / {job.student}: "
+            with guard.writing(f"when the result of {name} came back"):
+                if not result.why:
+                    _stage(w, result)
+                    failures.extend(why for why in (_record(w, job.assignment, job.student),
+                                                    _feedback(w, job.assignment, job.student)) if why)
+            print(f"[{next(done)}/{len(todo)}] {name}: "
                   + (f"{sum(x[1] for x in result.scores):g}/{sum(x[2] for x in result.scores):g}"
                      if not result.why else f"NOT GRADED: {result.why}") + f" ({result.seconds:.1f} s)", flush=True)
 
-        results = {(r.student, r.assignment): r for r in run_jobs(jobs, on_result, workers, scheduler)}
-        graded = [r for r in results.values() if not r.why]
-        failures = [why for why in (_record(w, a) for a in sorted({r.assignment for r in graded})) if why]
-        failures += [why for why in (_feedback(w, a) for a in sorted({r.assignment for r in graded})) if why]
+        results = run_jobs(jobs(), on_result, workers, scheduler, total=len(todo))
+        graded = [r for r in results if not r.why]
         failures += [why for why in [_export(w)] if why]
         if not failures:
             cross_check(w, graded)
@@ -198,21 +213,23 @@ def _stage(w, result):
         shutil.copy2(stamp, target.parent / stamp.name)
 
 
-def _record(w, assignment):
-    """The record step of ``nbgrader autograde`` over ``executed/*/assignment``: scores into the gradebook."""
-    ok, log = _autograde(w, assignment, "*", CourseDirectory={"submitted_directory": EXECUTED},
+def _record(w, assignment, student):
+    """The record step of ``nbgrader autograde`` on ``executed/student/assignment``: scores into the gradebook."""
+    ok, log = _autograde(w, assignment, student, CourseDirectory={"submitted_directory": EXECUTED},
                          Autograde={"sanitize_preprocessors": [], "autograde_preprocessors": RECORD})
-    return "" if ok else f"recording the grades of {assignment}: {reason(log) or 'nbgrader autograde failed'}"
+    why = reason(log) or "nbgrader autograde failed"
+    return "" if ok else f"recording the grades of {student} / {assignment}: {why}"
 
 
-def _feedback(w, assignment):
+def _feedback(w, assignment, student):
+    """``nbgrader generate_feedback`` for one autograded submission; "" or why it failed."""
     from nbgrader.apps import NbGraderAPI
     from nbgrader.coursedir import CourseDirectory
 
     api = NbGraderAPI(coursedir=CourseDirectory(config=w.config), config=w.config)
-    out = api.generate_feedback(assignment, force=True)
+    out = api.generate_feedback(assignment, student_id=student, force=True)
     log = out.get("log", "") + out.get("error", "")
-    return "" if out["success"] else f"generate_feedback {assignment}: {reason(log)}"
+    return "" if out["success"] else f"generate_feedback {student} / {assignment}: {reason(log)}"
 
 
 def _export(w):

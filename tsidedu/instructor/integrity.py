@@ -1,8 +1,9 @@
 """The grader checks its own files: tree digests around every submission, grades cross-checked.
 
 - :class:`Guard` -- SHA-256 digests of named folders or files (the package, ``solutions/``,
-  ``submitted/``, the working gradebook, ...) taken once and compared after each submission;
-  a file is re-read only when its size, mtime, ctime or inode changed.
+  ``submitted/``, the working gradebook, ...) compared before each of the grader's own writes
+  and re-taken after it (:meth:`Guard.writing`); a file is re-read only when its size, mtime,
+  ctime or inode changed.
 - :func:`cross_check` -- the scores a job computed from the autograded cells, the scores of
   the autograded notebook nbgrader wrote, the gradebook's and ``grades.csv``'s must agree.
 
@@ -10,6 +11,7 @@ Any difference raises :class:`IntegrityError` naming the submission; the grading
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 from pathlib import Path
@@ -32,13 +34,20 @@ class Guard:
     def digests(self):
         return {label: self._digest(path) for label, path in self.paths.items()}
 
-    def check(self, submission):
-        """Raise :class:`IntegrityError` if anything changed since the snapshot, naming ``submission``."""
+    def check(self, when):
+        """Raise :class:`IntegrityError` if anything changed since the snapshot, saying ``when`` it was seen."""
         now = self.digests()
         changed = [label for label in self.paths if now[label] != self.before[label]]
         if changed:
-            raise IntegrityError(f"{', '.join(changed)} changed while {submission} was graded: "
+            raise IntegrityError(f"{', '.join(changed)} changed outside the grader (noticed {when}): "
                                  "grading stopped (the outputs of this run are not kept)")
+
+    @contextlib.contextmanager
+    def writing(self, what):
+        """Around the grader's own write: :meth:`check` (naming ``what``) first, re-take the digests after."""
+        self.check(what)
+        yield
+        self.before = self.digests()
 
     def _digest(self, path):
         files = sorted(p for p in path.rglob("*") if p.is_file() and "__pycache__" not in p.parts) \

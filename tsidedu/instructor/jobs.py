@@ -7,7 +7,9 @@ hands them to Dask's distributed scheduler -- a :class:`distributed.LocalCluster
 ``workers`` processes on this machine, or the cluster at ``scheduler``
 (``tcp://HOST:8786``, started with ``dask scheduler`` and ``dask worker``, or by
 dask-jobqueue on Slurm) -- and calls ``on_result`` in this process as each result comes
-back, so the gradebook keeps one writer.
+back, so the gradebook keeps one writer. Jobs are drawn one at a time from an iterator and
+handed out as they come, so this process prepares and records submissions while the workers
+execute others.
 
 A submission is never lost:
 
@@ -23,6 +25,7 @@ stderr) shows done/total, the rate and the time left.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 
@@ -41,17 +44,22 @@ def usable_cores():
     return len(os.sched_getaffinity(0))
 
 
-def run_jobs(jobs, on_result=None, workers=None, scheduler=None, job_timeout=JOB_TIMEOUT, progress=True):
+def run_jobs(jobs, on_result=None, workers=None, scheduler=None, job_timeout=JOB_TIMEOUT, progress=True,
+             total=None):
     """Execute ``jobs`` on Dask workers; call ``on_result(job, result)`` here as each finishes.
 
+    ``jobs`` may be an iterator: each job is handed to the cluster as soon as it is drawn, and
+    results are taken in between, so preparing the next job (nbgrader's sanitize step) and
+    recording the last result overlap with the workers' execution. ``total``: how many jobs
+    at most (for the progress bar and the number of local workers; default ``len(jobs)``).
     ``workers``: local worker processes (default: :func:`usable_cores`), ignored with a
     ``scheduler`` address. Returns the results in the order of ``jobs``.
     """
     import dask
     from distributed import Client, LocalCluster
 
-    jobs = list(jobs)
-    if not jobs:
+    total = len(jobs) if total is None else total
+    if not total:
         return []
     workers = usable_cores() if workers is None else workers
     if workers < 1:
@@ -62,35 +70,44 @@ def run_jobs(jobs, on_result=None, workers=None, scheduler=None, job_timeout=JOB
                           "distributed.logging.distributed": "error"}):
         if scheduler:
             with Client(scheduler, timeout="30s") as client:
-                return _collect(client, jobs, on_result, job_timeout, progress)
-        with LocalCluster(n_workers=min(workers, len(jobs)), threads_per_worker=1, processes=True,
+                return _collect(client, jobs, total, on_result, job_timeout, progress)
+        with LocalCluster(n_workers=min(workers, total), threads_per_worker=1, processes=True,
                           host="127.0.0.1", dashboard_address=None, memory_limit=0) as cluster, \
                 Client(cluster) as client:
-            return _collect(client, jobs, on_result, job_timeout, progress)
+            return _collect(client, jobs, total, on_result, job_timeout, progress)
 
 
-def _collect(client, jobs, on_result, job_timeout, progress):
-    """Submit every job, then hand each result to ``on_result`` once, restarting stuck workers."""
-    from distributed import as_completed
+def _collect(client, jobs, total, on_result, job_timeout, progress):
+    """Submit each job as it is drawn, hand each result to ``on_result`` once, restart stuck workers."""
+    from distributed import as_completed, wait
 
-    futures = {client.submit(execute_submission, job, key=f"grade-{i}-{job.assignment}-{job.student}",
-                             pure=False): i for i, job in enumerate(jobs)}
-    results = [None] * len(jobs)
-    started = {}
-    done = as_completed(futures)
-    bar = tqdm(total=len(jobs), unit="submission", desc="grading", disable=not progress, smoothing=0.1)
+    todo, submitted, results, started = iter(jobs), {}, [], {}
+    done = as_completed()
+    bar = tqdm(total=total, unit="submission", desc="grading", disable=not progress, smoothing=0.1)
     with bar:
-        while not done.is_empty():
+        while todo is not None or not done.is_empty():
+            job = next(todo, None) if todo is not None else None
+            if job is None and todo is not None:          # every job is out: the bar's total is now known
+                todo, bar.total = None, len(submitted)
+                bar.refresh()
+            if job is not None:
+                future = client.submit(execute_submission, job, pure=False,
+                                       key=f"grade-{len(submitted)}-{job.assignment}-{job.student}")
+                submitted[future] = (len(submitted), job)
+                results.append(None)
+                done.add(future)
             for future in done.next_batch(block=False) or ():
-                i = futures[future]
-                results[i] = _result(future, jobs[i])
+                i, finished = submitted[future]
+                results[i] = _result(future, finished)
                 if on_result is not None:
                     with tqdm.external_write_mode():
-                        on_result(jobs[i], results[i])
+                        on_result(finished, results[i])
                 bar.update()
             _restart_stuck(client, started, job_timeout)
-            if not done.is_empty() and not done.has_ready():
-                time.sleep(POLL)
+            if todo is None and not done.is_empty() and not done.has_ready():
+                waiting = [f for f, (i, _) in submitted.items() if results[i] is None]
+                with contextlib.suppress(TimeoutError):      # wake at the first result, or look again
+                    wait(waiting, timeout=POLL, return_when="FIRST_COMPLETED")
     return results
 
 
