@@ -84,11 +84,11 @@ def timed(course_dir, **how):
         for part in ("solutions", "lectures", "course"):
             shutil.copytree(course_dir.parent / part, root / part)
         start = time.perf_counter()
-        with contextlib.redirect_stdout(io.StringIO()):
+        with contextlib.redirect_stdout(io.StringIO()) as out:
             status = grade(root / "course", **how)
         seconds = time.perf_counter() - start
     if status != 0:
-        raise RuntimeError(f"grading with {how} failed (status {status})")
+        raise RuntimeError(f"grading with {how} failed (status {status}):\n{out.getvalue()[-3000:]}")
     return seconds
 
 
