@@ -1,7 +1,8 @@
 """Headless Chromium (Playwright, /usr/bin/chromium) looks at what the course shows.
 
 (a) the live meshcat page of the 2R and of the UR5 shows the arm (pixels that differ from
-    the same scene without the arm, inside the arm's projected region);
+    the same scene without the arm, inside the arm's projected region); a viewer's page
+    that a later viewer replaced says so instead of showing the other robot;
 (b) each demo's HTML recording opens from file:// with every non-file request blocked,
     needs none, carries its title and legend, its arms and tip paths fill >= 1/3 of a
     1280 x 720 frame in both dimensions, and every controller's arm moves;
@@ -136,14 +137,42 @@ def test_live_meshcat_page_shows_the_arm(context, robot_name, q, min_pixels):
         v.clear()                                                # same page, camera and grid, no arm
         page = _page(context, ("http://127.0.0.1",))
         page.goto(v.url)
-        page.wait_for_selector("canvas")
+        page.frame_locator("iframe").locator("canvas").wait_for()
         assert v.wait_for_browser(timeout=30) and v.server.clients() == 1
         empty = _shoot(page, f"meshcat-{robot_name}-empty", lambda p: True)
-        v = Viewer(robot)
+        v = Viewer(robot)                                         # a new view: its own page
         v.display(q)
+        page.goto(v.url)
+        page.frame_locator("iframe").locator("canvas").wait_for()
         _assert_arm_shown(page, f"meshcat-{robot_name}-live", empty, v, robot, [np.asarray(q)], min_pixels)
         assert page.blocked == []
         page.close()
+    finally:
+        viz.close_servers()
+
+
+def test_a_replaced_view_says_so_instead_of_showing_the_other_robot(context):
+    try:
+        first = Viewer(Planar2R())
+        page = _page(context, ("http://127.0.0.1",))
+        page.goto(first.url)
+        page.frame_locator("iframe").locator("canvas").wait_for()
+        assert page.locator(".tsidedu-replaced").is_hidden()
+        later = Viewer(PinRobot.planar2r())                       # a later cell's viewer on the same server
+        notice = page.locator(".tsidedu-replaced")
+        notice.wait_for(state="visible", timeout=10_000)
+        text = notice.inner_text()
+        page.screenshot(path=str(SHOTS / "meshcat-replaced-view.png"))
+        assert "replaced" in text and "Planar2R" in text and "planar2r" in text, text
+        assert page.locator("iframe").count() == 0                # the other robot is not drawn here
+        fresh = _page(context, ("http://127.0.0.1",))
+        fresh.goto(later.url)
+        fresh.frame_locator("iframe").locator("canvas").wait_for()
+        fresh.wait_for_timeout(2500)                              # two looks at the owner
+        assert fresh.locator(".tsidedu-replaced").is_hidden()
+        assert page.blocked == [] and fresh.blocked == []
+        page.close()
+        fresh.close()
     finally:
         viz.close_servers()
 
@@ -320,7 +349,7 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
         page.get_by_text("notebook done").wait_for(timeout=120_000)
         iframe = page.locator("iframe.tsidedu-meshcat")
         assert iframe.get_attribute("src").startswith("http://127.0.0.1:")
-        page.frame_locator("iframe.tsidedu-meshcat").locator("canvas").wait_for()
+        page.frame_locator("iframe.tsidedu-meshcat").frame_locator("iframe").locator("canvas").wait_for()
         image = page.locator(".jp-OutputArea-output img")
         image.wait_for()
         assert image.evaluate("img => img.naturalWidth") > 300           # the matplotlib PNG

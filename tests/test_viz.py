@@ -264,6 +264,27 @@ def test_server_binds_localhost_only_and_is_reused_then_closed(arm2r):
     assert server_mod._SERVERS == {}
 
 
+@pytest.mark.slow
+def test_each_viewer_has_its_own_page_which_knows_when_it_was_replaced(arm2r):
+    import requests
+
+    try:
+        first = Viewer(arm2r)
+        base = first.url.rsplit("/tsidedu/", 1)[0]
+        assert requests.get(f"{base}/tsidedu/owner", timeout=10).json() == {"view": 1, "shows": "Planar2R"}
+        later = Viewer(PinRobot.planar2r())
+        assert (first.url, later.url) == (f"{base}/tsidedu/view/1", f"{base}/tsidedu/view/2")
+        assert requests.get(f"{base}/tsidedu/owner", timeout=10).json() == {"view": 2, "shows": "planar2r"}
+        page = requests.get(first.url, timeout=10)
+        assert page.status_code == 200 and "const view = 1, shows = \"Planar2R\";" in page.text
+        assert '<iframe src="/static/"' in page.text                 # the scene, until replaced
+        assert requests.get(f"{base}/tsidedu/view/3", timeout=10).status_code == 404
+        with pytest.raises(ValueError, match="label must be a non-empty name"):
+            first.server.claim("")
+    finally:
+        viz.close_servers()
+
+
 # ---------------------------------------------------------------- plots
 def test_torque_plot_shades_limits(arm2r):
     log = _log(arm2r, T=0.2)

@@ -95,6 +95,7 @@ class Viewer:
         self.title, self.caption, self.legend = None, None, []
         self.q = q0
         self.failed_meshes = []
+        self.view = self.server.claim(getattr(robot, "name", type(robot).__name__)) if self.live else None
         self.vis[ROOT].delete()
         self._skeleton = _Skeleton(robot, self.q, COLORS["link"])
         use_meshes = geometry == "meshes" or (geometry == "auto" and _has_meshes(robot))
@@ -121,8 +122,10 @@ class Viewer:
 
     @property
     def url(self):
-        """The page to open in a browser (None without a server)."""
-        return self.server.url if self.live else None
+        """This viewer's page (None without a server): the scene, or, once a later viewer has
+        taken the server over, a notice saying so (:meth:`MeshcatServer.claim
+        <tsidedu.viz.server.MeshcatServer.claim>`)."""
+        return self.view
 
     def _q(self, q):
         return as_vector(q, "q", self.robot.nq)

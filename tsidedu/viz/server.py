@@ -18,6 +18,7 @@ import atexit
 import contextlib
 import functools
 import io
+import json
 import os
 import subprocess
 import sys
@@ -121,6 +122,20 @@ class MeshcatServer:
             time.sleep(0.2)
         return True
 
+    def claim(self, label):
+        """A new view for a viewer of ``label`` that takes over the scene; returns the view's page.
+
+        The page (``/tsidedu/view/N`` on this server) shows the scene while this claim is the
+        last one; once a later viewer claims the server it says so (naming that viewer's
+        robot) instead of showing another robot.
+        """
+        if not isinstance(label, str) or not label:
+            raise ValueError(f"label must be a non-empty name of what the view shows, got {label!r}")
+        socket = self.visualizer.window.zmq_socket
+        socket.send_multipart([b"claim", label.encode()])
+        view = int(socket.recv())
+        return f"{self.url.rsplit('/static/', 1)[0]}/tsidedu/view/{view}"
+
     def close(self):
         """Stop the server process (idempotent)."""
         if self.alive():
@@ -164,25 +179,76 @@ def close_servers():
         _SERVERS.popitem()[1].close()
 
 
+#: a viewer's page: the meshcat scene, replaced by a notice once a later viewer claims the server
+VIEW_PAGE = """<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>tsidedu meshcat view</title>
+<style>html, body { margin: 0; height: 100%; overflow: hidden; }
+iframe { border: 0; width: 100%; height: 100%; }
+.tsidedu-replaced { display: none; box-sizing: border-box; height: 100%; padding: 1.5em;
+  font: 16px/1.4 sans-serif; color: #333; background: #f4f4f4; }</style></head>
+<body><iframe src="/static/" title="meshcat scene"></iframe><div class="tsidedu-replaced"></div>
+<script>
+const view = VIEW, shows = SHOWS;
+async function look() {
+  let owner;
+  try { owner = await (await fetch("/tsidedu/owner", {cache: "no-store"})).json(); } catch (e) { return; }
+  if (owner.view === view) return;
+  clearInterval(timer);
+  document.querySelector("iframe").remove();
+  const note = document.querySelector(".tsidedu-replaced");
+  note.textContent = "This view of " + shows + " was replaced: a later viewer (" + owner.shows +
+    ") now uses this meshcat server. Run this cell again to see " + shows + " here.";
+  note.style.display = "block";
+}
+const timer = setInterval(look, 1000);
+look();
+</script></body></html>
+"""
+
+
 def main(argv=None):
     """Run a ``LocalBridge`` until killed or until the parent process exits."""
     import tornado.ioloop
+    import tornado.web
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class LocalBridge(ZMQWebSocketBridge):
-        """``ZMQWebSocketBridge`` whose web server listens on ``host`` only, and which
-        answers ``clients`` with the number of connected browser pages."""
+        """``ZMQWebSocketBridge`` whose web server listens on ``host`` only, which answers
+        ``clients`` with the number of connected browser pages, and ``claim LABEL`` with the
+        number N of a new view: ``/tsidedu/view/N`` shows the scene until a later claim."""
 
         def make_app(self):
+            self.views = {}                       # view number -> what it shows
             app = super().make_app()
+            app.add_handlers(r".*", [(r"/tsidedu/owner", OwnerHandler, {"bridge": self}),
+                                     (r"/tsidedu/view/([0-9]+)", ViewHandler, {"bridge": self})])
             app.listen = functools.partial(app.listen, address=self.host)
             return app
 
         def handle_zmq(self, frames):
             if frames[0] == b"clients":
                 self.zmq_socket.send(str(len(self.websocket_pool)).encode())
+            elif frames[0] == b"claim" and len(frames) == 2:
+                self.views[len(self.views) + 1] = frames[1].decode(errors="replace")
+                self.zmq_socket.send(str(len(self.views)).encode())
             else:
                 super().handle_zmq(frames)
+
+    class OwnerHandler(tornado.web.RequestHandler):
+        def initialize(self, bridge):
+            self.bridge = bridge
+
+        def get(self):
+            views = self.bridge.views
+            self.set_header("Cache-Control", "no-store")
+            self.write({"view": len(views), "shows": views.get(len(views), "")})
+
+    class ViewHandler(OwnerHandler):
+        def get(self, view):
+            view = int(view)
+            if view not in self.bridge.views:
+                raise tornado.web.HTTPError(404)
+            self.write(VIEW_PAGE.replace("VIEW", str(view)).replace("SHOWS", json.dumps(self.bridge.views[view])))
 
     parser = argparse.ArgumentParser(description="meshcat server bound to one host")
     parser.add_argument("--host", default="127.0.0.1")
