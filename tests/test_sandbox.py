@@ -51,3 +51,16 @@ def test_interrupt_breaks_an_endless_loop_and_keeps_the_notebook_state(kernel):
     assert content["status"] == "error" and content["ename"] == "KeyboardInterrupt"
     check = kc.execute("assert answer == 42")
     assert reply_to(kc, check, 30)["status"] == "ok"
+
+
+def test_the_kernel_runs_one_blas_thread(kernel):
+    """A grading worker is one core: the kernel's OpenBLAS (numpy's own copy) must not start a
+    thread per core (here it would run 2, as it does outside the sandbox on this machine)."""
+    _, kc = kernel
+    code = ("import ctypes, glob, os, numpy\n"
+            "blas = ctypes.CDLL(glob.glob(os.path.join(os.path.dirname(numpy.__file__), os.pardir, 'numpy.libs',"
+            " 'libscipy_openblas*.so'))[0])\n"
+            "threads = blas.scipy_openblas_get_num_threads64_()")
+    reply = kc.execute_interactive(code, timeout=60, output_hook=lambda m: None, user_expressions={"t": "threads"})
+    assert reply["content"]["status"] == "ok", reply["content"]
+    assert reply["content"]["user_expressions"]["t"]["data"]["text/plain"] == "1"

@@ -60,6 +60,9 @@ INSTALL_HELP = ("install bubblewrap (Debian/Ubuntu: `apt-get install bubblewrap`
                 "for a trusted class only: `tsidedu grade --unsafe-no-sandbox`")
 SANDBOX_HOME = "/tmp"          # HOME, IPython and matplotlib folders live in the private /tmp
 PACKAGE_MOUNT = "/opt/tsidedu"  # the read-only package copy, first on PYTHONPATH
+#: one BLAS/OpenMP thread per kernel: a grading worker is one core (two kernels of 2-thread OpenBLAS
+#: on 2 cores spin against each other), and one thread sums in one order on every worker
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 SYSTEM = ("/usr", "/etc", "/bin", "/lib", "/lib64", "/sbin")
 
 
@@ -229,13 +232,14 @@ class SandboxedKernelManager(AsyncKernelManager):
         else:
             python_path = [str(Path(self.package).parent)] if self.package else []
         if not self.sandbox:
-            return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg", **self.kernel_env}
+            return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg", **ONE_THREAD,
+                    **self.kernel_env}
         keep = {k: env[k] for k in ("LANG", "LC_ALL", "TZ", "NBGRADER_EXECUTION", "TSIDEDU_HEADLESS") if k in env}
         path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
         return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "USER": self.user, "LOGNAME": self.user,
                 "PYTHONPATH": os.pathsep.join(python_path),
                 "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg", "MPLCONFIGDIR": f"{SANDBOX_HOME}/matplotlib",
-                "IPYTHONDIR": f"{SANDBOX_HOME}/ipython", **self.kernel_env}
+                "IPYTHONDIR": f"{SANDBOX_HOME}/ipython", **ONE_THREAD, **self.kernel_env}
 
     async def _async_interrupt_kernel(self):
         """Interrupt over the control channel (a signal would reach bwrap, not the kernel)."""
