@@ -87,9 +87,10 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
         w = working_copy(c, Path(tmp).resolve())
         todo = [(s, a) for a in assignments for s in w.students()
                 if (not students or s in students) and (w.submitted / s / a).is_dir()]
-        print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, {len(assignments)} "
+        submitted = [a for a in assignments if any(a == x for _, x in todo)]
+        print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, {len(submitted)} "
               f"lectures) from {rel(c.submitted)}; {mode}")
-        for a in assignments:
+        for a in submitted:                       # the gradebook needs only the lectures graded now
             ok, why = generate(w, a, db=True)
             if not ok:
                 print(f"generate_assignment {a} FAILED: {why}")
