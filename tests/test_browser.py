@@ -7,7 +7,8 @@
     needs none, carries its title and legend, its arms and tip paths fill >= 1/3 of a
     1280 x 720 frame in both dimensions, and every controller's arm moves;
 (c) JupyterLab on 127.0.0.1 with a token runs a small lecture-like notebook: meshcat
-    inline in its iframe, a matplotlib image, no error output; then JupyterLab, its
+    inline in its iframe, a matplotlib image whose legend is >= 10 pt as shown, no error
+    output; then JupyterLab, its
     kernel and the kernel's meshcat server are stopped.
 
 Screenshots are kept in build/screenshots/. No browser is ever downloaded.
@@ -259,7 +260,8 @@ NOTEBOOK_CELLS = [
     "import numpy as np\nfrom tsidedu import viz\nfrom tsidedu.robots import Planar2R\n"
     "from tsidedu.response import step_response",
     "arm = Planar2R()\nv = viz.viewer(arm)\nv.display([0.9, -0.7])\nprint('meshcat-pid', v.server.pid)\nv",
-    "t = np.linspace(0, 10, 1001)\nfig = viz.plot_step_response(t, step_response(0.5, 1.0, t))",
+    "t = np.linspace(0, 10, 1001)\nfig = viz.plot_step_response(t, step_response(0.5, 1.0, t))\n"
+    "print('legend-pt', min(x.get_fontsize() for x in fig.axes[0].get_legend().get_texts()))",
     "print('notebook' + ' done')",
 ]
 
@@ -353,6 +355,10 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
         image = page.locator(".jp-OutputArea-output img")
         image.wait_for()
         assert image.evaluate("img => img.naturalWidth") > 300           # the matplotlib PNG
+        legend_pt = float(page.locator(".jp-OutputArea-output pre", has_text="legend-pt").inner_text().split()[-1])
+        shown = _shown_pt(image, legend_pt)
+        print(f"legend text: {legend_pt:g} pt in the figure, {shown:.1f} pt as the notebook shows it")
+        assert shown >= 10, f"the plot's legend is {shown:.1f} pt at the size shown"
         shot = SHOTS / "jupyterlab-meshcat-iframe.png"
         for _ in range(5):                                               # WebGL's first frames
             page.wait_for_timeout(1500)
@@ -370,6 +376,18 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
         assert page.blocked == []
         page.close()
     assert _gone(pid), f"the kernel's meshcat server (pid {pid}) outlived its kernel"
+
+
+def _shown_pt(image, size_pt):
+    """CSS points that text of ``size_pt`` in a matplotlib PNG ``image`` (a Playwright locator) is
+    shown at: pt -> PNG pixels at the PNG's own dpi, then the page's scaling of the image."""
+    import base64
+    import io
+
+    src = image.get_attribute("src")
+    dpi = Image.open(io.BytesIO(base64.b64decode(src.split(",", 1)[1]))).info["dpi"][0]
+    natural, shown = image.evaluate("img => [img.naturalWidth, img.getBoundingClientRect().width]")
+    return size_pt * dpi / 72 * shown / natural * 0.75                   # CSS: 1 pt = 4/3 px
 
 
 def _red_pixels(path):

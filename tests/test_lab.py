@@ -141,3 +141,31 @@ def test_the_student_lab_has_validate_and_no_instructor_extensions(student_lab, 
     assert "@jupyter/nbgrader:validate-assignment" not in disabled
     page.get_by_role("button", name="Validate").first.wait_for(timeout=120_000)
     assert page.get_by_text("Formgrader").count() == 0
+
+
+def test_validate_in_the_student_lab_shows_each_failing_exercise_in_two_lines(student_lab, page):
+    """The Validate dialog as a student reads it on the untouched 01: per failing test cell,
+    nbgrader's "The following cell failed:", the cell, then our two-line error (the check's
+    message, then where in the test cell) -- no traceback through the package."""
+    import nbformat
+
+    base, token, edition = student_lab
+    page.goto(f"{base}/lab/tree/lectures/01_dc_motor/01_dc_motor.ipynb?token={token}")
+    page.get_by_role("button", name="Validate").first.click()
+    dialog = page.locator(".jp-Dialog")
+    dialog.get_by_text("The following cell failed:").first.wait_for(timeout=300_000)
+    (REPO / "build" / "screenshots").mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(REPO / "build" / "screenshots" / "lab-validate-untouched-01.png"))
+    texts = dialog.locator(".validation-failed .jp-RenderedText pre").all_inner_texts()
+    sources, errors = texts[0::2], texts[1::2]
+    nb = nbformat.read(edition / "lectures" / "01_dc_motor" / "01_dc_motor.ipynb", as_version=4)
+    graded = [c for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade")
+              and not c.metadata["nbgrader"].get("solution")]
+    assert len(errors) == len(sources) == len(graded), (len(errors), len(graded))
+    print("first lines of the Validate dialog:", errors[0].splitlines())
+    assert "is not implemented yet" in errors[0].splitlines()[0], errors[0]
+    for error in errors:
+        lines = error.strip().splitlines()
+        assert len(lines) <= 2 and "Traceback" not in error and "grading.py" not in error, error
+        assert lines[-1].startswith("(in the test cell, line "), error
+    page.get_by_role("button", name="Ok").click()
