@@ -2,11 +2,13 @@
 
 On a temporary copy of the course (``submitted/`` and ``solutions/`` are only read):
 
-1. ``nbgrader generate_assignment`` per lecture (the gradebook gets the assignments);
+1. ``nbgrader generate_assignment`` per lecture graded, when its first submission is prepared (the
+   gradebook gets the assignment; the workers are already executing the previous lecture's);
 2. per submission, in this process, nbgrader's ``autograde`` *sanitize* step (test cells restored
    from the gradebook, kernelspec reset, outputs cleared) makes a :class:`~tsidedu.instructor.execute.Job`;
 3. :func:`~tsidedu.instructor.execute.run_jobs` executes the jobs (serial, or ``--workers`` /
-   ``--scheduler`` through ``tsidedu.instructor.jobs``), drawing each job as a worker is free;
+   ``--scheduler`` through ``tsidedu.instructor.jobs``), drawing the jobs one at a time and handing
+   each out at once;
 4. as each result comes back, this process alone writes the gradebook: nbgrader's ``autograde``
    *record* step on that executed notebook (``SaveAutoGrades``, late penalties), then its
    ``generate_feedback``; around each of its own writes the :class:`Guard
@@ -87,14 +89,8 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
         w = working_copy(c, Path(tmp).resolve())
         todo = [(s, a) for a in assignments for s in w.students()
                 if (not students or s in students) and (w.submitted / s / a).is_dir()]
-        submitted = [a for a in assignments if any(a == x for _, x in todo)]
-        print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, {len(submitted)} "
-              f"lectures) from {rel(c.submitted)}; {mode}")
-        for a in submitted:                       # the gradebook needs only the lectures graded now
-            ok, why = generate(w, a, db=True)
-            if not ok:
-                print(f"generate_assignment {a} FAILED: {why}")
-                return 1
+        print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, "
+              f"{len({a for _, a in todo})} lectures) from {rel(c.submitted)}; {mode}")
         try:
             results, failures = _grade(w, todo, kernel_package(), not unsafe_no_sandbox, workers, scheduler,
                                        watched)
@@ -123,10 +119,16 @@ def _grade(w, todo, package, sandbox, workers, scheduler, watched):
         guard = Guard({**watched, "the gradebook": w.root / "gradebook.db", "autograded/": w.autograded})
         failures, done = [], iter(range(1, len(todo) + 1))
 
+        generated = {}
+
         def jobs():
             for s, a in todo:
                 with guard.writing(f"before preparing {a} / {s}"):
-                    job, reports[(s, a)].why = _sanitize(w, s, a, package, sandbox)
+                    if a not in generated:        # a lecture enters the gradebook when its first submission does
+                        generated[a] = generate(w, a, db=True)[1]
+                        failures.extend([f"generate_assignment {a}: {generated[a]}"] if generated[a] else [])
+                    job, reports[(s, a)].why = (None, f"generate_assignment {a} failed: {generated[a]}") \
+                        if generated[a] else _sanitize(w, s, a, package, sandbox)
                 if job is not None:
                     yield job
                 else:
