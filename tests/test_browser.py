@@ -259,7 +259,10 @@ def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, mon
 NOTEBOOK_CELLS = [
     "import numpy as np\nfrom tsidedu import viz\nfrom tsidedu.robots import Planar2R\n"
     "from tsidedu.response import step_response",
-    "arm = Planar2R()\nv = viz.viewer(arm)\nv.display([0.9, -0.7])\nprint('meshcat-pid', v.server.pid)\nv",
+    "from tsidedu.sim import simulate\narm = Planar2R()\n"
+    "log = simulate(arm, lambda t, q, dq: arm.g(q) + 30 * (np.array([0.9, -0.7]) - q) - 8 * dq,\n"
+    "               [0.2, 0.4], [0.0, 0.0], T=1.0, dt=0.01)\n"
+    "v = viz.viewer(arm)\nv.play(log, wait=False)\nprint('meshcat-pid', v.server.pid)\nv",
     "t = np.linspace(0, 10, 1001)\nfig = viz.plot_step_response(t, step_response(0.5, 1.0, t))\n"
     "print('legend-pt', min(x.get_fontsize() for x in fig.axes[0].get_legend().get_texts()))",
     "print('notebook' + ' done')",
@@ -367,6 +370,9 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
                 break
         page.screenshot(path=str(SHOTS / "jupyterlab-notebook.png"))
         assert _red_pixels(shot) >= 8, f"the 2R's red tip is not visible in the meshcat iframe (see {shot})"
+        share = _notebook_arm_share(page, iframe)
+        print(f"notebook view: the 2R's motion fills {share[0]:.2f} x {share[1]:.2f} of its iframe")
+        assert min(share) >= 1 / 3, f"the 2R's motion fills only {share} of the notebook view"
         errors = page.locator('[data-mime-type="application/vnd.jupyter.stderr"],'
                               ' [data-mime-type="application/vnd.jupyter.error"]')
         assert errors.count() == 0, errors.all_inner_texts()
@@ -376,6 +382,26 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
         assert page.blocked == []
         page.close()
     assert _gone(pid), f"the kernel's meshcat server (pid {pid}) outlived its kernel"
+
+
+def _notebook_arm_share(page, iframe, duration=1.0):
+    """(width, height) share of the notebook's meshcat iframe that the played motion covers: the
+    pixels that differ from the scene with its ``tsidedu`` branch (arm, tip, path) hidden, at the
+    start, middle and end of the animation, in the inner meshcat page."""
+    scene = iframe.element_handle().content_frame().locator("iframe").element_handle().content_frame()
+    scene.evaluate(_VISIBLE, ["/meshcat/tsidedu", False])
+    page.wait_for_timeout(1000)
+    empty = SHOTS / "jupyterlab-meshcat-iframe-empty.png"
+    iframe.screenshot(path=str(empty))
+    scene.evaluate(_VISIBLE, ["/meshcat/tsidedu", True])
+    swept = None
+    for k, t in enumerate((0.0, 0.5 * duration, duration)):
+        scene.evaluate(_SEEK, t)
+        page.wait_for_timeout(700)
+        shot = SHOTS / f"jupyterlab-meshcat-iframe-{k}.png"
+        iframe.screenshot(path=str(shot))
+        swept = _changed(shot, empty) if swept is None else swept | _changed(shot, empty)
+    return _bbox_share(swept)
 
 
 def _shown_pt(image, size_pt):

@@ -168,4 +168,4 @@ def test_validate_in_the_student_lab_shows_each_failing_exercise_in_two_lines(st
         lines = error.strip().splitlines()
         assert len(lines) <= 2 and "Traceback" not in error and "grading.py" not in error, error
         assert lines[-1].startswith("(in the test cell, line "), error
-    page.get_by_role("button", name="Ok").click()
+    page.get_by_role("button", name="Ok").first.click()
