@@ -448,3 +448,15 @@ def test_unknown_demo_and_cli(monkeypatch, tmp_path):
     monkeypatch.setenv("TSIDEDU_HEADLESS", "1")
     assert main(["demo", "2r-computed-torque", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "2r-computed-torque.png").exists()
+
+
+@pytest.mark.parametrize("command", ["demo", "release", "validate", "grade", "samples", "student"])
+def test_every_subcommand_help_lists_its_choices_and_defaults(command, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"usage: tsidedu {command}")
+    if command == "demo":                      # a demo summary holds "10 % mass": argparse must not format it
+        assert all(name in text for name in demos.DEMOS) and "default: 2r-computed-torque" in text
+        assert "10 % / 5 % model error" in " ".join(text.split())

@@ -86,7 +86,7 @@ def build_parser():
                           description="Simulate a demo, show it in meshcat, write OUT/NAME.html and OUT/NAME.png.")
     demo.add_argument("name", nargs="?", default="2r-computed-torque", choices=sorted(DEMOS),
                       help="the demo (default: 2r-computed-torque): "
-                           + "; ".join(f"{d.name}: {d.summary}" for d in DEMOS.values()))
+                           + "; ".join(f"{d.name}: {d.summary.rstrip('.')}" for d in DEMOS.values()).replace("%", "%%"))
     demo.add_argument("--out", default="build", help="folder for the PNG/HTML outputs (default: build)")
     demo.set_defaults(func=_demo)
     lectures = ", ".join(_lectures()) or "every solutions/NN_name"
