@@ -760,6 +760,9 @@ case("viz.server.get_server", _no_server(viz_server.get_server), skip_valid=_SER
 case("viz.server.MeshcatServer", _no_server(viz_server.MeshcatServer), skip_valid=_SERVER,
      host=Arg("127.0.0.1", {"number": 3.0, "empty": "", "none": None}),
      timeout=Arg(30.0, {"negative": -1.0, "zero": 0.0, "nan": NAN, "str": "abc"}))
+case("viz.server.MeshcatServer.claim", lambda label: object.__new__(viz_server.MeshcatServer).claim(label),
+     skip_valid="it needs a running server (tests/test_viz.py claims views on one)",
+     label=Arg("Planar2R", {"empty": "", "none": None, "number": 3.0, "bytes": b"ur5"}))
 
 
 def _series(field):
