@@ -69,11 +69,12 @@ def site():
     root = Path(tempfile.mkdtemp(prefix="tsidedu-hub-"))
     root.chmod(0o755)
     users = [TEACHER, *STUDENTS]
-    # The venv's Python lives under the installing user's home (pyenv under /root here): the
-    # course's users must be able to run it, as on a server where it is installed system-wide.
+    # The venv's Python lives under the installing user's home (pyenv under /root here) and the
+    # venv in the checkout (a 0700 `mktemp -d` folder in a clean-clone CI run): the course's users
+    # must be able to run both, as on a server where they are installed system-wide.
     python_home = Path(os.path.realpath(sys.executable)).parents[3]
-    opened = [p for p in [*reversed(python_home.parents), python_home]
-              if p != Path("/") and not p.stat().st_mode & stat.S_IXOTH]
+    reach = {a for top in (python_home, Path(VENV_BIN).resolve()) for a in (top, *top.parents)}
+    opened = sorted(p for p in reach if p != Path("/") and not p.stat().st_mode & stat.S_IXOTH)
     modes = {p: p.stat().st_mode for p in opened}
     try:
         for p in opened:
