@@ -117,23 +117,30 @@ def _grade(w, todo, package, sandbox, workers, scheduler, watched):
     with _tool_path():
         reports = {(s, a): Submission(s, a) for s, a in todo}
         guard = Guard({**watched, "the gradebook": w.root / "gradebook.db", "autograded/": w.autograded})
-        failures, done = [], iter(range(1, len(todo) + 1))
+        failures, done, generated = [], iter(range(1, len(todo) + 1)), {}
 
-        generated = {}
+        def say(name, outcome):
+            with tqdm.external_write_mode():              # above the progress bar, when there is one
+                print(f"[{next(done)}/{len(todo)}] {name}: {outcome}", flush=True)
+
+        def prepare(s, a):
+            """(job, "") or (None, why not graded); a lecture enters the gradebook with its first submission."""
+            if a not in generated:
+                generated[a] = generate(w, a, db=True)[1]
+                if generated[a]:
+                    failures.append(f"generate_assignment {a}: {generated[a]}")
+            if generated[a]:
+                return None, f"generate_assignment {a} failed: {generated[a]}"
+            return _sanitize(w, s, a, package, sandbox)
 
         def jobs():
             for s, a in todo:
                 with guard.writing(f"before preparing {a} / {s}"):
-                    if a not in generated:        # a lecture enters the gradebook when its first submission does
-                        generated[a] = generate(w, a, db=True)[1]
-                        failures.extend([f"generate_assignment {a}: {generated[a]}"] if generated[a] else [])
-                    job, reports[(s, a)].why = (None, f"generate_assignment {a} failed: {generated[a]}") \
-                        if generated[a] else _sanitize(w, s, a, package, sandbox)
+                    job, reports[(s, a)].why = prepare(s, a)
                 if job is not None:
                     yield job
                 else:
-                    with tqdm.external_write_mode():
-                        print(f"[{next(done)}/{len(todo)}] {a} / {s}: NOT GRADED: {reports[(s, a)].why}", flush=True)
+                    say(f"{a} / {s}", f"NOT GRADED: {reports[(s, a)].why}")
 
         def on_result(job, result):
             name = f"{job.assignment} / {job.student}"
@@ -144,9 +151,8 @@ def _grade(w, todo, package, sandbox, workers, scheduler, watched):
                     _stage(w, result)
                     failures.extend(why for why in (_record(w, job.assignment, job.student),
                                                     _feedback(w, job.assignment, job.student)) if why)
-            print(f"[{next(done)}/{len(todo)}] {name}: "
-                  + (f"{sum(x[1] for x in result.scores):g}/{sum(x[2] for x in result.scores):g}"
-                     if not result.why else f"NOT GRADED: {result.why}") + f" ({result.seconds:.1f} s)", flush=True)
+            say(name, (f"{sum(x[1] for x in result.scores):g}/{sum(x[2] for x in result.scores):g}"
+                       if not result.why else f"NOT GRADED: {result.why}") + f" ({result.seconds:.1f} s)")
 
         results = run_jobs(jobs(), on_result, workers, scheduler, total=len(todo))
         graded = [r for r in results if not r.why]
