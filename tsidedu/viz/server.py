@@ -248,7 +248,8 @@ def main(argv=None):
             view = int(view)
             if view not in self.bridge.views:
                 raise tornado.web.HTTPError(404)
-            self.write(VIEW_PAGE.replace("VIEW", str(view)).replace("SHOWS", json.dumps(self.bridge.views[view])))
+            shows = json.dumps(self.bridge.views[view]).replace("<", "\\u003c")   # a label cannot close the script
+            self.write(VIEW_PAGE.replace("VIEW", str(view)).replace("SHOWS", shows))
 
     parser = argparse.ArgumentParser(description="meshcat server bound to one host")
     parser.add_argument("--host", default="127.0.0.1")
