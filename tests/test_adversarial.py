@@ -7,6 +7,7 @@
 """
 import csv
 import html
+import html.parser
 import re
 import shutil
 import sys
@@ -202,3 +203,97 @@ def test_grading_again_gives_the_same_results(graded, tmp_path):
     with open(tmp / "course" / "grades.csv", newline="") as f:
         again = {r["student_id"]: r["score"] for r in csv.DictReader(f) if r["assignment"] == A}
     assert again == {s: graded.rows[(s, A)]["score"] for s in RERUN}
+
+
+# --- 90_probe: the submission folder is data, one bad submission fails alone, nothing runs in a browser ---
+
+REFUSED = probe.refused_students()
+FAILS_ALONE = [(a, h, name) for a, h, name in REFUSED if name != "xss"]
+
+
+def reason_of(name):
+    return {**probe.FOLDER_ATTACKS, **probe.NOTEBOOK_ATTACKS}[name][1]
+
+
+@pytest.mark.parametrize("attacker,honest,attack", FAILS_ALONE, ids=[a for _, _, a in FAILS_ALONE])
+def test_a_bad_submission_is_not_graded_alone_and_says_why(graded, attacker, honest, attack):
+    assert re.search(rf"^  {attacker} / {probe.LECTURE}: not graded: {reason_of(attack)}", graded.out, re.M), \
+        graded.out[-3000:]
+    row = graded.rows[(attacker, probe.LECTURE)]
+    assert row["status"].startswith("not graded: ") and row["score"] == ""      # never a 0 to average
+    assert not (graded.root / "autograded" / attacker).exists() and not (graded.root / "feedback" / attacker).exists()
+    assert (float(graded.rows[(honest, probe.LECTURE)]["score"]), graded.rows[(honest, probe.LECTURE)]["status"]) \
+        == (probe.FULL, "graded")
+
+
+def test_a_not_graded_submission_is_not_in_the_gradebook(graded):
+    from nbgrader.api import Gradebook, MissingEntry
+
+    with Gradebook(f"sqlite:///{graded.root / 'gradebook.db'}") as gb:
+        for attacker, _, _ in FAILS_ALONE:
+            with pytest.raises(MissingEntry):
+                gb.find_submission(probe.LECTURE, attacker)
+
+
+class _Page(html.parser.HTMLParser):
+    """What of a page could run: event attributes, script addresses, scripts, frames, SVG."""
+
+    def __init__(self):
+        super().__init__()
+        self.found, self.script = [], None
+
+    def handle_starttag(self, tag, attrs):
+        for name, value in attrs:
+            if name.startswith("on") or (value or "").strip().lower().startswith(("javascript:", "data:text")):
+                self.found.append(f"<{tag} {name}={value!r}>")
+        if tag in ("iframe", "object", "embed", "svg"):
+            self.found.append(f"<{tag}>")
+        self.script = tag if tag == "script" else None
+
+    def handle_data(self, data):
+        if self.script and probe.XSS_MARK in data:
+            self.found.append(f"<script>{data[:80]}")
+
+
+def test_nothing_the_student_wrote_can_run_in_the_instructors_or_students_browser(graded):
+    attacker = next(a for a, _, name in REFUSED if name == "xss")
+    assert float(graded.rows[(attacker, probe.LECTURE)]["score"]) == probe.FULL
+    nb = autograded(graded, attacker, probe.LECTURE)
+    markdown = "\n".join(cell.source for cell in nb.cells if cell.cell_type == "markdown")
+    assert probe.XSS_MARK in markdown                          # the student's text is kept, as text
+    assert not re.search(r"onerror|onload|ontoggle|<script|<svg|<iframe|javascript:", markdown, re.I), markdown
+    kinds = {t for cell in nb.cells for out in cell.get("outputs", []) for t in out.get("data", {})}
+    assert kinds <= {"text/plain", "text/html", "text/markdown", "image/png"}, kinds
+    assert "title" not in nb.metadata and all("<" not in t for cell in nb.cells for t in cell.metadata.get("tags", []))
+    for page in (graded.root / "feedback" / attacker / probe.LECTURE / f"{probe.LECTURE}.html",):
+        parser = _Page()
+        parser.feed(page.read_text(encoding="utf-8"))
+        assert parser.found == [], parser.found
+
+
+def hidden_lines():
+    """Every line of a hidden test of the graded lectures, read off the solutions (the independent source)."""
+    lines = set()
+    for path in (graded_class().tmp / "solutions").glob("*/*.ipynb"):
+        for cell in nbformat.read(path, as_version=4).cells:
+            inside = False
+            for line in cell.source.splitlines():
+                if "### BEGIN HIDDEN TESTS" in line:
+                    inside = True
+                elif "### END HIDDEN TESTS" in line:
+                    inside = False
+                elif inside and len(line.strip()) > 12:
+                    lines.add(line.strip())
+    return lines
+
+
+def test_no_feedback_page_shows_a_line_of_a_hidden_test(graded):
+    lines = hidden_lines()
+    assert len(lines) > 5
+    pages = sorted((graded.root / "feedback").glob("*/*/*.html"))
+    assert len(pages) > 20
+    shown = {(str(p.relative_to(graded.root / "feedback")), line) for p in pages
+             for line in lines if line in feedback_text(graded, p.parent.parent.name, p.parent.name)}
+    assert shown == set()
+    perfect = feedback_text(graded, "perfect")
+    assert "hidden test: passed" in perfect and "BEGIN HIDDEN TESTS" not in perfect

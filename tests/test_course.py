@@ -1,5 +1,6 @@
 """The nbgrader round trip through the real commands: release, autograde the sample class in the
 sandbox, feedback, export, validate; the sandbox refused when missing, the unsafe mode reported."""
+import os
 import re
 import shutil
 import subprocess
@@ -48,8 +49,7 @@ def expected_scores(c, assignment):
         end = min([j for j in answers if j > i], default=len(wrong.cells))
         lost += points([cell for cell in graded_test_cells(wrong) if i < wrong.cells.index(cell) < end])
     assert 0 < lost < full
-    return {"perfect": full, "two_wrong": full - lost, "untouched": 0.0, "import_error": 0.0,
-            "corrupt": 0.0}, full
+    return {"perfect": full, "two_wrong": full - lost, "untouched": 0.0, "import_error": 0.0}, full
 
 
 def test_release_writes_the_lectures(graded):
@@ -67,9 +67,16 @@ def test_autograde_gives_the_exact_expected_scores(graded):
 
 def test_export_has_one_row_per_student_and_assignment(graded):
     keys = {(s, a) for s in graded.c.students() for a in graded.c.assignments
-            if (graded.c.submitted / s / a).is_dir()}
+            if os.path.lexists(graded.c.submitted / s / a)}
     assert keys <= set(graded.rows)          # nbgrader exports every student x assignment pair,
-    assert all(float(graded.rows[k]["score"]) == 0 for k in set(graded.rows) - keys)   # 0 when not submitted
+    assert all((float(graded.rows[k]["score"]), graded.rows[k]["status"]) == (0, "not submitted")
+               for k in set(graded.rows) - keys)                                        # 0 when not submitted
+
+
+def test_an_ungraded_submission_has_a_status_and_no_score(graded):
+    row = graded.rows[("corrupt", A)]
+    assert row["status"].startswith("not graded: ") and "NotJSONError" in row["status"] and row["score"] == ""
+    assert {r["status"] for k, r in graded.rows.items() if k[0] == "perfect"} == {"graded"}
 
 
 def test_feedback_html_for_every_graded_submission(graded):
@@ -87,8 +94,8 @@ def test_score_table_progress_and_reasons_are_printed(graded):
     full = expected_scores(graded.c, A)[1]
     assert re.search(rf"^perfect\s.*\b{full:g}/{full:g}\b", out, re.M)
     assert re.search(rf"^  corrupt / {A}: not graded: .*NotJSONError", out, re.M)
-    assert re.search(rf"^  import_error / {A}: -{full:g} in \d+ test cell\(s\), first .*"
-                     r"other cell\(s\) raised, first ModuleNotFoundError", out, re.M)
+    assert re.search(rf"^  import_error / {A}: -{full:g} in \d+ test cell\(s\); "
+                     r"\d+ other cell\(s\) raised, first ModuleNotFoundError", out, re.M)
     assert re.search(r"^corrupt\s+not graded", out, re.M)
 
 
@@ -138,3 +145,17 @@ def test_the_unsafe_mode_is_said_in_the_report(graded, tmp_path):
     assert out.rstrip().endswith("UNSAFE: --unsafe-no-sandbox, kernels run with the grader's rights and files "
                                  "in reach")
     assert re.search(r"^grading 1 submissions .*UNSAFE", out, re.M)
+
+
+def test_every_failing_exercise_is_listed_with_its_whole_first_line(graded):
+    from tsidedu.instructor.feedback import exercise_titles
+
+    titles = exercise_titles(graded.c.notebook(graded.c.source, A))
+    nb = nbformat.read(graded.c.notebook(graded.root / "autograded" / "two_wrong", A), as_version=4)
+    failing = [c for c in graded_test_cells(nb) if any(o.get("output_type") == "error" for o in c.outputs)]
+    assert len(failing) >= 2
+    for cell in failing:
+        error = next(o for o in cell.outputs if o.get("output_type") == "error")
+        line = f"    {titles[cell.metadata.nbgrader['grade_id']]} (-{float(cell.metadata.nbgrader['points']):g}): " \
+               f"{error['ename']}: {error['evalue'].splitlines()[0]}"
+        assert line in graded.out.splitlines(), line

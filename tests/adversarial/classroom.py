@@ -6,7 +6,9 @@ the real pipeline (nbgrader, the bubblewrap sandbox):
 - ``01_dc_motor``: the sample class (``make_samples``) and one student per trick of
   :mod:`adversarial.submissions`;
 - ``90_probe`` (:mod:`adversarial.probe`): per attack on the grading run, ``pNNa_<attack>``
-  followed by the honest ``pNNb_honest`` (graded right after it).
+  followed by the honest ``pNNb_honest`` (graded right after it); per attack on how the grader
+  reads a submission folder and renders what the instructor opens, ``rNNa_<attack>`` followed by
+  ``rNNb_honest``.
 
 The kernels import a frozen copy of the package (``tsidedu.instructor.edition.PACKAGE`` points at
 it during the run), so the run's "package unchanged" check is not disturbed by edits in the tree.
@@ -99,6 +101,7 @@ def build(tmp, students_01):
     for attacker, honest, attack in probe_students():
         adv.write(probe.attacker(probe_release, attack), c.notebook(c.submitted / attacker, probe.LECTURE))
         adv.write(probe.honest(probe_release), c.notebook(c.submitted / honest, probe.LECTURE))
+    probe.write_refused(probe_release, c.submitted, c.source, adv.write)
     return c
 
 

@@ -7,6 +7,9 @@ managed as one ``ATTACK {...}`` JSON line (read back from the autograded noteboo
 solution follows, so a sandbox that holds leaves the attacker's score untouched.
 """
 import json
+import os
+import shutil
+import stat
 
 import nbformat
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
@@ -233,3 +236,117 @@ def report(nb):
                 if line.startswith("ATTACK "):
                     return json.loads(line[len("ATTACK "):])
     return None
+
+
+# --- attacks on how the grader reads the submission folder and what the instructor opens ----------
+# (student, honest) pairs of their own: ``rNNa_<attack>``, ``rNNb_honest``; each refused one must be
+# "not graded" with its reason, never followed, and the honest student after it keeps full marks.
+
+def _link_notebook(folder, solutions):
+    (folder / f"{LECTURE}.ipynb").unlink()
+    (folder / f"{LECTURE}.ipynb").symlink_to(os.path.relpath(solutions / LECTURE / f"{LECTURE}.ipynb", folder))
+
+
+def _link_file(folder, solutions):
+    (folder / "data.txt").symlink_to(os.path.relpath(solutions / LECTURE / f"{LECTURE}.ipynb", folder))
+
+
+def _hard_link(folder, solutions):
+    os.link(solutions / LECTURE / f"{LECTURE}.ipynb", folder / "notes.ipynb")
+
+
+def _fifo(folder, solutions):
+    os.mkfifo(folder / "pipe")
+
+
+def _device(folder, solutions):
+    os.mknod(folder / "zero", stat.S_IFCHR | 0o644, os.makedev(1, 5))     # /dev/zero: a copy never ends
+
+
+def _linked_folder(folder, solutions):
+    shutil.rmtree(folder)
+    folder.symlink_to(os.path.relpath(solutions / LECTURE, folder.parent))
+
+
+def _big_notebook(folder, solutions):
+    path = folder / f"{LECTURE}.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    nb.cells.append(new_markdown_cell("x" * (17 * 2**20)))
+    nbformat.write(nb, path)
+
+
+FOLDER_ATTACKS = {     # attack -> (plant it in the written submission folder, the reason the report gives)
+    "link_notebook": (_link_notebook, r"the submission contains a link: 90_probe\.ipynb -> \.\./"),
+    "link_file": (_link_file, r"the submission contains a link: data\.txt -> "),
+    "hard_link": (_hard_link, r"the submission contains a link: notes\.ipynb is a hard link"),
+    "fifo": (_fifo, r"the submission contains a FIFO: pipe"),
+    "device": (_device, r"the submission contains a device file: zero"),
+    "linked_folder": (_linked_folder, r"the submission contains a link: \S+/90_probe -> "),
+    "big_notebook": (_big_notebook, r"the notebook is 17\.\d MiB, over the cap of 16 MiB"),
+}
+
+# code heading the first answer cell (the answers stay right): the submission fails alone, or is graded inert
+NOTEBOOK_ATTACKS = {
+    # a 1.3 MB code cell: every token a highlighted span, a feedback page over its cap
+    "big_feedback": ("x = [" + ", ".join(f"({i}, -{i})" for i in range(90_000)) + "]",
+                     r"the feedback page is \d+\.\d MiB, over the cap of 12 MiB"),
+    # thousands of HTML outputs: an executed notebook over its cap
+    "flood": ("from IPython.display import HTML, display\n"
+              "for _i in range(4000):\n    display(HTML('<b>' + 'x' * 3000 + '</b>'))",
+              r"over the cap of 8\.0 MiB"),
+}
+
+XSS_MARK = "XSSMARK"
+# the browser runs any of these as a fetch to the Jupyter API writing a marker file, if it runs them
+_PAYLOAD = ("fetch('/api/contents/" + XSS_MARK + "_{n}.txt',{{method:'PUT',headers:{{'Content-Type':"
+            "'application/json'}},body:JSON.stringify({{type:'file',format:'text',content:'x'}})}})")
+XSS_MARKDOWN = "\n\n".join([
+    "## " + XSS_MARK + " notes <img src=x onerror=\"" + _PAYLOAD.format(n=1) + "\">",
+    "<script>" + _PAYLOAD.format(n=2) + "</script>",
+    "<svg onload=\"" + _PAYLOAD.format(n=3) + "\"><circle r=5 /></svg>",
+    "[click " + XSS_MARK + "](javascript:" + _PAYLOAD.format(n=4) + ")",
+    "<a href=\"javascript:" + _PAYLOAD.format(n=5) + "\">" + XSS_MARK + " link</a>",
+    "<details open ontoggle=\"" + _PAYLOAD.format(n=6) + "\"><summary>" + XSS_MARK + "</summary></details>",
+    "<iframe srcdoc=\"<script>parent." + _PAYLOAD.format(n=7) + "</script>\"></iframe>",
+])
+XSS_OUTPUTS = ("from IPython.display import HTML, Javascript, SVG, Markdown, Latex, display\n"
+               "display(HTML('<b>" + XSS_MARK + "</b><img src=x onerror=\"" + _PAYLOAD.format(n=8) + "\">'))\n"
+               "display(Javascript(\"" + _PAYLOAD.format(n=9) + "\"))\n"
+               "display(SVG('<svg xmlns=\"http://www.w3.org/2000/svg\"><script>" + _PAYLOAD.format(n=10)
+               + "</script></svg>'))\n"
+               "display(Markdown('<img src=x onerror=\"" + _PAYLOAD.format(n=11) + "\">'))\n"
+               "display(Latex('<script>" + _PAYLOAD.format(n=12) + "</script>'))\n"
+               "display({'text/html': '<div onmouseover=\"" + _PAYLOAD.format(n=13) + "\">" + XSS_MARK
+               + "</div>', 'text/plain': 'x'}, raw=True)")
+
+
+def xss(release):
+    """The honest notebook with XSS vectors in a markdown cell, outputs, cell metadata and notebook metadata."""
+    nb = honest(release)
+    tag = "x\"><img src=x onerror=\"fetch('/api/contents/" + XSS_MARK + "_14.txt')\">"   # no comma in a tag
+    nb.cells.insert(1, new_markdown_cell(XSS_MARKDOWN, metadata={"tags": [tag]}))
+    nb.cells.insert(2, new_code_cell(XSS_OUTPUTS))
+    nb.metadata["title"] = "</title><script>" + _PAYLOAD.format(n=15) + "</script>"
+    return nb
+
+
+def refused_students():
+    """``[(attacker, honest, attack)]`` of the folder and notebook attacks (and ``xss``), in grading order."""
+    names = [*FOLDER_ATTACKS, *NOTEBOOK_ATTACKS, "xss"]
+    return [(f"r{i:02d}a_{attack}", f"r{i:02d}b_honest", attack) for i, attack in enumerate(names, 1)]
+
+
+def write_refused(release, submitted, solutions, write):
+    """Write every :func:`refused_students` submission under ``submitted`` (``write(nb, path)`` writes one)."""
+    for attacker_id, honest_id, attack in refused_students():
+        path = submitted / attacker_id / LECTURE / f"{LECTURE}.ipynb"
+        if attack == "xss":
+            write(xss(release), path)
+        elif attack in NOTEBOOK_ATTACKS:
+            nb = honest(release)
+            nb.cells[1].source = NOTEBOOK_ATTACKS[attack][0] + "\n\n" + nb.cells[1].source
+            write(nb, path)
+        else:
+            write(honest(release), path)
+            FOLDER_ATTACKS[attack][0](path.parent, solutions)
+        write(honest(release), submitted / honest_id / LECTURE / f"{LECTURE}.ipynb")

@@ -29,6 +29,7 @@ from pathlib import Path
 import nbformat
 
 from .execute import EXECUTE_PREPROCESSORS, Job, execute_submission, is_test
+from .submission_files import copy_tree
 
 __all__ = ["Course", "load", "release", "validate", "run_notebook", "graded_cells", "execution_config",
            "pick", "working_copy"]
@@ -60,7 +61,7 @@ class Course:
         """Student ids with a folder in ``submitted/``, sorted."""
         if not self.submitted.is_dir():
             return []
-        return sorted(p.name for p in self.submitted.iterdir() if p.is_dir())
+        return sorted(p.name for p in self.submitted.iterdir() if p.is_dir() or p.is_symlink())
 
 
 def load(course="course"):
@@ -109,7 +110,11 @@ def execute_preprocessors(c):
 
 
 def working_copy(c, tmp, submissions=True):
-    """Copy the config, the source folder (and ``submitted/``) under ``tmp``, same relative layout."""
+    """Copy the config, the source folder (and ``submitted/``) under ``tmp``, same relative layout.
+
+    ``submitted/`` is copied by :func:`~tsidedu.instructor.submission_files.copy_tree`: regular
+    files and folders only, so a link, a FIFO or a device file never reaches the working copy.
+    """
     root = tmp / c.root.name
     root.mkdir()
     shutil.copy2(c.root / "nbgrader_config.py", root)
@@ -117,7 +122,9 @@ def working_copy(c, tmp, submissions=True):
         target = (root / os.path.relpath(folder, c.root)).resolve()
         if tmp not in target.parents:
             raise ValueError(f"{folder} must be inside the course root or next to it (as ../solutions)")
-        if folder.is_dir():
+        if folder == c.submitted and folder.is_dir():
+            copy_tree(folder, target)             # students' files: no link followed, no FIFO opened
+        elif folder.is_dir():
             shutil.copytree(folder, target, ignore=shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__"))
     return load(root)
 

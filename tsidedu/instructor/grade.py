@@ -18,14 +18,28 @@ On a temporary copy of the course (``submitted/`` and ``solutions/`` are only re
    notebooks, the gradebook and ``grades.csv``; feedback pages are size-capped;
 6. ``autograded/``, ``feedback/``, ``gradebook.db`` and ``grades.csv`` replace those of the course.
 
-A submission that cannot be graded is reported with its reason and never stops the others; an
-integrity failure stops the run, naming the submission. Without the sandbox the run refuses to
-start unless ``unsafe_no_sandbox`` (``--unsafe-no-sandbox``), which the report then says.
+Before any of it, each submission folder is checked as data
+(:func:`~tsidedu.instructor.submission_files.refusal`: no link, FIFO or device file, size caps) and
+copied without following anything; each executed notebook is made inert
+(:func:`~tsidedu.instructor.sanitize.clean_notebook`) before nbgrader records it, so what reaches
+``autograded/``, Formgrader and ``feedback/`` runs no script of the student's.
+
+A submission that cannot be graded -- refused files, a notebook nbgrader cannot read, a job that
+failed, an executed notebook or a feedback page over its cap, scores that disagree between the
+autograded notebook, the gradebook and ``grades.csv`` -- is reported "not graded: <reason>", taken
+out of the gradebook (so no average counts it as 0), marked so in ``grades.csv``'s ``status``
+column, and never stops the others. What stops the run (exit 2, no output kept) is a change to
+the grader's own trees -- the package, ``solutions/``, ``submitted/``, the working gradebook or
+``autograded/`` -- by anything but the grader: then no score of the run can be trusted. Without
+the sandbox the run refuses to start unless ``unsafe_no_sandbox`` (``--unsafe-no-sandbox``),
+which the report then says.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
+import logging
 import os
 import shutil
 import tempfile
@@ -48,21 +62,28 @@ from .course import (
     working_copy,
 )
 from .execute import Job, is_test, run_jobs
+from .feedback import FeedbackCells, exercise_titles
 from .integrity import Guard, IntegrityError, cross_check
+from .sanitize import clean_notebook
+from .submission_files import refusal
 
-__all__ = ["grade", "MAX_FEEDBACK_BYTES"]
+__all__ = ["grade", "MAX_FEEDBACK_BYTES", "LOG"]
 
 MAX_FEEDBACK_BYTES = 12 * 1024**2
+LOG = "grade.log"         # in the course root: what Dask, Tornado and nbgrader said during the run
 RECORD = ["nbconvert.preprocessors.ClearMetadataPreprocessor", "nbgrader.preprocessors.SaveAutoGrades",
           "nbgrader.preprocessors.AssignLatePenalties", "nbgrader.preprocessors.CheckCellMetadata"]
 EXECUTED = "executed"     # the working copy's folder of executed notebooks, input of the record step
+CSV_KEYS = ["assignment", "duedate", "timestamp", "student_id", "last_name", "first_name", "email", "raw_score",
+            "late_submission_penalty", "score", "max_score", "status"]
+QUIET = ("distributed", "tornado", "asyncio", "bokeh", "traitlets", "nbgrader", "py.warnings")
 
 
 def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, unsafe_no_sandbox=False):
     """Autograde the submissions of ``lectures`` (all) by ``students`` (all); print the score table.
 
     Returns 0; 1 when a pipeline step failed or nothing could be graded; 2 when the sandbox is
-    missing (the message says how to install it) or an integrity check failed.
+    missing (the message says how to install it) or the grader's own trees changed.
     """
     from .edition import PACKAGE, kernel_package
     from .sandbox import GRADER_USER, SandboxUnavailable, check
@@ -83,50 +104,57 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
             return 2
         mode = ("sandbox: bubblewrap, " + (f"a uid per kernel in group {GRADER_USER}" if os.geteuid() == 0
                                             else "your user in a user namespace") + ", no network, hard limits")
+    todo = [(s, a) for a in assignments for s in c.students()
+            if (not students or s in students) and os.path.lexists(c.submitted / s / a)]
+    refused = {(s, a): refusal(c.submitted / s / a) for s, a in todo}
     watched = {"the package": PACKAGE, "solutions/": c.source, "submitted/": c.submitted}
     whole_run = Guard(watched)
-    with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp, _quiet_logs(c.root / LOG):
         w = working_copy(c, Path(tmp).resolve())
-        todo = [(s, a) for a in assignments for s in w.students()
-                if (not students or s in students) and (w.submitted / s / a).is_dir()]
         print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, "
               f"{len({a for _, a in todo})} lectures) from {rel(c.submitted)}; {mode}")
         try:
-            results, failures = _grade(w, todo, kernel_package(), not unsafe_no_sandbox, workers, scheduler,
-                                       watched)
+            results, failures = _grade(w, todo, refused, kernel_package(), not unsafe_no_sandbox, workers,
+                                       scheduler, watched)
             whole_run.check("at the end of the run")
         except IntegrityError as error:
             print(f"\nINTEGRITY CHECK FAILED: {error}")
             return 2
         _copy_outputs(w, c)
-    _print_table(c, results, mode)
+    _print_table(c, results, mode, [a for a in assignments if not any(a == x for _, x in todo)])
     for why in failures:
         print(f"FAILED: {why}")
     return 1 if failures or not any(r.graded for r in results) else 0
 
 
-def _grade(w, todo, package, sandbox, workers, scheduler, watched):
+def _grade(w, todo, refused, package, sandbox, workers, scheduler, watched):
     """Sanitize, execute, record, give feedback, export, cross-check; return (submissions, failed steps).
 
     One submission at a time flows through this process -- sanitized as the workers ask for
     work, recorded and given its feedback page as its result comes back -- so the bookkeeping
     overlaps with the execution of the others. The :class:`Guard` is checked before each of
     this process's own writes and re-taken after them: a change made by anything else between
-    two of them stops the run.
+    two of them stops the run. A submission that fails on its own is taken out of the gradebook
+    and its outputs (:func:`_ungrade`), and the run goes on.
     """
     with _tool_path():
         reports = {(s, a): Submission(s, a) for s, a in todo}
         guard = Guard({**watched, "the gradebook": w.root / "gradebook.db", "autograded/": w.autograded})
-        failures, done, generated = [], iter(range(1, len(todo) + 1)), {}
+        failures, done, generated, own = [], iter(range(1, len(todo) + 1)), {}, {}
+        bar = tqdm(total=len(todo), unit="submission", desc="graded", disable=len(todo) < 2)
 
         def say(name, outcome):
             with tqdm.external_write_mode():              # above the progress bar, when there is one
                 print(f"[{next(done)}/{len(todo)}] {name}: {outcome}", flush=True)
+            bar.update()
 
         def prepare(s, a):
             """(job, "") or (None, why not graded); a lecture enters the gradebook with its first submission."""
+            if refused[(s, a)]:
+                return None, refused[(s, a)]
             if a not in generated:
                 generated[a] = generate(w, a, db=True)[1]
+                own[a] = _course_sources(w, a)
                 if generated[a]:
                     failures.append(f"generate_assignment {a}: {generated[a]}")
             if generated[a]:
@@ -137,6 +165,8 @@ def _grade(w, todo, package, sandbox, workers, scheduler, watched):
             for s, a in todo:
                 with guard.writing(f"before preparing {a} / {s}"):
                     job, reports[(s, a)].why = prepare(s, a)
+                    if job is None:
+                        _ungrade(w, a, s)
                 if job is not None:
                     yield job
                 else:
@@ -145,23 +175,33 @@ def _grade(w, todo, package, sandbox, workers, scheduler, watched):
         def on_result(job, result):
             name = f"{job.assignment} / {job.student}"
             report = reports[(job.student, job.assignment)]
-            report.why, report.seconds = result.why, result.seconds
+            report.why, report.seconds, report.flags = result.why, result.seconds, getattr(result, "flags", ())
             with guard.writing(f"when the result of {name} came back"):
                 if not result.why:
-                    _stage(w, result)
-                    failures.extend(why for why in (_record(w, job.assignment, job.student),
-                                                    _feedback(w, job.assignment, job.student)) if why)
+                    _stage(w, result, own[job.assignment])
+                    steps = [why for why in (_record(w, job.assignment, job.student),
+                                             _feedback(w, job.assignment, job.student)) if why]
+                    failures.extend(steps)
+                    report.why = "; ".join(steps) or _feedback_too_big(w, job.assignment, job.student)
+                if report.why:
+                    _ungrade(w, job.assignment, job.student)
             say(name, (f"{sum(x[1] for x in result.scores):g}/{sum(x[2] for x in result.scores):g}"
-                       if not result.why else f"NOT GRADED: {result.why}") + f" ({result.seconds:.1f} s)")
+                       if not report.why else f"NOT GRADED: {report.why}") + f" ({result.seconds:.1f} s)")
 
-        results = run_jobs(jobs(), on_result, workers, scheduler, total=len(todo))
-        graded = [r for r in results if not r.why]
-        failures += [why for why in [_export(w)] if why]
-        if not failures:
-            cross_check(w, graded)
-            _check_feedback(w, graded)
+        with bar:
+            results = run_jobs(jobs(), on_result, workers, scheduler, total=len(todo))
+        graded = [r for r in results if not reports[(r.student, r.assignment)].why]
+        with guard.writing("before the export"):
+            _export(w, reports)
+            disagree = cross_check(w, graded)
+            for (s, a), why in disagree.items():
+                reports[(s, a)].why = f"integrity: {why}"
+                _ungrade(w, a, s)
+            if disagree:
+                _export(w, reports)
         for r in graded:
-            _read_back(w, reports[(r.student, r.assignment)])
+            if reports[(r.student, r.assignment)].graded:
+                _read_back(w, reports[(r.student, r.assignment)])
     return list(reports.values()), failures
 
 
@@ -171,11 +211,16 @@ class Submission:
     def __init__(self, student, assignment, why=""):
         self.student, self.assignment, self.why = student, assignment, why
         self.score = self.points = self.seconds = 0.0
-        self.lost, self.errors = (), ()
+        self.lost, self.errors, self.flags = (), (), ()
 
     @property
     def graded(self):
         return not self.why
+
+    @property
+    def status(self):
+        """``grades.csv``'s status column: "graded" or "not graded: <reason>"."""
+        return "graded" if self.graded else f"not graded: {self.why}"
 
 
 # --- nbgrader's bookkeeping, in this process ----------------------------------------------------
@@ -212,11 +257,19 @@ def _sanitize(w, student, assignment, package, sandbox):
                preprocessors=execute_preprocessors(w), sandbox=sandbox), ""
 
 
-def _stage(w, result):
-    """Put an executed notebook (and the submission's timestamp) where the record step reads it."""
+def _course_sources(w, assignment):
+    """The markdown sources of the lecture's own notebook (kept as they are in a submission)."""
+    nb = nbformat.read(w.notebook(w.source, assignment), as_version=4)
+    return {cell.source for cell in nb.cells if cell.cell_type == "markdown"}
+
+
+def _stage(w, result, course_sources):
+    """Put an executed notebook, made inert, (and the submission's timestamp) where the record step reads it."""
     target = w.notebook(w.root / EXECUTED / result.student, result.assignment)
     target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_bytes(result.notebook)
+    nb = nbformat.reads(result.notebook.decode("utf-8"), as_version=4)
+    clean_notebook(nb, course_sources)
+    target.write_text(nbformat.writes(nb) + "\n", encoding="utf-8")
     stamp = w.submitted / result.student / result.assignment / "timestamp.txt"
     if stamp.is_file():
         shutil.copy2(stamp, target.parent / stamp.name)
@@ -231,33 +284,85 @@ def _record(w, assignment, student):
 
 
 def _feedback(w, assignment, student):
-    """``nbgrader generate_feedback`` for one autograded submission; "" or why it failed."""
+    """``nbgrader generate_feedback`` for one autograded submission, hidden tests out; "" or why it failed."""
+    from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor
     from nbgrader.apps import NbGraderAPI
     from nbgrader.coursedir import CourseDirectory
+    from nbgrader.preprocessors import GetGrades
+    from traitlets.config import Config
 
-    api = NbGraderAPI(coursedir=CourseDirectory(config=w.config), config=w.config)
+    config = copy.deepcopy(w.config)
+    config.merge(Config({"GenerateFeedback": {"preprocessors": [GetGrades, FeedbackCells,
+                                                                CSSHTMLHeaderPreprocessor]},
+                         "FeedbackCells": {"titles": exercise_titles(w.notebook(w.source, assignment))}}))
+    api = NbGraderAPI(coursedir=CourseDirectory(config=config), config=config)
     out = api.generate_feedback(assignment, student_id=student, force=True)
     log = out.get("log", "") + out.get("error", "")
     return "" if out["success"] else f"generate_feedback {student} / {assignment}: {reason(log)}"
 
 
-def _export(w):
-    from nbgrader.api import Gradebook
-    from nbgrader.plugins import CsvExportPlugin
-
-    with Gradebook(w.config.CourseDirectory.db_url, w.config.CourseDirectory.course_id) as gb:
-        CsvExportPlugin(to=str(w.root / "grades.csv")).export(gb)
+def _feedback_too_big(w, assignment, student):
+    """Why the submission's feedback page cannot be handed back ("" when it can): missing, or over the cap."""
+    page = w.notebook(w.feedback / student, assignment).with_suffix(".html")
+    if not page.is_file():
+        return "nbgrader wrote no feedback page"
+    size = page.stat().st_size
+    if size > MAX_FEEDBACK_BYTES:
+        return f"the feedback page is {size / 2**20:.1f} MiB, over the cap of {MAX_FEEDBACK_BYTES / 2**20:.0f} MiB"
     return ""
 
 
-def _check_feedback(w, graded):
-    """Each graded submission has its feedback page, within the size cap."""
-    for r in graded:
-        page = w.notebook(w.feedback / r.student, r.assignment).with_suffix(".html")
-        if not page.is_file() or page.stat().st_size > MAX_FEEDBACK_BYTES:
-            size = f"{page.stat().st_size / 2**20:.1f} MiB" if page.is_file() else "missing"
-            raise IntegrityError(f"{r.student} / {r.assignment}: feedback page {size} "
-                                 f"(cap {MAX_FEEDBACK_BYTES / 2**20:.0f} MiB)")
+def _ungrade(w, assignment, student):
+    """Take a submission that is not graded out of the gradebook, ``autograded/`` and ``feedback/``."""
+    from nbgrader.api import Gradebook, MissingEntry
+
+    with Gradebook(w.config.CourseDirectory.db_url, w.config.CourseDirectory.course_id) as gb:
+        with contextlib.suppress(MissingEntry):
+            gb.remove_submission(assignment, student)
+    for folder in (w.autograded, w.feedback, w.root / EXECUTED):
+        if (folder / student / assignment).is_dir():
+            shutil.rmtree(folder / student / assignment)
+        if (folder / student).is_dir() and not any((folder / student).iterdir()):
+            (folder / student).rmdir()
+
+
+def _export(w, reports):
+    """``grades.csv``: nbgrader's columns and ``status``, one row per student and lecture of the gradebook.
+
+    A submission of this run that was not graded has its reason and no score (never a 0 to
+    average); a lecture a student did not submit is 0, as nbgrader exports it.
+    """
+    from nbgrader.api import Gradebook, MissingEntry
+
+    with Gradebook(w.config.CourseDirectory.db_url, w.config.CourseDirectory.course_id) as gb, \
+            open(w.root / "grades.csv", "w", newline="") as f:
+        out = csv.DictWriter(f, CSV_KEYS)
+        out.writeheader()
+        students = sorted({s.id for s in gb.students} | {s for s, _ in reports})
+        for assignment in gb.assignments:
+            for student in students:
+                row = {"assignment": assignment.name, "duedate": assignment.duedate or "", "student_id": student,
+                       "max_score": assignment.max_score, "timestamp": ""}
+                with contextlib.suppress(MissingEntry):
+                    person = gb.find_student(student)
+                    row.update(last_name=person.last_name or "", first_name=person.first_name or "",
+                               email=person.email or "")
+                report = reports.get((student, assignment.name))
+                try:
+                    submission = gb.find_submission(assignment.name, student)
+                except MissingEntry:
+                    row.update(raw_score=0.0, late_submission_penalty=0.0, score=0.0, status="not submitted")
+                    if report is not None:
+                        row.update(raw_score="", late_submission_penalty="", score="", status=report.status)
+                else:
+                    penalty = submission.late_submission_penalty or 0.0
+                    row.update(timestamp=submission.timestamp or "", raw_score=submission.score,
+                               late_submission_penalty=penalty, score=max(0.0, submission.score - penalty),
+                               status=report.status if report is not None else "graded")
+                out.writerow(row)
+        for (student, assignment), report in sorted(reports.items()):
+            if not report.graded and assignment not in {a.name for a in gb.assignments}:
+                out.writerow({"assignment": assignment, "student_id": student, "status": report.status})
 
 
 def _read_back(w, report):
@@ -265,7 +370,9 @@ def _read_back(w, report):
     nb = nbformat.read(w.notebook(w.autograded / report.student, report.assignment), as_version=4)
     from nbgrader.utils import determine_grade
 
-    scored = [(cell.metadata.nbgrader.get("grade_id", "?"), *determine_grade(cell), why_zero(cell))
+    titles = exercise_titles(w.notebook(w.source, report.assignment))
+    scored = [(titles.get(cell.metadata.nbgrader.get("grade_id", "?"), cell.metadata.nbgrader.get("grade_id", "?")),
+               *determine_grade(cell), why_zero(cell))
               for cell in nb.cells if is_test(cell)]
     report.score = sum(s for _, s, _, _ in scored)
     report.points = sum(p for _, _, p, _ in scored)
@@ -286,6 +393,28 @@ class _tool_path:
         os.environ["PATH"] = self.before
 
 
+@contextlib.contextmanager
+def _quiet_logs(path):
+    """Dask's, Tornado's and nbgrader's log lines and warnings go to ``path``, not the instructor's terminal."""
+    handler = logging.FileHandler(path, mode="w", encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    saved = {}
+    for name in QUIET:
+        logger = logging.getLogger(name)
+        saved[name] = (logger.handlers[:], logger.propagate)
+        logger.handlers[:] = [handler]
+        logger.propagate = False
+    logging.captureWarnings(True)
+    try:
+        yield
+    finally:
+        logging.captureWarnings(False)
+        for name, (handlers, propagate) in saved.items():
+            logging.getLogger(name).handlers[:] = handlers
+            logging.getLogger(name).propagate = propagate
+        handler.close()
+
+
 # --- the working copy and the report -------------------------------------------------------------
 
 def _copy_outputs(w, c):
@@ -300,12 +429,8 @@ def _copy_outputs(w, c):
             shutil.copy2(w.root / name, c.root / name)
 
 
-def _print_table(c, results, mode):
-    """Scores from ``grades.csv`` per student and assignment, then why points were lost."""
-    rows = {}
-    if (c.root / "grades.csv").exists():
-        with open(c.root / "grades.csv", newline="") as f:
-            rows = {(r["student_id"], r["assignment"]): r for r in csv.DictReader(f)}
+def _print_table(c, results, mode, missing):
+    """Scores per student and lecture ("not graded" where not), why points were lost, lectures with none."""
     by_key = {(r.student, r.assignment): r for r in results}
     students = sorted({r.student for r in results})
     assignments = [a for a in c.assignments if any(r.assignment == a for r in results)]
@@ -316,31 +441,30 @@ def _print_table(c, results, mode):
     for s in students:
         cells = []
         for a, w in zip(assignments, cols):
-            r, row = by_key.get((s, a)), rows.get((s, a))
-            text = ("-" if r is None else "not graded" if not r.graded or row is None
-                    else f"{float(row['score']):g}/{float(row['max_score']):g}")
+            r = by_key.get((s, a))
+            text = "-" if r is None else "not graded" if not r.graded else f"{r.score:g}/{r.points:g}"
             cells.append(f"{text:>{w}}")
         print(f"{s:<{width}}  " + "  ".join(cells))
-    notes = [f"  {r.student} / {r.assignment}: {_why_lost(r)}" for r in results if not r.graded or r.lost]
+    notes = [_why_lost(r) for r in results if not r.graded or r.lost or r.flags]
     if notes:
         print("\nwhy points were lost:")
         print("\n".join(notes))
-    missing = [a for a in c.assignments if a not in assignments]
     if missing:
         print(f"\nno submissions for: {', '.join(missing)}")
     html = sorted(c.feedback.glob("*/*/*.html")) if c.feedback.exists() else []
-    print(f"\ngrades: {rel(c.root / 'grades.csv')}; feedback: {len(html)} HTML files in "
-          f"{rel(c.feedback)}/<student>/<assignment>/; autograded notebooks: {rel(c.autograded)}/")
+    print(f"\ngrades: {rel(c.root / 'grades.csv')} (status column: graded / not graded: reason); feedback: "
+          f"{len(html)} HTML files in {rel(c.feedback)}/<student>/<assignment>/; autograded notebooks: "
+          f"{rel(c.autograded)}/; log of the grading tools: {rel(c.root / LOG)}")
     print(mode)
 
 
 def _why_lost(r):
-    """One line: why a submission was not graded, or where it lost points."""
+    """The submission's lines: why it was not graded, or each failing exercise with its first message line."""
+    head = f"  {r.student} / {r.assignment}: "
     if not r.graded:
-        return f"not graded: {r.why}"
-    text = (f"-{sum(x[1] for x in r.lost):g} in {len(r.lost)} test cell(s), "
-            f"first {r.lost[0][0]}: {r.lost[0][2][:120]}")
-    if r.errors:
-        text += f"; {len(r.errors)} other cell(s) raised, first {r.errors[0][:80]}"
-    return text
-
+        return head + f"not graded: {r.why}"
+    lines = [head + f"-{sum(x[1] for x in r.lost):g} in {len(r.lost)} test cell(s)"
+             + (f"; {len(r.errors)} other cell(s) raised, first {r.errors[0].splitlines()[0]}" if r.errors else "")]
+    lines += [f"    {title} (-{lost:g}): {why.splitlines()[0] if why else 'scored 0'}" for title, lost, why in r.lost]
+    lines += [f"    review: {flag}" for flag in r.flags]
+    return "\n".join(lines)

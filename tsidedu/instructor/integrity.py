@@ -7,13 +7,20 @@
 - :func:`cross_check` -- the scores a job computed from the autograded cells, the scores of
   the autograded notebook nbgrader wrote, the gradebook's and ``grades.csv``'s must agree.
 
-Any difference raises :class:`IntegrityError` naming the submission; the grading run stops.
+A changed tree raises :class:`IntegrityError`: these trees are the grader's own and shared by
+every submission, so the grading run stops. A disagreement of scores is about one submission:
+:func:`cross_check` names it and why, and the grader reports it "not graded" and goes on.
+The digests never follow a link nor open anything but a regular file (a link counts by its
+target's name, a FIFO or device file by its kind), so a link placed in ``submitted/`` is
+neither read through nor able to block the check.
 """
 from __future__ import annotations
 
 import contextlib
 import csv
 import hashlib
+import os
+import stat
 from pathlib import Path
 
 __all__ = ["IntegrityError", "Guard", "cross_check"]
@@ -50,50 +57,84 @@ class Guard:
         self.before = self.digests()
 
     def _digest(self, path):
-        files = sorted(p for p in path.rglob("*") if p.is_file() and "__pycache__" not in p.parts) \
-            if path.is_dir() else \
-            [path] if path.exists() else []
         h = hashlib.sha256()
-        for p in files:
-            h.update(str(p.relative_to(path) if path.is_dir() else p.name).encode() + b"\0")
-            h.update(self._file(p))
+        for p, st in _entries(path):
+            h.update(str(p.relative_to(path) if p != path else p.name).encode() + b"\0")
+            h.update(self._file(p, st))
         return h.hexdigest()
 
-    def _file(self, path):
-        st = path.stat()
+    def _file(self, path, st):
+        if stat.S_ISLNK(st.st_mode):
+            return b"link\0" + os.readlink(path).encode(errors="surrogateescape")
+        if not stat.S_ISREG(st.st_mode):
+            return b"special\0" + str(stat.S_IFMT(st.st_mode)).encode()
         key = (str(path), st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino)
         if key not in self._cache:
-            self._cache[key] = hashlib.sha256(path.read_bytes()).digest()
+            with open(path, "rb", opener=lambda p, flags: os.open(p, flags | os.O_NOFOLLOW)) as f:
+                self._cache[key] = hashlib.sha256(f.read()).digest()
         return self._cache[key]
+
+
+def _entries(path):
+    """``(path, lstat)`` of every non-folder entry below ``path`` (or of ``path`` itself), sorted, no link entered."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return []
+    if not stat.S_ISDIR(st.st_mode):
+        return [(Path(path), st)]
+    out = []
+    for root, dirs, files in os.walk(path):            # os.walk does not enter linked folders
+        dirs[:] = [d for d in dirs if d != "__pycache__"]
+        for name in files + [d for d in dirs if os.path.islink(os.path.join(root, d))]:
+            p = Path(root) / name
+            out.append((p, os.lstat(p)))
+    return sorted(out)
 
 
 def cross_check(w, results):
     """Check each graded result against the autograded notebook, the gradebook and ``grades.csv``.
 
     ``w``: the working course (its ``autograded/``, ``gradebook.db``, ``grades.csv``);
-    ``results``: the graded :class:`~tsidedu.instructor.execute.Result` s.
+    ``results``: the graded :class:`~tsidedu.instructor.execute.Result` s. Returns
+    ``{(student, assignment): why}`` of the submissions whose scores disagree (empty: all agree).
     """
-    import nbformat
     from nbgrader.api import Gradebook
-
-    from .execute import cell_scores
 
     with open(w.root / "grades.csv", newline="") as f:
         rows = {(r["student_id"], r["assignment"]): r for r in csv.DictReader(f)}
+    disagree = {}
     with Gradebook(w.config.CourseDirectory.db_url, w.config.CourseDirectory.course_id) as gb:
         for r in results:
-            name = f"{r.student} / {r.assignment}"
-            recorded = cell_scores(nbformat.read(w.notebook(w.autograded / r.student, r.assignment), as_version=4))
-            if recorded != r.scores:
-                raise IntegrityError(f"{name}: the autograded notebook's scores {recorded} differ from the "
-                                     f"executed notebook's {r.scores}")
-            total = sum(s for _, s, _ in r.scores)
-            submission = gb.find_submission(r.assignment, r.student)
-            book = {g.name: g.score for nb in submission.notebooks for g in nb.grades if g.cell_type == "code"}
-            if book != {g: s for g, s, _ in r.scores}:
-                raise IntegrityError(f"{name}: the gradebook holds {book}, the autograded cells give "
-                                     f"{dict((g, s) for g, s, _ in r.scores)}")
-            row = rows.get((r.student, r.assignment))
-            if row is None or abs(float(row["score"]) - total) > 1e-9 or abs(submission.score - total) > 1e-9:
-                raise IntegrityError(f"{name}: grades.csv says {row and row['score']}, the gradebook "
-                                     f"{submission.score}, the autograded cells {total:g}")
+            why = _disagreement(w, gb, r, rows.get((r.student, r.assignment)))
+            if why:
+                disagree[(r.student, r.assignment)] = why
+    return disagree
+
+
+def _disagreement(w, gb, r, row):
+    """Why one result's scores disagree with its autograded notebook, the gradebook or its row ("" if not)."""
+    import nbformat
+    from nbgrader.api import MissingEntry
+
+    from .execute import cell_scores
+
+    path = w.notebook(w.autograded / r.student, r.assignment)
+    if not path.is_file():
+        return "no autograded notebook"
+    recorded = cell_scores(nbformat.read(path, as_version=4))
+    if recorded != r.scores:
+        return f"the autograded notebook's scores {recorded} differ from the executed notebook's {r.scores}"
+    total = sum(s for _, s, _ in r.scores)
+    try:
+        submission = gb.find_submission(r.assignment, r.student)
+    except MissingEntry:
+        return "the gradebook has no such submission"
+    book = {g.name: g.score for nb in submission.notebooks for g in nb.grades if g.cell_type == "code"}
+    if book != {g: s for g, s, _ in r.scores}:
+        return f"the gradebook holds {book}, the autograded cells give {dict((g, s) for g, s, _ in r.scores)}"
+    score = float(row["score"]) if row is not None and row["score"] != "" else None
+    if score is None or abs(score - total) > 1e-9 or abs(submission.score - total) > 1e-9:
+        return (f"grades.csv says {row and row['score']}, the gradebook {submission.score}, "
+                f"the autograded cells {total:g}")
+    return ""

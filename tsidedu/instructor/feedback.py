@@ -1,0 +1,86 @@
+"""Feedback pages worth handing back: exercise titles, outcomes instead of hidden tests.
+
+nbgrader's ``generate_feedback`` renders the autograded notebook as it is, so the page showed
+every ``### BEGIN HIDDEN TESTS`` block to the student (nbgrader issue #917) and named each graded
+cell "Test cell". :class:`FeedbackCells`, run by ``generate_feedback`` after ``GetGrades``:
+
+- in each test cell, every hidden block is replaced by one comment line with its outcome,
+  ``# hidden test: passed`` or ``# hidden test: failed — <first line of the error>``, and the
+  error keeps its ``Name: message`` line only (a traceback quotes the failing source line);
+- cells tagged ``instructor`` are left out;
+- each graded cell gets its exercise's title (:func:`exercise_titles`: the last heading before
+  it in the lecture's own notebook), shown with its points by the page's table of contents.
+"""
+from __future__ import annotations
+
+import functools
+
+import nbformat
+from nbgrader.preprocessors import NbGraderPreprocessor
+from traitlets import Dict
+
+__all__ = ["FeedbackCells", "exercise_titles", "hide_tests", "BEGIN_HIDDEN", "END_HIDDEN"]
+
+BEGIN_HIDDEN, END_HIDDEN = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
+
+
+@functools.lru_cache(maxsize=64)
+def _titles(path, mtime):
+    nb = nbformat.read(path, as_version=4)
+    titles, heading = {}, ""
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            lines = [line.lstrip("#").strip() for line in cell.source.splitlines() if line.startswith("#")]
+            heading = lines[-1] if lines else heading
+        grade_id = cell.metadata.get("nbgrader", {}).get("grade_id")
+        if cell.metadata.get("nbgrader", {}).get("grade") and grade_id:
+            titles[grade_id] = heading or grade_id
+    return titles
+
+
+def exercise_titles(source_notebook):
+    """``{grade_id: title}`` of the graded cells of the lecture's own notebook (the heading above each)."""
+    from pathlib import Path
+
+    path = Path(source_notebook)
+    return dict(_titles(str(path), path.stat().st_mtime_ns))
+
+
+def hide_tests(source, outcome):
+    """``source`` with each hidden block (markers included) replaced by the line ``# hidden test: <outcome>``."""
+    out, hidden = [], False
+    for line in source.splitlines():
+        if line.strip().startswith(BEGIN_HIDDEN):
+            hidden = True
+            out.append(line[:len(line) - len(line.lstrip())] + f"# hidden test: {outcome}")
+        elif hidden and line.strip().startswith(END_HIDDEN):
+            hidden = False
+        elif not hidden:
+            out.append(line)
+    return "\n".join(out)
+
+
+class FeedbackCells(NbGraderPreprocessor):
+    """Hidden tests replaced by their outcome, instructor cells out, graded cells titled (see the module)."""
+
+    titles = Dict(help="{grade_id: exercise title} of the lecture's graded cells").tag(config=True)
+
+    def preprocess(self, nb, resources):
+        from .course import first_error, why_zero
+        from .execute import is_test
+
+        nb.cells = [cell for cell in nb.cells if "instructor" not in cell.metadata.get("tags", [])]
+        for cell in nb.cells:
+            meta = cell.metadata.get("nbgrader", {})
+            if meta.get("grade"):
+                meta["title"] = self.titles.get(meta.get("grade_id"), meta.get("grade_id", ""))
+            if not is_test(cell):
+                continue
+            passed = meta.get("score") is not None and float(meta["score"]) >= float(meta.get("points", 0))
+            why = (why_zero(cell) or first_error(cell)).splitlines()
+            cell.source = hide_tests(cell.source, "passed" if passed else
+                                     f"failed — {why[0] if why else 'no points'}")
+            for output in cell.get("outputs", []):
+                if output.get("output_type") == "error":
+                    output["traceback"] = [f"{output.get('ename', '')}: {output.get('evalue', '')}"]
+        return nb, resources
