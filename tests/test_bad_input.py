@@ -258,7 +258,7 @@ def case(qual, call, *extra, no_bad="", skip_valid="", **args):
 #: names with no bad-input row, and why
 EXEMPT = {
     "sim.SimulationDiverged": "exception class: the documented error of simulate",
-    "qp.QPInfeasible": "exception class: the documented error of infeasible programs",
+    "_quadprog.QPInfeasible": "exception class: the documented error of infeasible programs",
     "robots.Robot": "typing.Protocol: the interface Planar2R and PinRobot implement (both have rows)",
     **{f"robots.Robot.{name}": "typing.Protocol method (the implementations have rows)"
        for name in ("C", "M", "aba", "dJv", "dynamics", "energy", "fk", "forward_dynamics", "g", "h", "ik",
@@ -267,7 +267,7 @@ EXEMPT = {
     "contact.Environment.force": "typing.Protocol method (the implementations have rows)",
     "sim.SimLog": "result record built by simulate (its consumers vdot_along, plots, check_* are checked)",
     "motor.MotorResponse": "result record built by DCMotorLink.simulate",
-    "qp.IDQPResult": "result record built by id_qp/tsid_qp and the controllers",
+    "qp.result.IDQPResult": "result record built by id_qp/tsid_qp and the controllers",
     "viz.scene.RecordingWindow.send": "meshcat's window protocol, called by meshcat.Visualizer",
     "viz.scene.RecordingWindow.forward_to_websockets": "meshcat's window protocol (no-op)",
     "viz.server.MeshcatServer.wait_for_clients": "needs a live server and a browser (tests/test_browser.py)",
@@ -281,7 +281,7 @@ EXEMPT = {
 #: hot paths: unchecked by design after a checked construction (their docstrings must say so)
 UNCHECKED = {
     "control.joint_space.ComputedTorqueController.__call__": "control.joint_space.computed_torque",
-    "qp.IDQPController.__call__": "qp.id_qp (its row below skips the one variant the fast path misses)",
+    "qp.controllers.IDQPController.__call__": "qp.solve.id_qp (its row skips the one variant the fast path misses)",
     "contact.SpringWall.force": "contact.SpringWall (called by the simulator every step)",
     "contact.SpringWall.penetration": "contact.SpringWall (called by the simulator every step)",
     "contact.SpringDisc.force": "contact.SpringDisc (called by the simulator every step)",
@@ -349,7 +349,7 @@ case("robots.PinRobot", PinRobot,
 
 _STATE = {"q": vec(Q), "v": vec(V), "a": vec(Z2), "tau": vec(Z2)}
 _METHODS = {"M": "q", "C": "qv", "g": "q", "h": "qv", "inverse_dynamics": "qva", "forward_dynamics": ("q", "v", "tau"),
-            "energy": "qv", "fk": "q", "jacobian": "q", "position_jacobian": "q", "dJv": "qv", "position_dJv": "qv"}
+            "energy": "qv", "fk": "q", "jacobian": "q", "dJv": "qv"}
 for _cls, _get in (("Planar2R", lambda: ARM), ("PinRobot", pin2r)):
     for _method, _params in {**_METHODS, **({"pose": "q"} if _cls == "PinRobot" else {})}.items():
         case(f"robots.{_cls}.{_method}", lambda _m=_method, _g=_get, **kw: getattr(_g(), _m)(**kw),
@@ -571,8 +571,6 @@ case("control.task_space.task_policy", control.task_policy,
      law=fn(control.hybrid_force_position), robot=robot(ARM),
      reference=fn(trajectory.line([1.2, -0.3], [1.2, 0.5], 1.0)),
      environment=Arg(_WALL, {"str": "abc", "number": 3.0}), dt=Arg(1e-2, {"zero": 0.0, "nan": NAN, "str": "abc"}))
-case("control.joint_space.perturbed_model", control.perturbed_model,
-     robot=robot(ARM), mass_scale=pos(1.1), com_scale=pos(1.05))
 
 
 # ================================================================== control: task space
@@ -639,39 +637,39 @@ _INFEASIBLE = {"tau_min": 1.0, "tau_max": 2.0, "q": Z2, "v": [1.0, 0.0], "q_max"
 _QP_STATUS = (("infeasible", _INFEASIBLE, Status("infeasible")),
               ("infeasible_raise", _INFEASIBLE | {"raise_on_infeasible": True}, Raises("limits", QPInfeasible)))
 _BOUNDS = {k: limit(None, 2) for k in ("tau_min", "tau_max")}
-case("qp.id_qp", qp.id_qp, *_LIMITS, *_STATE_LIMITS, *_QP_STATUS,
+case("qp.solve.id_qp", qp.id_qp, *_LIMITS, *_STATE_LIMITS, *_QP_STATUS,
      M=mat(M2, spd=True), h=vec([1.0, 0.0]), a_des=vec([1.0, 1.0]), **_BOUNDS)
 _TSID_EXTRA = (("w_posture_zero_rank_deficient", {"J": [[1.0, 1.0]], "dJv": [0.0], "xddot_des": [1.0],
                                                   "w_posture": 0.0}, Raises("w_posture")),
                ("J_wrong_columns", {"J": np.ones((2, 3))}, Raises("J")))
-case("qp.tsid_qp", qp.tsid_qp, *_LIMITS, *_STATE_LIMITS, *_QP_STATUS, *_TSID_EXTRA,
+case("qp.solve.tsid_qp", qp.tsid_qp, *_LIMITS, *_STATE_LIMITS, *_QP_STATUS, *_TSID_EXTRA,
      M=mat(M2, spd=True), h=vec(Z2), J=mat(J2, sized=False), dJv=vec(Z2), xddot_des=vec([3.0, 1.0]),
      a_posture=Arg(None, {"nan": [NAN, 0.0], "str": "abc", "wrong_size": [0.0]}), **_BOUNDS,
      w_task=pos(1.0), w_posture=nonneg(1e-3))
-case("qp.IDQPController", qp.IDQPController, *_LIMITS, robot=robot(ARM), **_BOUNDS)
-case("qp.TSIDController", qp.TSIDController, *_LIMITS, robot=robot(ARM), **_BOUNDS,
+case("qp.controllers.IDQPController", qp.IDQPController, *_LIMITS, robot=robot(ARM), **_BOUNDS)
+case("qp.controllers.TSIDController", qp.TSIDController, *_LIMITS, robot=robot(ARM), **_BOUNDS,
      w_task=pos(1.0), w_posture=nonneg(1e-3))
 _IDC = qp.IDQPController(ARM, tau_min=-1000.0, tau_max=1000.0)
 _IDC_V = qp.IDQPController(ARM, tau_min=-1.0, tau_max=1.0, v_max=10.0, q_max=0.0, dt=1e-3)
 _Q_LONG = vec(Q)
 del _Q_LONG.bad["long"]             # documented: the 2R model reads q[0], q[1] on the fast path
-case("qp.IDQPController.__call__", _IDC, q=_Q_LONG, v=vec(V), a_des=vec(Z2))
-case("qp.IDQPController.solve", _IDC_V.solve,
+case("qp.controllers.IDQPController.__call__", _IDC, q=_Q_LONG, v=vec(V), a_des=vec(Z2))
+case("qp.controllers.IDQPController.solve", _IDC_V.solve,
      ("infeasible", {"v": [1.0, 0.0]}, Status("infeasible")),
      M=mat(M2, spd=False), h=vec(Z2), a_des=vec(Z2), v=vec(Z2), q=vec(Z2))
-case("qp.IDQPController.policy", _IDC.policy,
+case("qp.controllers.IDQPController.policy", _IDC.policy,
      reference=Arg(Q, {"nan": [NAN, 0.0], "str": "abc", "wrong_size": [0.0]}), Kp=gain(100.0, 2),
      Kd=gain(20.0, 2), dt=Arg(None, {"negative": -1.0, "nan": NAN, "str": "abc"}))
 _TSC = qp.TSIDController(ARM, tau_min=-1000.0, tau_max=1000.0)
-case("qp.TSIDController.__call__", _TSC, q=vec(Q), v=vec(V), xddot_des=vec(Z2),
+case("qp.controllers.TSIDController.__call__", _TSC, q=vec(Q), v=vec(V), xddot_des=vec(Z2),
      a_posture=Arg(None, {"nan": [NAN, 0.0], "str": "abc", "wrong_size": [0.0]}))
-case("qp.TSIDController.solve", _TSC.solve, M=mat(M2), h=vec(Z2), J=mat(J2, sized=False), dJv=vec(Z2),
+case("qp.controllers.TSIDController.solve", _TSC.solve, M=mat(M2), h=vec(Z2), J=mat(J2, sized=False), dJv=vec(Z2),
      xddot_des=vec(Z2))
-case("qp.TSIDController.policy", _TSC.policy,
+case("qp.controllers.TSIDController.policy", _TSC.policy,
      reference=Arg(ARM.fk(Q), {"nan": [NAN, 0.0], "str": "abc", "wrong_size": [0.0, 0.0, 0.0]}),
      Kp=gain(100.0, 2), Kd=gain(20.0, 2), q_posture=Arg(None, {"nan": [NAN, 0.0], "wrong_size": [0.0]}),
      Kp_posture=gain(100.0, 2), Kd_posture=gain(20.0, 2))
-case("qp.diff_ik", qp.diff_ik,
+case("control.task_space.diff_ik", control.diff_ik,
      ("infeasible", {"method": "qp", "q": [2.0, 0.0], "q_max": 1.0, "v_max": 1.0, "dt": 1e-2},
       Raises("q_min", QPInfeasible)),
      ("v_max_negative", {"method": "qp", "v_max": -1.0}, Raises("v_max")),
@@ -951,8 +949,7 @@ _PIN_SCRIPT = textwrap.dedent("""
     ok = np.zeros(6)
     wrong = [np.zeros(5), np.zeros(7), np.zeros(0), np.zeros((6, 1)), [0.0] * 6 + [1.0]]
     calls = {"M": "q", "C": "qv", "g": "q", "h": "qv", "inverse_dynamics": "qva", "forward_dynamics": "qva",
-             "energy": "qv", "pose": "q", "fk": "q", "jacobian": "q", "position_jacobian": "q", "dJv": "qv",
-             "position_dJv": "qv"}
+             "energy": "qv", "pose": "q", "fk": "q", "jacobian": "q", "dJv": "qv"}
     count = 0
     for name, params in calls.items():
         for bad in wrong:
@@ -969,7 +966,7 @@ _PIN_SCRIPT = textwrap.dedent("""
     id_ctrl, tsid_ctrl = IDQPController(arm, tau_max=arm.tau_max), TSIDController(arm, tau_max=arm.tau_max)
     ct = ComputedTorqueController(arm, 100.0, 20.0)
     for bad in wrong[:3]:
-        for call in (lambda: arm._rnea(bad, ok, ok), lambda: arm._aba(ok, bad, ok),
+        for call in (lambda: arm.rnea(bad, ok, ok), lambda: arm.aba(ok, bad, ok),
                      lambda: id_ctrl(bad, ok, ok), lambda: id_ctrl(ok, bad, ok), lambda: tsid_ctrl(bad, ok, ok[:3]),
                      lambda: ct(bad, ok, ok, ok, ok)):
             try:

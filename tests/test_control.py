@@ -19,7 +19,6 @@ from tsidedu.control import (
     operational_space,
     pd,
     pd_gravity,
-    perturbed_model,
     reference_policy,
     task_inertia,
     task_inverse_dynamics,
@@ -90,12 +89,12 @@ def test_reference_policy_tracks_a_cubic(arm2r):
 
 # -- model error (Module 7 study, Mathiassen, Motion control 8.62-8.67) -------------------------------------
 
-def test_perturbed_model_parameters(arm2r, ur5):
-    est = perturbed_model(arm2r)
+def test_perturbed_parameters(arm2r, ur5):
+    est = arm2r.perturbed()
     assert (est.m1, est.m2) == pytest.approx((1.1 * arm2r.m1, 1.1 * arm2r.m2))
     assert (est.r1, est.r2) == pytest.approx((1.05 * arm2r.r1, 1.05 * arm2r.r2))
     assert (est.I1, est.payload, est.l2) == (arm2r.I1, arm2r.payload, arm2r.l2)
-    est6 = perturbed_model(ur5, mass_scale=1.2, com_scale=1.0)
+    est6 = ur5.perturbed(mass_scale=1.2, com_scale=1.0)
     masses = [b.mass for b in ur5.model.inertias]
     assert [b.mass for b in est6.model.inertias] == pytest.approx([1.2 * m for m in masses])
     q = np.linspace(-1, 1, 6)
@@ -107,7 +106,7 @@ def test_perturbed_model_parameters(arm2r, ur5):
 def test_model_uncertainty_predicts_closed_loop(robot_name, request, rng):
     """tau = M_hat y + h_hat on the true robot accelerates by y - eta (Mathiassen, Motion control, eq. 8.65)."""
     robot = request.getfixturevalue(robot_name)
-    est = perturbed_model(robot)
+    est = robot.perturbed()
     ctrl = ComputedTorqueController(est, 100.0, 20.0)
     q, v, q_ref, v_ref, a_ref = random_state(robot, rng)
     y = a_ref - 100.0 * (q - q_ref) - 20.0 * (v - v_ref)
@@ -135,7 +134,7 @@ def test_2r_study_model_error(arm2r):
         return np.abs(log.q - np.array([ref(t)[0] for t in log.t])).max()
 
     exact = max_error(ComputedTorqueController(arm2r, Kp, Kd).policy(ref))
-    wrong = max_error(ComputedTorqueController(perturbed_model(arm2r), Kp, Kd).policy(ref))
+    wrong = max_error(ComputedTorqueController(arm2r.perturbed(), Kp, Kd).policy(ref))
     Md = np.diag(arm2r.M(qa))
     pdg = max_error(lambda t, q, v: pd_gravity(arm2r.g(q), q, v, *ref(t)[:2], Md * Kp, Md * Kd))
     assert 2 * exact < wrong < pdg                 # measured 1.6e-4 < 4.7e-4 < 8.9e-4 rad
@@ -405,17 +404,6 @@ def test_hybrid_law_commands_the_documented_acceleration(rng):
         np.testing.assert_allclose(xdd, want, rtol=1e-9, atol=1e-8)
 
 
-def test_old_gain_name_kvf_still_works(monkeypatch):
-    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
-    args = dict(f_e=5.0, f_ref=10.0, xdot=0.3, m=1.0, K_e=1000.0, Kpf=100.0)
-    with pytest.warns(DeprecationWarning, match="Kvf"):
-        old = force_control(**args, Kvf=20.0)
-    np.testing.assert_array_equal(old, force_control(**args, Kdf=20.0))
-    np.testing.assert_allclose(old, 1.0 * (100.0 * 5.0 / 1000.0 - 20.0 * 0.3) + 10.0)
-    with pytest.raises(ValueError, match="Kdf and its old name Kvf"):
-        force_control(**args, Kvf=20.0, Kdf=20.0)
-
-
 @pytest.mark.parametrize("M_d", [None, 5.0])
 def test_impedance_static_deflection(arm2r, M_d):
     """A constant tip force F_ext (applied as disturbance J^T F_ext): at rest x - x_ref = K^-1 F_ext."""
@@ -473,10 +461,8 @@ def test_bad_input(arm2r):
         PID(1.0, 1.0, 1.0, n=2)(z2, z2, z2, z2, dt=0.0)
     with pytest.raises(ValueError, match="reference must be callable"):
         reference_policy(ComputedTorqueController(arm2r, 1.0, 1.0), [0.0, 0.0])
-    with pytest.raises(ValueError, match="robot must be a robot model implementing tsidedu.robots.Robot"):
-        perturbed_model(MassSpring(1.0, 1.0))
     with pytest.raises(ValueError, match="mass_scale must be > 0"):
-        perturbed_model(arm2r, mass_scale=-1.0)
+        arm2r.perturbed(mass_scale=-1.0)
     with pytest.raises(ValueError, match="x_ref must have 2"):
         jacobian_transpose(I2, z2, z2, [0.0, 0.0, 0.0], z2, 1.0, 1.0)
     with pytest.raises(ValueError, match="Kd_joint"):
@@ -514,27 +500,11 @@ def test_facade_names_live_in_their_lecture_module():
     from tsidedu import control
 
     homes = {"joint_space": ("pd", "pd_gravity", "computed_torque", "feedforward", "PID", "ComputedTorqueController",
-                             "reference_policy", "perturbed_model", "model_uncertainty"),
+                             "reference_policy", "model_uncertainty"),
              "task_space": ("jacobian_transpose", "task_inverse_dynamics", "task_inertia", "operational_space",
-                            "task_policy"),
+                            "task_policy", "diff_ik"),
              "force": ("force_control", "hybrid_force_position", "impedance")}
     assert sorted(control.__all__) == sorted(n for names in homes.values() for n in names)
     for module, names in homes.items():
         for name in names:
             assert getattr(control, name).__module__ == f"tsidedu.control.{module}", name
-
-
-@pytest.mark.parametrize("name, home", [("id_qp", "qp"), ("tsid_qp", "qp"), ("diff_ik", "qp"),
-                                        ("IDQPController", "qp"), ("TSIDController", "qp"), ("MassSpring", "plants")])
-def test_moved_names_still_import_with_a_deprecation_warning(name, home, monkeypatch):
-    import importlib
-
-    from tsidedu import control
-
-    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
-    with pytest.warns(DeprecationWarning, match=f"tsidedu.{home}.{name}"):
-        obj = getattr(control, name)
-    assert obj is getattr(importlib.import_module(f"tsidedu.{home}"), name)
-    assert name not in control.__all__
-    with pytest.raises(AttributeError):
-        control.no_such_law  # noqa: B018

@@ -155,14 +155,17 @@ def test_both_robots_implement_the_protocol(arm2r, pin2r, ur5):
     from tsidedu.plants import MassSpring
     from tsidedu.robots import Robot
 
+    members = tuple(sorted(set(Robot.__annotations__) | {k for k, v in vars(Robot).items()
+                                                         if callable(v) and not k.startswith("_")}))
+    assert {"M", "ik", "jacobian", "dJv", "perturbed", "with_payload"} <= set(members)
     for robot in (arm2r, pin2r, ur5):
-        assert isinstance(robot, Robot) and as_robot(robot) is robot
+        assert isinstance(robot, Robot) and as_robot(robot, needs=members) is robot
         q = np.zeros(robot.nq)
         assert robot.jacobian(q).shape == (robot.fk(q).size, robot.nv)
         assert robot.dJv(q, q).shape == robot.fk(q).shape
     assert arm2r.visual_model is None and ur5.visual_model is not None
-    with pytest.raises(ValueError, match="Robot.*without.*jacobian"):
-        as_robot(MassSpring(1.0, 1.0))
+    with pytest.raises(ValueError, match="robot must be a robot model .* without .*jacobian"):
+        as_robot(MassSpring(1.0, 1.0), needs=members)
 
 
 @pytest.mark.parametrize("payload", [0.0, 2.5])
@@ -240,19 +243,3 @@ def test_fast_tier_equals_the_checked_methods(rng, arm2r, ur5):
             np.testing.assert_allclose(h, robot.h(q, v), atol=1e-10)
             np.testing.assert_allclose(robot.rnea(q, v, a), robot.inverse_dynamics(q, v, a), atol=1e-10)
             np.testing.assert_allclose(robot.aba(q, v, M @ a + h), a, atol=1e-8)
-
-
-@pytest.mark.parametrize("robot_name", ["arm2r", "ur5"])
-def test_position_jacobian_is_a_deprecated_alias(robot_name, request, monkeypatch):
-    robot = request.getfixturevalue(robot_name)
-    q = np.linspace(0.1, 0.6, robot.nq)
-    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
-    with pytest.warns(DeprecationWarning, match="position_jacobian is deprecated, use .*jacobian"):
-        np.testing.assert_array_equal(robot.position_jacobian(q), robot.jacobian(q))
-    with pytest.warns(DeprecationWarning, match="position_dJv"):
-        np.testing.assert_array_equal(robot.position_dJv(q, q), robot.dJv(q, q))
-    monkeypatch.setenv("NBGRADER_EXECUTION", "autograde")     # a graded test cell must not print a warning
-    import warnings
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        robot.position_jacobian(q)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_vector", "as_matrix", "as_array", "as_positive", "as_gain", "as_finite_scalar", "as_robot",
+__all__ = ["as_vector", "as_matrix", "as_array", "as_positive", "as_gain", "as_finite_scalar", "as_bound",
            "as_inertia"]
 
 
@@ -62,28 +62,50 @@ def as_array(x, name):
     return a
 
 
-def as_robot(robot, name="robot", needs=None):
-    """Return ``robot`` if it implements the robot interface :class:`tsidedu.robots.Robot`,
-    or, with ``needs``, only those of its attributes (plants such as ``MassSpring``).
+def as_robot(robot, name="robot", *, needs):
+    """Return ``robot`` if it has the members ``needs`` of the robot interface
+    :class:`tsidedu.robots.Robot` that the caller uses (plants such as ``MassSpring`` too).
 
     >>> as_robot("arm", needs=("nq",))
     Traceback (most recent call last):
     ...
     ValueError: robot must be a robot model (Planar2R, PinRobot, ...) with nq, got str
     """
-    if needs is None:
-        from .robots import Robot
-
-        if isinstance(robot, Robot):
-            return robot
-        members = set(Robot.__annotations__) | {k for k, v in vars(Robot).items() if callable(v) and k[0] != "_"}
-        missing = [m for m in members if not hasattr(robot, m)]
-        raise ValueError(f"{name} must be a robot model implementing tsidedu.robots.Robot (Planar2R, PinRobot, "
-                         f"...), got {type(robot).__name__} without {', '.join(sorted(missing))}")
-    if not all(hasattr(robot, attr) for attr in needs):
+    missing = [attr for attr in needs if not hasattr(robot, attr)]
+    if missing:
         raise ValueError(f"{name} must be a robot model (Planar2R, PinRobot, ...) with {', '.join(needs)}, "
-                         f"got {type(robot).__name__}")
+                         f"got {type(robot).__name__}" + (f" without {', '.join(missing)}"
+                                                          if len(missing) < len(needs) else ""))
     return robot
+
+
+def as_bound(x, name, n, side):
+    """A lower (``side="min"``) or upper (``"max"``) bound as an n-vector; a scalar is broadcast.
+
+    ``None`` and +-inf on its own side mean no bound; NaN, or inf of the wrong sign, is an error.
+
+    >>> as_bound(None, "tau_max", 2, "max")
+    array([inf, inf])
+    >>> as_bound(-np.inf, "q_max", 2, "max")
+    Traceback (most recent call last):
+    ...
+    ValueError: q_max must be a number or +inf (no bound), got [-inf -inf]
+    """
+    if x is None:
+        return np.full(n, np.inf if side == "max" else -np.inf)
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number or a vector of {n} numbers, got {x!r}") from exc
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ValueError(f"{name} must be a number or a vector of {n} entries, got shape {a.shape}")
+    wrong = np.isnan(a) | (a == (np.inf if side == "min" else -np.inf))
+    if wrong.any():
+        raise ValueError(f"{name} must be a number or {'+' if side == 'max' else '-'}inf "
+                         f"(no bound), got {a}")
+    return a
 
 
 def as_finite_scalar(x, name):

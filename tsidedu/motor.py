@@ -30,7 +30,6 @@ import control
 import numpy as np
 
 from ._checks import as_array, as_finite_scalar, as_positive, as_vector
-from ._deprecation import renamed_arguments
 
 __all__ = ["DCMotorLink", "MotorResponse"]
 
@@ -243,7 +242,6 @@ class DCMotorLink:
         """
         return control.feedback(as_positive(Kp, "Kp") * self.speed_tf(), 1)
 
-    @renamed_arguments(Kv="Kd")
     def closed_loop_position_tf(self, Kp, Kd=0.0):
         """``theta/theta_d`` for ``Va = Kp e + Kd de/dt``, ``e = theta_d - theta`` (Module 7, PD control).
 

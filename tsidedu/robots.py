@@ -19,7 +19,6 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ._checks import as_matrix, as_positive, as_vector
-from ._deprecation import warn_renamed
 
 __all__ = ["Robot", "Planar2R", "PinRobot"]
 
@@ -177,8 +176,6 @@ class Planar2R(_RobotChecks):
         """a = M(q)^-1 (tau - h(q, v)), unchecked: the fast tier (float arrays of ``nv``)."""
         return np.linalg.solve(self._M(q), tau - self._h(q, v))
 
-    _rnea, _aba = rnea, aba       # the former private names, kept for code written against them
-
     def dynamics(self, q, v):
         """(M(q), h(q, v)), unchecked: the fast tier of per-step loops (float arrays of ``nv``)."""
         return self._M(q), self._h(q, v)
@@ -237,11 +234,6 @@ class Planar2R(_RobotChecks):
         return np.array([[-self.l1 * s1 - self.l2 * s12, -self.l2 * s12],
                          [self.l1 * c1 + self.l2 * c12, self.l2 * c12]])
 
-    def position_jacobian(self, q):
-        """Deprecated alias of :meth:`jacobian`."""
-        warn_renamed("Planar2R.position_jacobian", "Planar2R.jacobian")
-        return self.jacobian(q)
-
     def dJv(self, q, v):
         """Tip acceleration bias J'(q, v) v, so that x'' = J a + J' v."""
         q1, q2 = self._q(q)
@@ -249,11 +241,6 @@ class Planar2R(_RobotChecks):
         w1, w12 = v1**2, (v1 + v2) ** 2
         return np.array([-self.l1 * np.cos(q1) * w1 - self.l2 * np.cos(q1 + q2) * w12,
                          -self.l1 * np.sin(q1) * w1 - self.l2 * np.sin(q1 + q2) * w12])
-
-    def position_dJv(self, q, v):
-        """Deprecated alias of :meth:`dJv`."""
-        warn_renamed("Planar2R.position_dJv", "Planar2R.dJv")
-        return self.dJv(q, v)
 
     def ik(self, p, elbow_up=True, q_guess=None):
         """Joint angles reaching the tip position ``p`` (law of cosines).
@@ -451,8 +438,6 @@ class PinRobot(_RobotChecks):
         """a = M^-1 (tau - h), ``pin.aba``, unchecked: the fast tier (float arrays of ``nv``)."""
         return self._pin.aba(self.model, self.data, q, v, tau)
 
-    _rnea, _aba = rnea, aba       # the former private names, kept for code written against them
-
     def dynamics(self, q, v):
         """(M(q), h(q, v)), unchecked: ``pin.crba`` (full matrix) and ``pin.nonLinearEffects``,
         the fast tier of per-step loops (float arrays of ``nv``)."""
@@ -505,16 +490,6 @@ class PinRobot(_RobotChecks):
     def dJv(self, q, v):
         """3-vector J'v of the tip position, so that p'' = J a + J' v."""
         return self.frame_dJv(q, v)[:3]
-
-    def position_jacobian(self, q):
-        """Deprecated alias of :meth:`jacobian`."""
-        warn_renamed("PinRobot.position_jacobian", "PinRobot.jacobian")
-        return self.jacobian(q)
-
-    def position_dJv(self, q, v):
-        """Deprecated alias of :meth:`dJv`."""
-        warn_renamed("PinRobot.position_dJv", "PinRobot.dJv")
-        return self.dJv(q, v)
 
     def joint_positions(self, q):
         """Base (if apart from the first joint), joint origins and tip: a (k + 1) x 3 array."""

@@ -4,7 +4,8 @@
   computed torque, feedforward, model error (Del Prete, *Joint-Space Control*; Module 7,
   the 2R simulation study; Mathiassen, *Motion control: centralized control*);
 * :mod:`tsidedu.control.task_space` -- lecture 05_operational_space: Jacobian transpose,
-  task-space inverse dynamics, operational space, the policy builder ``task_policy``;
+  task-space inverse dynamics, operational space, the policy builder ``task_policy``, and
+  the velocity-resolved ``diff_ik`` of lecture 07;
 * :mod:`tsidedu.control.force` -- lecture 06_hybrid_force_position: force control,
   hybrid force/position, impedance.
 
@@ -15,9 +16,6 @@ vectors (diagonal) or symmetric positive-definite matrices. The QP laws of lectu
 """
 from __future__ import annotations
 
-import importlib
-
-from .._deprecation import warn_renamed
 from .force import force_control, hybrid_force_position, impedance
 from .joint_space import (
     PID,
@@ -27,24 +25,18 @@ from .joint_space import (
     model_uncertainty,
     pd,
     pd_gravity,
-    perturbed_model,
     reference_policy,
 )
-from .task_space import jacobian_transpose, operational_space, task_inertia, task_inverse_dynamics, task_policy
+from .task_space import (
+    diff_ik,
+    jacobian_transpose,
+    operational_space,
+    task_inertia,
+    task_inverse_dynamics,
+    task_policy,
+)
 
 __all__ = ["pd", "pd_gravity", "computed_torque", "feedforward", "PID", "ComputedTorqueController",
-           "reference_policy", "perturbed_model", "model_uncertainty",
+           "reference_policy", "model_uncertainty",
            "jacobian_transpose", "task_inverse_dynamics", "task_inertia", "operational_space", "task_policy",
-           "force_control", "hybrid_force_position", "impedance"]
-
-#: names that lived here before: old name -> module that has it now
-_MOVED = {name: "tsidedu.qp" for name in ("diff_ik", "id_qp", "tsid_qp", "IDQPController", "TSIDController")}
-_MOVED["MassSpring"] = "tsidedu.plants"
-
-
-def __getattr__(name):
-    """``control.id_qp`` and the other moved names keep working, with a DeprecationWarning."""
-    if name in _MOVED:
-        warn_renamed(f"tsidedu.control.{name}", f"{_MOVED[name]}.{name}")
-        return getattr(importlib.import_module(_MOVED[name]), name)
-    raise AttributeError(f"module 'tsidedu.control' has no attribute {name!r}")
+           "diff_ik", "force_control", "hybrid_force_position", "impedance"]

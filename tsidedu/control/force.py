@@ -12,14 +12,12 @@ from __future__ import annotations
 import numpy as np
 
 from .._checks import as_gain, as_matrix, as_vector
-from .._deprecation import renamed_arguments
 from ._feedback import TASK, desired_acceleration
 from .task_space import TaskSpace, posture_acceleration
 
 __all__ = ["force_control", "hybrid_force_position", "impedance"]
 
 
-@renamed_arguments(Kvf="Kdf")
 def force_control(f_e, f_ref, xdot, m, K_e, Kpf, Kdf, Kif=0.0, e_int=None):
     """Force control of a mass on a spring (Module 7, force control of a single mass)::
 
@@ -31,7 +29,7 @@ def force_control(f_e, f_ref, xdot, m, K_e, Kpf, Kdf, Kif=0.0, e_int=None):
     f_e'' + Kdf f_e' + (Kpf + K_e/m)(f_e - f_ref) = 0; a constant disturbance leaves
     e_f = f_dist / (1 + m Kpf / K_e) unless ``Kif`` > 0 with ``e_int`` = the integral of
     e_f (PI). Vectors and matrices (m the Cartesian mass, K_e the stiffness) work the same
-    way. ``Kvf=`` is the former name of ``Kdf``.
+    way.
 
     >>> force_control(f_e=5.0, f_ref=10.0, xdot=0.0, m=1.0, K_e=1000.0, Kpf=100.0, Kdf=20.0)
     array([10.5])
@@ -64,7 +62,6 @@ def _rotation(R, m):
     return R
 
 
-@renamed_arguments(Kvf="Kdf")
 def hybrid_force_position(M, h, J, dJv, x, xdot, x_ref, xdot_ref, xddot_ref, f, f_ref, S,
                           Kp, Kd, Kpf, Kdf, K_e, R=None,
                           q=None, v=None, q_posture=None, Kp_posture=25.0, Kd_posture=10.0):
@@ -85,8 +82,7 @@ def hybrid_force_position(M, h, J, dJv, x, xdot, x_ref, xdot_ref, xddot_ref, f, 
     force law of :func:`force_control` (Lambda as the mass) in the S' directions: the
     feedforward R S' R^T f_ref balances the contact force, so x'' = R a_C + Lambda^-1 (R S' R^T f_ref - f).
     ``f`` is the measured force on the environment (-f_ext of a simulation log).
-    Posture arguments as in :func:`~tsidedu.control.operational_space`; ``Kvf=`` is the
-    former name of ``Kdf``.
+    Posture arguments as in :func:`~tsidedu.control.operational_space`.
 
     >>> hybrid_force_position(np.eye(2), [0.0, 0.0], np.eye(2), [0.0, 0.0], [1.0, 0.0], [0.0, 0.0],
     ...                       [1.0, 0.5], [0.0, 0.0], [0.0, 0.0], f=[8.0, 0.0], f_ref=[10.0, 0.0],

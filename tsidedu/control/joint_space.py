@@ -12,7 +12,7 @@ from .._checks import as_finite_scalar, as_gain, as_inertia, as_positive, as_rob
 from ._feedback import desired_acceleration, diagonal_gain, errors
 
 __all__ = ["pd", "pd_gravity", "computed_torque", "feedforward", "PID", "ComputedTorqueController",
-           "reference_policy", "perturbed_model", "model_uncertainty"]
+           "reference_policy", "model_uncertainty"]
 
 
 def pd(q, v, q_ref, v_ref, Kp, Kd):
@@ -248,21 +248,6 @@ def reference_policy(controller, reference):
         return controller(q, v, q_ref, v_ref, a_ref)
 
     return policy
-
-
-def perturbed_model(robot, mass_scale=1.1, com_scale=1.05):
-    """An estimated model of ``robot``: ``robot.perturbed(mass_scale, com_scale)``.
-
-    Link masses x ``mass_scale``, centre-of-mass distances x ``com_scale``; the defaults are
-    the model error of the Module 7 2R simulation study ("10 % error in m_i and 5 % error
-    in r_i"). See :meth:`tsidedu.robots.Planar2R.perturbed`, :meth:`tsidedu.robots.PinRobot.perturbed`.
-
-    >>> from tsidedu.robots import Planar2R
-    >>> est = perturbed_model(Planar2R())
-    >>> round(est.m1, 4), round(est.r1, 5)
-    (13.7016, 0.81165)
-    """
-    return as_robot(robot).perturbed(mass_scale, com_scale)
 
 
 def model_uncertainty(M, h, M_hat, h_hat, y):

@@ -1,7 +1,8 @@
 """Task-space control: Jacobian transpose, task-space inverse dynamics, Khatib's
 operational-space control and the task-space policy builder (lecture 05_operational_space;
 Mathiassen, *Motion control: centralized control*; *MEE5114 Advanced Control for Robotics,
-Lecture 12: Robot Motion Control*; Schöner, *Motor control*; Module 7, model-based Cartesian control).
+Lecture 12: Robot Motion Control*; Schöner, *Motor control*; Module 7, model-based Cartesian control),
+and velocity-resolved differential IK (MEE5114 Lecture 12, eq. (3); lecture 07_qp_limits).
 
 Errors are e = x_ref - x, e' = xdot_ref - xdot (Mathiassen's x~ = x_d - x).
 """
@@ -12,12 +13,14 @@ import inspect
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from .._checks import as_gain, as_matrix, as_positive, as_robot, as_vector
+from .._checks import as_bound, as_gain, as_matrix, as_positive, as_robot, as_vector
+from .._quadprog import RELAX, Inconsistent, NotPositiveDefinite, QPInfeasible, solve_qp
 from ..contact import Environment
 from ..trajectory import sampled
 from ._feedback import TASK, desired_acceleration, errors
 
-__all__ = ["jacobian_transpose", "task_inverse_dynamics", "task_inertia", "operational_space", "task_policy"]
+__all__ = ["jacobian_transpose", "task_inverse_dynamics", "task_inertia", "operational_space", "task_policy",
+           "diff_ik"]
 
 
 def jacobian_transpose(J, g, x, x_ref, xdot, Kp, Kd, v=None, Kd_joint=None):
@@ -202,7 +205,7 @@ def task_policy(law, robot, reference, *args, environment=None, dt=None, **kwarg
     """
     if not callable(law):
         raise ValueError(f"law must be a task-space control law such as operational_space, got {type(law).__name__}")
-    as_robot(robot)
+    as_robot(robot, needs=("nq", "nv", "M", "h", "fk", "jacobian", "dJv"))
     if not callable(reference):
         raise ValueError(f"reference must be callable t -> (x, xdot, xddot), got {type(reference).__name__}")
     if dt is not None and getattr(reference, "duration", None) is not None:
@@ -231,3 +234,80 @@ def task_policy(law, robot, reference, *args, environment=None, dt=None, **kwarg
                    *args, **kwargs, **extra)
 
     return policy
+
+
+def diff_ik(J, xdot_des, method="pinv", damping=1e-2, q=None, q_min=None, q_max=None, v_max=None,
+            dt=None):
+    """Joint velocities u with J u ~ xdot_des: differential IK (MEE5114 Lecture 12, eq. (3)).
+
+    * ``"pinv"``: u = J^+ xdot_des (``np.linalg.pinv``), the least-squares, least-norm answer;
+    * ``"dls"``: damped least squares u = J^T (J J^T + damping^2 I)^-1 xdot_des, bounded
+      (|u| <= |xdot_des| / (2 damping)) also at a singularity;
+    * ``"qp"``: the lecture's eq. (3), minimise ||J u - xdot_des||^2 + damping^2 ||u||^2
+      subject to -v_max <= u <= v_max and q_min <= q + dt u <= q_max (each only when given)
+      with quadprog.  Without an active bound it equals ``"dls"`` (and ``"pinv"`` as
+      damping -> 0).  A joint whose bounds meet (``v_max = 0``, a position limit that
+      pins it) is held: its u_j is fixed and the program solved for the others.  Limits
+      that no u satisfies (q already beyond a limit by more than dt v_max) raise
+      :class:`~tsidedu.qp.QPInfeasible`.
+
+    >>> J = np.array([[1.0, 1.0]])
+    >>> diff_ik(J, [2.0])                                        # least-norm: both joints share
+    array([1., 1.])
+    >>> np.round(diff_ik(J, [2.0], "qp", damping=1e-6, v_max=[0.5, 10.0]), 6)
+    array([0.5, 1.5])
+    >>> np.round(diff_ik(J, [2.0], "qp", damping=1e-6, v_max=[0.0, 10.0]), 6) + 0.0   # joint 0 held
+    array([0., 2.])
+    """
+    J = as_matrix(J, "J")
+    m, n = J.shape
+    xdot = as_vector(xdot_des, "xdot_des", m)
+    if method == "pinv":
+        return np.linalg.pinv(J) @ xdot
+    if method not in ("dls", "qp"):
+        raise ValueError(f"method must be 'pinv', 'dls' or 'qp', got {method!r}")
+    lam = as_positive(damping, "damping", strict=method == "dls")
+    if method == "dls":
+        return J.T @ np.linalg.solve(J @ J.T + lam**2 * np.eye(m), xdot)
+    lo, hi = _velocity_box(n, q, q_min, q_max, v_max, dt)
+    fixed = np.isfinite(lo) & (lo == hi)            # held joints: the variable is fixed, u_j = lo_j
+    u = np.where(fixed, lo, 0.0)
+    free = np.flatnonzero(~fixed)
+    H = J[:, free].T @ J[:, free] + lam**2 * np.eye(free.size)
+    g = J[:, free].T @ (xdot - J @ u)
+    lower, upper = np.flatnonzero(np.isfinite(lo[free])), np.flatnonzero(np.isfinite(hi[free]))
+    eye = np.eye(free.size)
+    C = np.hstack([eye[:, lower], -eye[:, upper]])            # u_j >= lo_j, -u_j >= -hi_j
+    box = (C, np.concatenate([lo[free][lower], -hi[free][upper]])) if C.shape[1] else ()
+    if free.size:
+        try:
+            u[free] = solve_qp(H, g, *box)[0]
+        except NotPositiveDefinite:
+            raise ValueError(f"damping must be > 0 when J has rank < n={n} on the joints that may "
+                             f"move, got damping={lam}") from None
+        except Inconsistent:
+            raise QPInfeasible(f"the velocity box {lo} <= u <= {hi} admits no u (quadprog: constraints "
+                               f"are inconsistent, also relaxed by {RELAX:g})") from None
+    return u
+
+
+def _velocity_box(n, q, q_min, q_max, v_max, dt):
+    """Bounds lo <= u <= hi from |u| <= v_max and q_min <= q + dt u <= q_max (MEE5114 Lecture 12, eq. (3))."""
+    v_hi = as_bound(v_max, "v_max", n, "max")
+    if np.any(v_hi < 0.0):
+        raise ValueError(f"v_max must be >= 0, got {v_hi}")
+    lo, hi = -v_hi, v_hi.copy()
+    if q_min is not None or q_max is not None:
+        if q is None or dt is None:
+            raise ValueError("q and dt are required with q_min/q_max (q + dt u within the limits)")
+        q, dt = as_vector(q, "q", n), as_positive(dt, "dt")
+        q_lo, q_hi = as_bound(q_min, "q_min", n, "min"), as_bound(q_max, "q_max", n, "max")
+        if np.any(q_lo > q_hi):
+            raise ValueError(f"q_min must be <= q_max, got {q_lo} and {q_hi}")
+        lo, hi = np.maximum(lo, (q_lo - q) / dt), np.minimum(hi, (q_hi - q) / dt)
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        j = bad[0]
+        raise QPInfeasible(f"joint {j}: q + dt u within [q_min, q_max] needs u outside |u| <= v_max "
+                           f"(u in [{lo[j]:.4g}, {hi[j]:.4g}] is empty)")
+    return lo, hi
