@@ -1,4 +1,5 @@
-"""tsidedu command line: lecture demos, and the instructor's release, validate, grade, samples and student edition.
+"""tsidedu command line: lecture demos, and the instructor's release, validate, grade, similarity, report,
+export, samples and student edition.
 
 Also ``python -m tsidedu ...``; ``tsidedu COMMAND --help`` lists each command's arguments,
 choices and defaults. Demos live in :mod:`tsidedu.demos`, the instructor commands in
@@ -10,12 +11,17 @@ import argparse
 import os
 import sys
 
-DESCRIPTION = "tsidedu: lecture demos, and the instructor's release, validate, grade, samples and student edition."
+DESCRIPTION = ("tsidedu: lecture demos, and the instructor's release, validate, grade, similarity, report, export, "
+               "samples and student edition.")
 EPILOG = """examples:
   tsidedu demo ur5-circle
   tsidedu release 01_dc_motor
   tsidedu validate 01_dc_motor 04_computed_torque
+  tsidedu validate --draws 20 --seed 0 07_qp_limits
   tsidedu grade 01_dc_motor --student alice --student bob
+  tsidedu similarity 01_dc_motor
+  tsidedu report
+  tsidedu export --format canvas --map lms_ids.csv
   tsidedu student --out build"""
 
 
@@ -49,6 +55,22 @@ def _instructor(action):
                 for path in samples.make_samples(args.course):
                     print(course.rel(path))
                 return 0
+            if action == "validate" and args.draws:
+                from .instructor import draws
+
+                return draws.validate_draws(args.course, args.lectures, args.draws, seed=args.seed)
+            if action == "similarity":
+                from .instructor import similarity
+
+                return similarity.similarity(args.course, args.lectures, top=args.top)
+            if action == "report":
+                from .instructor import item_report
+
+                return item_report.report(args.course, args.lectures)
+            if action == "export":
+                from .instructor import lms
+
+                return lms.export(args.course, args.format, mapping=args.map, out=args.out, key=args.key)
             return getattr(course, action)(args.course, args.lectures)
         except ValueError as error:       # a wrong course folder, student id, --workers without jobs.py
             sys.exit(f"tsidedu {action}: error: {error}")
@@ -75,7 +97,7 @@ class _Lectures(argparse.Action):
 
 
 def build_parser():
-    """The argument parser: demo, release, validate, grade, samples, student."""
+    """The argument parser: demo, release, validate, grade, similarity, report, export, samples, student."""
     from .demos import DEMOS
 
     fmt = argparse.RawDescriptionHelpFormatter
@@ -92,12 +114,42 @@ def build_parser():
     lectures = ", ".join(_lectures()) or "every solutions/NN_name"
     for action, text in [("release", "generate lectures/NN_name from solutions/NN_name with nbgrader"),
                          ("validate", "solutions pass every graded test, the release fails every one"),
-                         ("grade", "autograde course/submitted in the sandbox: feedback, grades.csv, score table")]:
+                         ("grade", "autograde course/submitted in the sandbox: feedback, grades.csv, score table"),
+                         ("similarity", "compare answer cells across the class and with the package's source: "
+                                        "ranked table, similarity.html next to grades.csv"),
+                         ("report", "per exercise: mean, full/partial/zero, discrimination, frequent failures; "
+                                    "report.html next to grades.csv")]:
         p = sub.add_parser(action, help=text, description=text, formatter_class=fmt)
         p.add_argument("lectures", nargs="*", metavar="LECTURE", action=_Lectures,
                        help=f"lectures to {action} (default: all): {lectures}")
         p.add_argument("--course", default="course", help="nbgrader course root (default: course)")
         p.set_defaults(func=_instructor(action))
+    validate = sub.choices["validate"]
+    validate.add_argument("--draws", type=_positive, default=0, metavar="N",
+                          help="run each solution's test cells N times in one kernel with fresh hidden draws; "
+                               "report failures and the worst margin per test cell (default: one plain run)")
+    validate.add_argument("--seed", type=_seed, default=None, metavar="S",
+                          help="with --draws: seed the draws (S, S+1, ... per run) so a run is reproducible, as in "
+                               "CI (default: fresh entropy)")
+    sub.choices["similarity"].add_argument("--top", type=_positive, default=20, metavar="N",
+                                           help="rows of the ranked table per lecture besides the flagged pairs "
+                                                "(default: 20)")
+    export = sub.add_parser("export", help="the gradebook as the CSV an LMS imports (Canvas, Moodle) or plain CSV",
+                            formatter_class=fmt,
+                            description="Write the gradebook (course/gradebook.db) in the CSV layout of an LMS's "
+                                        "grade import: one column per lecture, ungraded submissions left empty.")
+    export.add_argument("--format", choices=("canvas", "moodle", "csv"), default="csv",
+                        help="canvas: gradebook CSV with Points Possible; moodle: grade import keyed by --key; "
+                             "csv: one row per student (default: csv)")
+    export.add_argument("--map", default=None, metavar="FILE",
+                        help="CSV mapping student ids to LMS identities: column student_id, then any of name, "
+                             "lms_id, sis_user_id, sis_login_id, section, email, idnumber (default: the gradebook's)")
+    export.add_argument("--key", choices=("email", "idnumber"), default="email",
+                        help="moodle: the column Moodle matches users on (default: email)")
+    export.add_argument("--out", default=None, metavar="FILE",
+                        help="output file (default: COURSE/grades-FORMAT.csv, next to grades.csv)")
+    export.add_argument("--course", default="course", help="nbgrader course root (default: course)")
+    export.set_defaults(func=_instructor("export"))
     grade = sub.choices["grade"]
     grade.add_argument("--student", action="append", default=[], metavar="ID",
                        help="grade only this student (repeatable; default: every folder of course/submitted)")
@@ -126,7 +178,14 @@ def build_parser():
 def _positive(text):
     value = int(text)
     if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive number of workers, got {text}")
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _seed(text):
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer seed, got {text}")
     return value
 
 
