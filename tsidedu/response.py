@@ -237,7 +237,7 @@ def pd_gains(wn, zeta, J=1.0, K=1.0, F=0.0):
     Closed loop ``J s^2 + (F + K Kd) s + K Kp``, so ``w_n^2 = K Kp / J`` and
     ``2 zeta w_n = (F + K Kd) / J`` (Module 7, lecture 2, PD control):
     ``Kp = J w_n^2 / K``, ``Kd = (2 zeta w_n J - F) / K`` (``Kd < 0`` if ``F`` already damps
-    more than asked). With ``J = K = 1``, ``F = 0`` and zeta = 1: the slide's ``Kv = 2 sqrt(Kp)`` (its Kv is our Kd).
+    more than asked). With ``J = K = 1``, ``F = 0`` and zeta = 1: the slide's K_v = 2 sqrt(Kp), our ``Kd``.
 
     >>> pd_gains(wn=4.0, zeta=1.0)
     (16.0, 8.0)

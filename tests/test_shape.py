@@ -1,0 +1,218 @@
+"""The package's shape, read from its source: no import cycles, no private name across modules,
+one vocabulary where a machine can check it (docs/conventions.md).
+
+The import graph is built from the AST of every module of tsidedu/, function bodies included
+(an import inside a function is still an arrow), plus ``importlib.import_module("tsidedu...")``
+calls with a literal name. Importing ``a.b.c`` runs ``a/b/__init__.py`` first, so an import
+also points at the packages above its target, except those above the importer itself (a
+package that imports its own submodules is the usual layout, not a cycle).
+"""
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+import tsidedu
+
+PACKAGE = Path(tsidedu.__file__).resolve().parent
+ROOT = PACKAGE.parent
+
+
+def _module_name(path):
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py")) if "__pycache__" not in p.parts}
+
+
+def _resolve(importer, module, level, packages=()):
+    """The absolute name of ``from <level dots><module> import ...`` written in ``importer``
+    (``packages``: the modules that are packages, ``__init__.py``)."""
+    if not level:
+        return module or ""
+    base = importer.split(".") if importer in packages else importer.split(".")[:-1]
+    base = base[: len(base) - (level - 1)]
+    return ".".join(base + ([module] if module else []))
+
+
+PACKAGES = {name for name, path in MODULES.items() if path.name == "__init__.py"}
+
+
+def _imports(name, tree, known=MODULES, packages=PACKAGES):
+    """(target module, line) of every import in the module ``name``, anywhere in its tree."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            target = _resolve(name, node.module, node.level, packages)
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                yield (sub if sub in known else target), node.lineno
+        elif (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", None)) ==
+              "import_module" and node.args and isinstance(node.args[0], ast.Constant)
+              and isinstance(node.args[0].value, str)):
+            yield node.args[0].value, node.lineno
+
+
+def import_graph():
+    """{module: {imported tsidedu module: first line}} of the whole package."""
+    graph = {}
+    for name, path in MODULES.items():
+        edges = graph.setdefault(name, {})
+        own = {".".join(name.split(".")[:k]) for k in range(1, name.count(".") + 2)}
+        for target, line in _imports(name, ast.parse(path.read_text(encoding="utf-8"))):
+            parts = target.split(".")
+            for k in range(1, len(parts) + 1):
+                dep = ".".join(parts[:k])
+                if dep in MODULES and dep not in own and dep != name:
+                    edges.setdefault(dep, line)
+    return graph
+
+
+def cycles(graph):
+    """The strongly connected components with more than one module (Tarjan), each sorted."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _describe(component, graph):
+    return "; ".join(f"{a} -> {b} (line {graph[a][b]})" for a in component for b in component if b in graph[a])
+
+
+def test_the_graph_sees_imports_inside_functions():
+    """The walker is the test's independent source: check it on code with a known cycle."""
+    fake = {"tsidedu.a": "def f():\n    from .b import g\n", "tsidedu.b": "from . import a\n"}
+    graph = {name: {t for t, _ in _imports(name, ast.parse(src), fake, ()) if t in fake}
+             for name, src in fake.items()}
+    assert graph == {"tsidedu.a": {"tsidedu.b"}, "tsidedu.b": {"tsidedu.a"}}
+    assert cycles(graph) == [["tsidedu.a", "tsidedu.b"]]
+    assert _resolve("tsidedu.qp.solve", "limits", 1, PACKAGES) == "tsidedu.qp.limits"
+    assert _resolve("tsidedu.qp", "solve", 1, PACKAGES) == "tsidedu.qp.solve"
+    assert _resolve("tsidedu.qp.controllers", "control._feedback", 2, PACKAGES) == "tsidedu.control._feedback"
+
+
+#: a cycle inside these packages is reported as an expected failure while its owners remove it
+#: (tsidedu.instructor: execute.run_jobs imports jobs inside the function, jobs imports execute)
+PENDING = ("tsidedu.instructor.",)
+
+
+def test_no_import_cycles():
+    graph = import_graph()
+    assert "tsidedu.qp.controllers" in graph["tsidedu.qp"]          # the graph is not empty
+    found = cycles(graph)
+    ours = [c for c in found if not all(m.startswith(PENDING) for m in c)]
+    assert not ours, "import cycles in tsidedu/ (module -> module it imports, with the line):\n" + \
+        "\n".join(_describe(c, graph) for c in ours)
+    if found:
+        pytest.xfail("import cycles still open in tsidedu.instructor: " +
+                     " | ".join(_describe(c, graph) for c in found))
+
+
+def _private(name):
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def private_imports(name, tree, known=MODULES, packages=PACKAGES):
+    """``(line, what)`` of each private name (``_x``, not a module) that module ``name`` takes from
+    another module: ``from m import _x`` or ``m._x`` with ``m`` an imported tsidedu module."""
+    found, modules = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            target = _resolve(name, node.module, node.level, packages)
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                if sub in known:
+                    modules[alias.asname or alias.name] = sub
+                elif _private(alias.name) and target.startswith("tsidedu") and target != name:
+                    found.append((node.lineno, f"from {target} import {alias.name}"))
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name in known:
+                    modules[alias.asname or alias.name.split(".")[0]] = alias.asname and alias.name
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and _private(node.attr) and isinstance(node.value, ast.Name)
+                and modules.get(node.value.id)):
+            found.append((node.lineno, f"{modules[node.value.id]}.{node.attr}"))
+    return sorted(found)
+
+
+#: modules of other owners: what they still break is listed (the test xfails) until they are changed
+OTHER_OWNERS = ("tsidedu.viz", "tsidedu.demos", "tsidedu.instructor", "tsidedu.grading", "tsidedu.cli")
+
+
+def test_the_private_name_check_finds_both_forms():
+    fake = {"tsidedu.a": "", "tsidedu.b": "from .a import _hidden, public\nfrom . import a\nx = a._secret\n"}
+    assert private_imports("tsidedu.b", ast.parse(fake["tsidedu.b"]), fake, ()) == [
+        (1, "from tsidedu.a import _hidden"), (3, "tsidedu.a._secret")]
+    assert private_imports("tsidedu.b", ast.parse("from ._checks import as_vector\n"), MODULES, ()) == []
+
+
+def test_no_private_name_crosses_a_module_boundary():
+    found = {name: hits for name, path in MODULES.items()
+             if (hits := private_imports(name, ast.parse(path.read_text(encoding="utf-8"))))}
+    ours = {name: hits for name, hits in found.items() if not name.startswith(OTHER_OWNERS)}
+    assert not ours, f"private names imported across modules: {ours}"
+    if found:
+        pytest.xfail(f"private names still imported by other owners' modules: {found}")
+
+
+# ------------------------------------------------------------------ the vocabulary (docs/conventions.md)
+#: the derivative gain is Kd (the force loop's Kdf), never the slides' Kv
+KV = re.compile(r"\bKvf?\b")
+#: an error written actual - reference (e = q - q_ref, e_f = f - f_d, e' = v - v_r): the other sign
+WRONG_SIGN = re.compile(r"\be(?:_f|_x)?'?\s*=\s*([A-Za-z]\w*?)\s*-\s*\1_?(?:ref|r|d|des)\b")
+RIGHT_SIGN = re.compile(r"\be(?:_f|_x)?'?\s*=\s*([A-Za-z]\w*?)_?(?:ref|r|d|des)\s*-\s*\1\b")
+
+
+def _lines(pattern):
+    return {name: [(i, line.strip()) for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+                   if pattern.search(line)] for name, path in MODULES.items()}
+
+
+def test_the_sign_patterns_tell_the_two_signs_apart():
+    for text in ("e = q - q_ref", "e' = v - v_r", "e_f = f - f_d", "e = x - x_ref"):
+        assert WRONG_SIGN.search(text) and not RIGHT_SIGN.search(text), text
+    for text in ("e = q_ref - q", "e' = v_ref - v", "e_f = f_ref - f", "e = x_ref - x"):
+        assert RIGHT_SIGN.search(text) and not WRONG_SIGN.search(text), text
+    assert not WRONG_SIGN.search("d = x - x_ref")          # impedance's deflection is another name
+    assert KV.search("Kv=1") and KV.search("(Kvf)") and not KV.search("K_v, Kd, Kvalue")
+
+
+def test_one_error_sign_and_kd_in_the_package():
+    right = {name: hits for name, hits in _lines(RIGHT_SIGN).items() if hits}
+    assert "tsidedu.control._feedback" in right                           # the sign the laws share
+    found = {name: hits for pattern in (KV, WRONG_SIGN) for name, hits in _lines(pattern).items() if hits}
+    ours = {name: hits for name, hits in found.items() if not name.startswith(OTHER_OWNERS)}
+    assert not ours, f"Kv or an error written actual - reference (docs/conventions.md): {ours}"
+    if found:
+        pytest.xfail(f"still in other owners' modules: {found}")
