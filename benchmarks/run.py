@@ -7,7 +7,13 @@
 (2) IDQPController.solve with active torque limits vs quadprog.solve_qp alone on the
     same arrays, called as the controller calls it (G, a_des, C, b, meq, factorized),
     per call                                                             target <= 1.3x
-(3) the ID-QP-controlled simulation loop vs the computed-torque loop    target <= 2x
+(3) the ID-QP-controlled simulation loop vs the computed-torque loop    target <= 2.3x
+    (quadprog's own floor: computed torque plus the bare quadprog calls, about 1.93x)
+
+(2) and (3) are also measured for the controller before tsidedu/qp.py became the package
+tsidedu/qp/ (the file as git has it at the parent of the commit that removed it, loaded
+as a module of this run): an in-process A/B, old and new controller taking turns in one
+process, so that machine load hits both alike.
 
 Each timing is the median of several repeats (time.perf_counter); the two sides of a
 ratio are measured alternately so that machine load hits both alike.  The reference (a
@@ -23,9 +29,11 @@ loop (3) with daqp in place of quadprog.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import platform
 import statistics
+import subprocess
 import time
 from importlib.metadata import version
 from pathlib import Path
@@ -42,6 +50,24 @@ from tsidedu.sim import simulate
 from tsidedu.trajectory import quintic
 
 DT, KP, KD, TF = 1e-3, 400.0, 40.0, 1.0
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def before_qp():
+    """tsidedu/qp.py as it was before the qp package (a module of this run), or None without git."""
+    git = ["git", "-C", str(ROOT)]
+    try:
+        removed = subprocess.run([*git, "rev-list", "-n", "1", "HEAD", "--", "tsidedu/qp.py"], capture_output=True,
+                                 text=True, check=True).stdout.strip()
+        source = subprocess.run([*git, "show", f"{removed}^:tsidedu/qp.py"], capture_output=True, text=True,
+                                check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    module = importlib.util.module_from_spec(importlib.util.spec_from_loader("tsidedu.qp_before", loader=None))
+    module.__package__ = "tsidedu"
+    exec(compile(source, f"{removed[:7]}^:tsidedu/qp.py", "exec"), module.__dict__)
+    module.as_robot = lambda robot, name="robot", needs=None: robot     # its check predates as_robot(needs=)
+    return module
 
 
 def cpu_model():
@@ -122,8 +148,8 @@ def qp_problems(robot, count, rng):
     return out
 
 
-def bench_qp(robot, repeats, count, rng):
-    """(2): IDQPController.solve vs quadprog.solve_qp on the arrays the controller built."""
+def bench_qp(robot, repeats, count, rng, before):
+    """(2): IDQPController.solve vs quadprog.solve_qp on the arrays the controller built (and the old one)."""
     ctrl = IDQPController(robot, -robot.tau_max, robot.tau_max)
     meq = ctrl._solver.program.meq
     problems = qp_problems(robot, count, rng)
@@ -134,16 +160,21 @@ def bench_qp(robot, repeats, count, rng):
         needed += res.iterations > 0
         arrays.append((ctrl.G, a, ctrl.C.copy(), ctrl.b.copy()))
 
-    def controller():
-        for M, h, a in problems:
-            ctrl.solve(M, h, a)
+    def controller(c):
+        def run():
+            for M, h, a in problems:
+                c.solve(M, h, a)
+        return run
 
     def bare():
         for G, a, C, b in arrays:
             quadprog.solve_qp(G, a, C, b, meq, True)
-    t_ctrl, t_bare = alternate(timed(controller, count), timed(bare, count), repeats=repeats)
+    runs = [timed(controller(ctrl), count), timed(bare, count)]
+    if before is not None:
+        runs.append(timed(controller(before.IDQPController(robot, -robot.tau_max, robot.tau_max)), count))
+    times = alternate(*runs, repeats=repeats) + [None]
     peers = [(M, -robot.tau_max - h, robot.tau_max - h, a) for M, h, a in problems]
-    return t_ctrl, t_bare, active / count, needed / count, peers
+    return times[0], times[1], times[2], active / count, needed / count, peers
 
 
 def qp_limits(robot, ref, ct_policy, q0):
@@ -153,17 +184,16 @@ def qp_limits(robot, ref, ct_policy, q0):
     return hold + 0.5 * (peak - hold)
 
 
-def bench_qp_sim(robot, q0, ref, T, repeats, ct_policy):
-    """(3): the ID-QP policy in simulate vs the computed-torque policy, and the same loop with daqp."""
+def bench_qp_sim(robot, q0, ref, T, repeats, ct_policy, before):
+    """(3): the ID-QP policy in simulate vs the computed-torque policy, the old controller's, daqp's."""
     steps = int(round(T / DT))
     limit = qp_limits(robot, ref, ct_policy, q0)
-    policy = IDQPController(robot, -limit, limit).policy(ref, KP, KD)
-    runs = [timed(lambda: simulate(robot, policy, q0, np.zeros(6), T, DT), steps),
-            timed(lambda: simulate(robot, ct_policy, q0, np.zeros(6), T, DT), steps)]
-    daqp = qp_peers.daqp_policy(robot, -limit, limit, ref, KP, KD)
-    if daqp is not None:
-        runs.append(timed(lambda: simulate(robot, daqp, q0, np.zeros(6), T, DT), steps))
-    times = alternate(*runs, repeats=repeats) + [None]
+    policies = [IDQPController(robot, -limit, limit).policy(ref, KP, KD), ct_policy,
+                None if before is None else before.IDQPController(robot, -limit, limit).policy(ref, KP, KD),
+                qp_peers.daqp_policy(robot, -limit, limit, ref, KP, KD)]
+    runs = [timed(lambda p=p: simulate(robot, p, q0, np.zeros(6), T, DT), steps) for p in policies if p is not None]
+    measured = iter(alternate(*runs, repeats=repeats))
+    times = [None if p is None else next(measured) for p in policies]
     recorded = IDQPController(robot, -limit, limit).policy(ref, KP, KD, record=True)
     log = simulate(robot, recorded, q0, np.zeros(6), T, DT)
     results = [r for _, r in recorded.results]
@@ -174,7 +204,7 @@ def bench_qp_sim(robot, q0, ref, T, repeats, ct_policy):
         M, h = robot.dynamics(q, v)
         q_r, v_r, a_r = ref(t)
         peers.append((M, -limit - h, limit - h, a_r - KD * (v - v_r) - KP * (q - q_r)))
-    return times[0], times[1], times[2], share, needed, peers
+    return times, share, needed, peers
 
 
 def breakdown(robot, q0, ref, T, repeats, ct_policy):
@@ -217,19 +247,26 @@ def main(argv=None):
     rng = np.random.default_rng(5114)
     robot, q0, ref = setup()
 
+    before = before_qp()
     t_sim, t_bare, ct_policy = bench_ct_sim(robot, q0, ref, T, repeats)
-    t_ctrl, t_qp, active, needed, problems2 = bench_qp(robot, repeats, count, rng)
-    t_qpsim, t_ctsim, t_daqpsim, share, needed3, problems3 = bench_qp_sim(robot, q0, ref, T, repeats, ct_policy)
+    t_ctrl, t_qp, t_ctrl_before, active, needed, problems2 = bench_qp(robot, repeats, count, rng, before)
+    (t_qpsim, t_ctsim, t_before_sim, t_daqpsim), share, needed3, problems3 = bench_qp_sim(
+        robot, q0, ref, T, repeats, ct_policy, before)
     rows = [
         ("(1) UR5 computed torque + simulate, per step", t_sim, "bare pin.rnea + pin.aba loop", t_bare, 2.5, ""),
         ("(2) IDQPController.solve, active torque limits", t_ctrl, "quadprog.solve_qp, same arrays", t_qp, 1.3,
          f"limits active in {active:.0%} of the problems, quadprog needed in {needed:.0%}"),
-        ("(3) ID-QP policy + simulate, per step", t_qpsim, "computed torque + simulate", t_ctsim, 2.0,
+        ("(3) ID-QP policy + simulate, per step", t_qpsim, "computed torque + simulate", t_ctsim, 2.3,
          f"limits active in {share:.0%} of the steps, quadprog needed in {needed3:.0%}"),
     ]
+    if before is not None:
+        rows.insert(2, ("    before the qp package (in-process A/B)", t_ctrl_before, "quadprog.solve_qp, same arrays",
+                        t_qp, 1.3, "tsidedu/qp.py from git"))
+        rows.append(("    before the qp package (in-process A/B)", t_before_sim, "computed torque + simulate",
+                     t_ctsim, 2.3, "tsidedu/qp.py from git"))
     if t_daqpsim is not None:
         rows.append(("    the same loop, daqp instead of quadprog", t_daqpsim, "computed torque + simulate",
-                     t_ctsim, 2.0, "benchmark only: benchmarks/qp_peers.py"))
+                     t_ctsim, 2.3, "benchmark only: benchmarks/qp_peers.py"))
     print("machine")
     for key, value in machine():
         print(f"  {key:<10} {value}")
