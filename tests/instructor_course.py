@@ -6,11 +6,13 @@
 (synthetic scores, no kernel), the way ``tsidedu grade`` leaves it.
 """
 import shutil
+import warnings
 from pathlib import Path
 
 import nbformat
 
 from tsidedu.instructor.course import load
+from tsidedu.instructor.scores import open_gradebook
 from tsidedu.instructor.similarity import answers
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,10 +54,11 @@ def solution_answers(lecture):
 def gradebook(c, scores, max_scores, emails=None):
     """``gradebook.db`` of ``c`` with ``scores[(student, lecture)] = {test grade_id: points}``
     (a missing key: not submitted) and ``max_scores[lecture] = {test grade_id: points}``."""
-    from nbgrader.api import Gradebook
+    from sqlalchemy.exc import SAWarning
 
     db = f"sqlite:///{c.root / 'gradebook.db'}"
-    with Gradebook(db, "tsidedu") as gb:
+    with open_gradebook(db) as gb, warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=SAWarning)     # nbgrader's add_submission autoflushes
         for lecture, cells in max_scores.items():
             gb.update_or_create_assignment(lecture)
             gb.update_or_create_notebook(lecture, lecture)
