@@ -1,11 +1,11 @@
-"""tsidedu export: the Canvas and Moodle layouts field by field, the map file, ungraded left empty, nbgrader's plugin."""
+"""tsidedu export: Canvas and Moodle layouts field by field, the map file, ungraded left empty, nbgrader plugin."""
 import csv
 import subprocess
 import sys
 
 import pytest
-
 from instructor_course import course, gradebook
+
 from tsidedu.cli import main
 from tsidedu.instructor import lms
 
