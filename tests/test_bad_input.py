@@ -355,8 +355,8 @@ for _cls, _get in (("Planar2R", lambda: ARM), ("PinRobot", pin2r)):
         case(f"robots.{_cls}.{_method}", lambda _m=_method, _g=_get, **kw: getattr(_g(), _m)(**kw),
              **{p: _STATE[p] for p in _params})
 case("robots.Planar2R.ik", ARM.ik,
-     ("unreachable", {"p": [2.5, 0.0]}, Raises("p")),
-     p=vec([1.0, 1.0]), elbow_up=True, q_guess=Arg(None, {"nan": [NAN, 0.0], "str": "abc", "short": [0.0]}))
+     ("unreachable", {"x": [2.5, 0.0]}, Raises("x")),
+     x=vec([1.0, 1.0]), elbow_up=True, q_guess=Arg(None, {"nan": [NAN, 0.0], "str": "abc", "short": [0.0]}))
 for _cls, _get in (("Planar2R", lambda: ARM), ("PinRobot", pin2r)):
     case(f"robots.{_cls}.joint_positions", lambda _g=_get, **kw: _g().joint_positions(**kw), q=vec(Q))
     case(f"robots.{_cls}.perturbed", lambda _g=_get, **kw: _g().perturbed(**kw),
@@ -426,7 +426,7 @@ case("trajectory.Sampled.__call__", trajectory.Sampled(0.1, _SAMPLES, _SAMPLES, 
 case("trajectory.sampled", trajectory.sampled,
      reference=fn(trajectory.cubic(0.0, 1.0, 1.0)), T=pos(1.0), dt=pos(0.1))
 case("trajectory.joint_reference", trajectory.joint_reference,
-     ("unreachable", {"path": trajectory.line([1.5, 0.0], [3.0, 0.0], 1.0)}, Raises("p")),
+     ("unreachable", {"path": trajectory.line([1.5, 0.0], [3.0, 0.0], 1.0)}, Raises("x")),
      ("singular", {"path": trajectory.line([1.5, 0.0], [2.0, 0.0], 1.0)}, Raises("path")),
      ("t_uneven", {"t": [0.0, 0.1, 0.3]}, Raises("t")),
      robot=robot(ARM), path=fn(trajectory.line([1.5, 0.0], [1.0, 0.5], 1.0)), t=times(np.linspace(0.0, 1.0, 5)),

@@ -61,6 +61,24 @@ def test_sampled_unpacks_as_its_arrays_and_the_policy_gets_grid_times():
     np.testing.assert_allclose(np.array(seen), Q)
 
 
+def test_sampled_half_steps_give_the_same_sample_for_a_float_and_an_array():
+    """At t = (k + 1/2) dt the later sample, k + 1, whether t comes as a float or in an array
+    (dt = 0.5 and the times are exact binary fractions, so the tie is real)."""
+    q = np.arange(4.0)[:, None]
+    ref = Sampled(0.5, q, 10.0 + q, 20.0 + q)
+    times = [-0.25, 0.0, 0.25, 0.75, 1.25, 1.5, 1.74, 1.75, 2.0]
+    expected = {-0.25: None, 0.0: 0, 0.25: 1, 0.75: 2, 1.25: 3, 1.5: 3, 1.74: 3, 1.75: None, 2.0: None}
+    Q, V, A = ref(np.array(times))
+    for k, t in enumerate(times):
+        want = expected[t]
+        scalar = ref(t)
+        for got in (scalar, (Q[k], V[k], A[k])):
+            if want is None:                        # held before the first / after the last sample
+                np.testing.assert_array_equal(np.ravel(got), [0.0 if t < 0 else 3.0, 0.0, 0.0])
+            else:
+                np.testing.assert_array_equal(np.ravel(got), [want, 10.0 + want, 20.0 + want])
+
+
 @pytest.mark.parametrize("bad, match", [(dict(dt=0.0), "dt"), (dict(qd=np.zeros((2, 1))), "qd")])
 def test_sampled_rejects_bad_input(bad, match):
     args = dict(dt=0.1, q=np.zeros((3, 1)), qd=np.zeros((3, 1)), qdd=np.zeros((3, 1)))
@@ -102,6 +120,19 @@ def test_joint_reference_on_the_ur5_holds_the_orientation(ur5):
         np.testing.assert_allclose(pose[:3, :3], start[:3, :3], atol=1e-9)
         twist = ur5.frame_jacobian(ref.q[k]) @ ref.qd[k]
         np.testing.assert_allclose(twist, np.r_[path(t[k])[1], 0.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_joint_reference_on_the_ur5_needs_the_rotation_and_its_qd_is_dq_dt(ur5):
+    """Six joints, three coordinates: without rotation= the orientation would drift while qd
+    assumed it fixed, so it is required; with it qd is the derivative of q (finite differences)."""
+    q0 = np.array([0.0, -1.2, 1.5, -1.9, -np.pi / 2, 0.0])
+    start = ur5.pose(q0)
+    path = line(start[:3, 3], start[:3, 3] + [0.1, -0.05, 0.05], 0.5)
+    t = np.arange(501) * 1e-3
+    with pytest.raises(ValueError, match="rotation= .* is required"):
+        joint_reference(ur5, path, t, q_guess=q0)
+    Q, V, _ = joint_reference(ur5, path, t, q_guess=q0, rotation=start[:3, :3])
+    np.testing.assert_allclose(np.gradient(Q, t, axis=0)[1:-1], V[1:-1], atol=1e-4 * np.abs(V).max())
 
 
 def test_joint_reference_rejects_a_non_uniform_grid():

@@ -60,6 +60,19 @@ def test_settling_time_other_threshold_matches_step_info(tol):
                                                  abs=2 * (t[1] - t[0]))
 
 
+@pytest.mark.parametrize("zeta", [0.9999, 0.99999, 0.999992, 0.999995, 0.9999999, 1.0 - 1e-12])
+def test_exact_settling_time_just_below_critical_damping(zeta):
+    """The overshoot underflows near zeta = 1 (exp(-zeta pi / sqrt(1 - zeta^2)) = 0 for 1 - zeta < 8e-6):
+    the settling time is then the rise's, equal to step_info's on a simulation and close to zeta = 1's."""
+    wn = 2.0
+    t = np.linspace(0.0, 2.0 * settling_time(1.0, wn, exact=True), N)
+    info = control.step_info(control.step_response(second_order(zeta, wn), t).outputs, timepts=t, final_output=1.0)
+    got = settling_time(zeta, wn, exact=True)
+    assert got > 0.0
+    assert info["SettlingTime"] == pytest.approx(got, abs=2 * (t[1] - t[0]))
+    assert got == pytest.approx(settling_time(1.0, wn, exact=True), rel=1e-2)
+
+
 def test_step_metrics_is_step_info():
     t, y = simulated_step(0.4, 3.0)
     for kw in ({}, {"yfinal": 1.0, "SettlingTimeThreshold": 0.05, "RiseTimeLimits": (0.05, 0.95)}):

@@ -140,7 +140,7 @@ def test_bad_states(robot_name, request):
         robot.h([0.1, 0.2], [np.nan, 0.0])
     with pytest.raises(ValueError, match="tau"):
         robot.forward_dynamics([0.1, 0.2], [0.0, 0.0], [[1.0, 2.0]])
-    with pytest.raises(ValueError, match="p must have 2 entries"):
+    with pytest.raises(ValueError, match="x must have 2 entries"):
         Planar2R().ik([1.0])
 
 
@@ -166,6 +166,20 @@ def test_both_robots_implement_the_protocol(arm2r, pin2r, ur5):
     assert arm2r.visual_model is None and ur5.visual_model is not None
     with pytest.raises(ValueError, match="robot must be a robot model .* without .*jacobian"):
         as_robot(MassSpring(1.0, 1.0), needs=members)
+
+
+def test_one_ik_signature_on_every_robot(arm2r, ur5):
+    """ik(x, q_guess=None, **options): the target first, the guess second (positional or keyword)."""
+    import inspect
+
+    for robot in (arm2r, ur5):
+        params = list(inspect.signature(robot.ik).parameters.values())
+        assert [p.name for p in params[:2]] == ["x", "q_guess"] and params[1].default is None
+        assert all(p.kind is p.KEYWORD_ONLY for p in params[2:])
+        q = np.linspace(0.2, 0.7, robot.nq)
+        x = robot.fk(q)
+        np.testing.assert_allclose(robot.fk(robot.ik(x, q + 0.05)), x, atol=1e-9)
+    np.testing.assert_allclose(arm2r.ik([1.0, 1.0], None, elbow_up=False), [0.0, np.pi / 2], atol=1e-12)
 
 
 @pytest.mark.parametrize("payload", [0.0, 2.5])

@@ -179,9 +179,11 @@ def _settling_exact(zeta, wn, tol):
     if zeta >= 1.0:  # y increases monotonically to 1
         return _crossing(zeta, wn, 1.0 - tol)
     # Extrema of y - 1 at t_k = k pi / w_d with |y - 1| = Mp^k: find the last k with Mp^k > tol,
-    # then |y - 1| decreases from Mp^k to 0 on [t_k, ((k+1) pi - acos zeta) / w_d].
+    # then |y - 1| decreases from Mp^k to 0 on [t_k, ((k+1) pi - acos zeta) / w_d].  An overshoot
+    # below tol (k = 0: the rise settles it) may underflow to 0 near zeta = 1 (log Mp = -inf).
     wd = wn * np.sqrt(1.0 - zeta**2)
-    k = np.ceil(np.log(tol) / np.log(overshoot(zeta))) - 1.0
+    with np.errstate(divide="ignore"):
+        k = max(np.ceil(np.log(tol) / np.log(overshoot(zeta))) - 1.0, 0.0)
     lo, hi = k * np.pi / wd, ((k + 1.0) * np.pi - np.arccos(zeta)) / wd
     return brentq(lambda s: abs(_step(zeta, wn, s) - 1.0) - tol, lo, hi, xtol=1e-14)
 

@@ -53,7 +53,7 @@ class Robot(Protocol):
     def fk(self, q): ...
     def jacobian(self, q): ...
     def dJv(self, q, v): ...
-    def ik(self, x, q_guess=None): ...          # pass q_guess by keyword (Planar2R: ik(p, elbow_up, q_guess))
+    def ik(self, x, q_guess=None, **options): ...      # options: Planar2R elbow_up, PinRobot rotation
     def joint_positions(self, q): ...
     def perturbed(self, mass_scale=1.1, com_scale=1.05): ...
     def with_payload(self, mass): ...
@@ -242,32 +242,32 @@ class Planar2R(_RobotChecks):
         return np.array([-self.l1 * np.cos(q1) * w1 - self.l2 * np.cos(q1 + q2) * w12,
                          -self.l1 * np.sin(q1) * w1 - self.l2 * np.sin(q1 + q2) * w12])
 
-    def ik(self, p, elbow_up=True, q_guess=None):
-        """Joint angles reaching the tip position ``p`` (law of cosines).
+    def ik(self, x, q_guess=None, *, elbow_up=True):
+        """Joint angles reaching the tip position ``x`` (law of cosines).
 
         ``elbow_up=True`` picks q2 <= 0 (elbow above the line base-tip for a tip
         to the right of the base), ``False`` the mirror solution q2 >= 0.
         With ``q_guess`` each angle is shifted by a multiple of 2 pi to the one nearest
         the guess, so that a path sampled with the previous solution as guess stays
         continuous across the +-pi branch cut of ``arctan2``.
-        Raises ``ValueError`` if ``p`` is outside the annulus |l1 - l2| <= |p| <= l1 + l2.
+        Raises ``ValueError`` if ``x`` is outside the annulus |l1 - l2| <= |x| <= l1 + l2.
 
         >>> np.round(Planar2R().ik([1.0, 1.0], elbow_up=False), 6)
         array([0.      , 1.570796])
         >>> np.round(Planar2R().ik([-2.0, -1e-9], q_guess=[3.1, 0.0]), 6) + 0.0
         array([3.141593, 0.      ])
         """
-        x, y = as_vector(p, "p", 2)
-        r2 = x * x + y * y
+        px, py = as_vector(x, "x", 2)
+        r2 = px * px + py * py
         c2 = (r2 - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
         if not -1.0 - 1e-12 <= c2 <= 1.0 + 1e-12:
             raise ValueError(
-                f"p={np.array([x, y])} is outside the workspace: |p| = {np.sqrt(r2):.4g} m, "
-                f"expected {abs(self.l1 - self.l2):.4g} <= |p| <= {self.l1 + self.l2:.4g} m")
+                f"x={np.array([px, py])} is outside the workspace: |x| = {np.sqrt(r2):.4g} m, "
+                f"expected {abs(self.l1 - self.l2):.4g} <= |x| <= {self.l1 + self.l2:.4g} m")
         q2 = np.arccos(np.clip(c2, -1.0, 1.0))
         if elbow_up:
             q2 = -q2
-        q1 = np.arctan2(y, x) - np.arctan2(self.l2 * np.sin(q2), self.l1 + self.l2 * np.cos(q2))
+        q1 = np.arctan2(py, px) - np.arctan2(self.l2 * np.sin(q2), self.l1 + self.l2 * np.cos(q2))
         q = np.array([q1, q2])
         if q_guess is not None:
             guess = as_vector(q_guess, "q_guess", 2)
@@ -501,7 +501,7 @@ class PinRobot(_RobotChecks):
             points.insert(0, np.zeros(3))
         return np.array(points)
 
-    def ik(self, x, q_guess=None, rotation=None, iterations=50, tol=1e-10):
+    def ik(self, x, q_guess=None, *, rotation=None, iterations=50, tol=1e-10):
         """Joint angles placing the tip at position ``x`` (and, if given, orientation ``rotation``).
 
         Newton steps on the tip error, q <- q + J^+ e, from ``q_guess`` (default the

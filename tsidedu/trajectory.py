@@ -417,7 +417,8 @@ class Sampled:
 
     The simulator calls a policy at exactly the grid times, so a reference evaluated
     once there turns every per-step call into a lookup. A time between samples gets
-    the nearest sample; before the first and after the last sample the reference
+    the nearest sample (at exactly half a step the later one, for a float and an array of
+    times alike); before the first and after the last sample the reference
     *holds* (first or last q, zero qd and qdd), like the trajectories above.
     Vectorised over ``t`` like them. Unpacks as its arrays: ``Q, V, A = ref``.
 
@@ -458,10 +459,9 @@ class Sampled:
                 return self.q[k], self.qd[k], self.qdd[k]
             end = self.q[0] if as_finite_scalar(t, "t") < 0.0 else self.q[-1]
             return end, self._zero, self._zero
-        t = as_array(t, "t")
-        k = np.rint(t / self.dt).astype(int)
-        inside = ((k >= 0) & (k <= self._last))[..., None]
-        k = np.clip(k, 0, self._last)
+        x = as_array(t, "t") / self.dt + 0.5          # the scalar rule: a half step goes to the later sample
+        inside = ((x >= 0.5) & (x < self._last + 1.0))[..., None]
+        k = np.clip(np.floor(x).astype(int), 0, self._last)
         return self.q[k], np.where(inside, self.qd[k], 0.0), np.where(inside, self.qdd[k], 0.0)
 
 
@@ -489,7 +489,10 @@ def joint_reference(robot, path, t, q_guess=None, **ik_options):
     ``path(t) -> (p, p', p'')`` is a Cartesian trajectory, ``t`` a uniform grid starting
     at 0 (e.g. ``np.arange(N + 1) * dt``). ``J`` is ``robot.jacobian`` when it is square;
     for a tip position of a 6-joint arm it is the 6 x 6 ``robot.frame_jacobian`` with zero
-    angular velocity and acceleration (the orientation the IK holds, ``ik_options``).
+    angular velocity and acceleration: the orientation is held, so ``rotation=`` (the 3 x 3
+    orientation, passed to ``robot.ik``) is required whenever the arm has more joints than the
+    tip position has coordinates (without it the IK leaves the orientation free to drift while
+    qd assumes it fixed, and qd would not be dq/dt).
     Returns a :class:`Sampled` reference (``Q, V, A = joint_reference(...)`` unpacks it).
 
     >>> from tsidedu.robots import Planar2R
@@ -507,6 +510,10 @@ def joint_reference(robot, path, t, q_guess=None, **ik_options):
         raise ValueError("t must be a uniform grid from 0 with at least 2 points, e.g. np.arange(N + 1) * dt")
     p, pd, pdd = (np.asarray(x, dtype=float).reshape(t.size, -1) for x in path(t))
     square = robot.jacobian(robot.ik(p[0], q_guess=q_guess, **ik_options)).shape[0] == robot.nv
+    if not square and ik_options.get("rotation") is None:
+        raise ValueError(f"rotation= (the tip orientation to hold, 3 x 3) is required: the robot has "
+                         f"{robot.nv} joints and the path {p.shape[1]} coordinates, so the IK alone leaves the "
+                         f"orientation free while qd assumes it fixed")
     jac, bias = (robot.jacobian, robot.dJv) if square else (robot.frame_jacobian, robot.frame_dJv)
     pad = np.zeros(robot.nv - p.shape[1])
     q, qd, qdd = (np.empty((t.size, robot.nv)) for _ in range(3))
