@@ -6,7 +6,7 @@
 The other lecture helpers live where their subject does: sampled references and joint
 references of tip paths in :mod:`tsidedu.trajectory`, the task-space policy builder in
 :mod:`tsidedu.control`, contact environments in :mod:`tsidedu.contact`, the 2-D arm
-drawing in :mod:`tsidedu.viz.arm` (see ``docs/conventions.md`` for the list).
+drawing in :mod:`tsidedu.viz.arm` (``docs/conventions.md``, "Where things live").
 """
 from __future__ import annotations
 
