@@ -33,7 +33,7 @@ from PIL import Image
 from tsidedu import demos, viz
 from tsidedu.robots import PinRobot, Planar2R
 from tsidedu.viz import Viewer
-from tsidedu.viz.scene import _chain
+from tsidedu.viz.scene import chain
 
 pytestmark = pytest.mark.browser
 
@@ -105,7 +105,7 @@ def _arm_pixels(arm_png, empty_png, region):
 
 
 def _region(v, robot, qs, margin=40):
-    pts = np.vstack([_project(v, _chain(robot, q)) for q in qs])
+    pts = np.vstack([_project(v, chain(robot, q)) for q in qs])
     return pts.min(axis=0) - margin, pts.max(axis=0) + margin
 
 
@@ -146,6 +146,57 @@ def test_live_meshcat_page_shows_the_arm(context, robot_name, q, min_pixels):
         page.goto(v.url)
         page.frame_locator("iframe").locator("canvas").wait_for()
         _assert_arm_shown(page, f"meshcat-{robot_name}-live", empty, v, robot, [np.asarray(q)], min_pixels)
+        assert page.blocked == []
+        page.close()
+    finally:
+        viz.close_servers()
+
+
+def _motion(robot, q_start, q_end, T=1.0, n=51):
+    """A straight joint-space motion as a log (t, q): what ``play`` needs, without a simulation."""
+    from types import SimpleNamespace
+
+    t = np.linspace(0.0, T, n)
+    return SimpleNamespace(t=t, q=np.asarray(q_start) + np.outer(t / T, np.subtract(q_end, q_start)))
+
+
+def _scene(page):
+    """The meshcat page inside a viewer's page (its iframe)."""
+    return page.locator("iframe").element_handle().content_frame()
+
+
+@pytest.mark.parametrize("robot_name, q_start, q_end, min_pixels", [
+    ("2r", [1.2, -0.8], [-0.4, 1.6], 1500),
+    ("ur5", [0.5, -1.0, 1.2, -0.5, 1.0, 0.0], [-0.6, -2.0, 0.3, 0.5, -1.0, 0.0], 5000)], ids=["2r", "ur5"])
+def test_a_page_opened_after_a_play_shows_the_assembled_arm_at_the_first_frame(
+        context, robot_name, q_start, q_end, min_pixels):
+    """A viewer page opened fresh after ``play``: the arm's pixels (arm shown vs hidden, paths hidden)
+    lie around the first frame's joints as pinocchio / the 2R's closed form place them, projected
+    with the viewer's camera; each joint origin has arm pixels next to it; the play button is >= 32 px."""
+    robot = Planar2R() if robot_name == "2r" else PinRobot.ur5()
+    try:
+        v = Viewer(robot)
+        v.play(_motion(robot, q_start, q_end), wait=False)
+        page = _page(context, ("http://127.0.0.1",))
+        page.goto(v.url)
+        scene = _scene(page)
+        scene.wait_for_function("() => window.viewer && viewer.animator.actions.length > 0", timeout=90_000)
+        scene.evaluate(_VISIBLE, ["/meshcat/tsidedu/paths", False])
+        scene.evaluate(_VISIBLE, ["/meshcat/tsidedu/robot", False])
+        scene.evaluate(_VISIBLE, ["/meshcat/tsidedu/tip", False])
+        empty = _shoot(page, f"meshcat-{robot_name}-fresh-empty", lambda p: True)
+        scene.evaluate(_VISIBLE, ["/meshcat/tsidedu/robot", True])
+        scene.evaluate(_VISIBLE, ["/meshcat/tsidedu/tip", True])
+        _assert_arm_shown(page, f"meshcat-{robot_name}-fresh-after-play", empty, v, robot,
+                          [np.asarray(q_start)], min_pixels)
+        shot = SHOTS / f"meshcat-{robot_name}-fresh-after-play.png"
+        arm = _changed(shot, empty)
+        ys, xs = np.nonzero(arm)
+        for k, (x, y) in enumerate(_project(v, chain(robot, q_start))):
+            near = np.hypot(xs - x, ys - y).min() if xs.size else np.inf
+            assert near <= 12, f"{robot_name}: no arm pixel near joint {k} at ({x:.0f}, {y:.0f}) (see {shot})"
+        box = page.locator("#tsidedu-play").bounding_box()
+        assert box is not None and min(box["width"], box["height"]) >= 32, box
         assert page.blocked == []
         page.close()
     finally:

@@ -14,9 +14,9 @@ from tsidedu.cli import main
 from tsidedu.response import step_response
 from tsidedu.robots import PinRobot, Planar2R
 from tsidedu.sim import SimLog, SpringWall, simulate
-from tsidedu.viz import NullViewer, RecordingWindow, Viewer
+from tsidedu.viz import NullViewer, RecordingWindow, Viewer, recording
 
-find_node = server_mod._meshcat().servers.tree.find_node
+find_node = server_mod.meshcat_package().servers.tree.find_node
 # URLs allowed in an exported page: XML namespace names inside three.js, never fetched
 NAMESPACES = {"http://www.w3.org/1999/xhtml"}
 
@@ -148,17 +148,17 @@ UR5_POSES = {"zero": np.zeros(6), "upright": [0, -np.pi / 2, 0, -np.pi / 2, 0, 0
 
 
 def test_camera_preset_frames_the_arm(arm2r, ur5):
-    from tsidedu.viz.scene import _chain
+    from tsidedu.viz.scene import chain
 
     v = Viewer(arm2r, window=RecordingWindow())
     for x in (-1.2, 0.0, 1.2):                                 # the arm above its base, elbow either side
         for y in (0.2, 1.0, 1.6):
             for elbow_up in (True, False):
                 q = arm2r.ik([x, y], elbow_up=elbow_up)
-                assert _in_view(v, _chain(arm2r, q)).all(), (x, y)
+                assert _in_view(v, chain(arm2r, q)).all(), (x, y)
     u = Viewer(ur5, window=RecordingWindow())
     for name, q in UR5_POSES.items():
-        assert _in_view(u, _chain(ur5, np.asarray(q, dtype=float))).all(), name
+        assert _in_view(u, chain(ur5, np.asarray(q, dtype=float))).all(), name
     assert not _in_view(u, [[0.0, 0.0, 5.0]]).any()            # and the frustum test can fail
 
 
@@ -240,7 +240,10 @@ def test_html_export_is_self_contained(tmp_path, ur5):
     v.play(_log(ur5, T=0.5, q0=[0, -1.2, 1.5, -1.9, -1.57, 0]))
     html = v.save_html(tmp_path / "sub" / "ur5.html").read_text()
     assert_self_contained(html)
-    assert len(re.findall(r"fetch\(\"data:", html)) >= ur5.visual_model.ngeoms + 1   # meshes + animation
+    kinds = [umsgpack.unpackb(c)["type"] for c in recording.page_commands(html)]
+    assert kinds.count("set_object") >= ur5.visual_model.ngeoms + 1          # meshes + tip
+    assert kinds[-1] == "set_animation" and kinds.count("set_animation") == 1  # the motion after the arm it moves
+    assert '<meta name="viewport" content="width=device-width' in html
 
 
 # ---------------------------------------------------------------- the live server
@@ -277,7 +280,7 @@ def test_each_viewer_has_its_own_page_which_knows_when_it_was_replaced(arm2r):
         assert requests.get(f"{base}/tsidedu/owner", timeout=10).json() == {"view": 2, "shows": "planar2r"}
         page = requests.get(first.url, timeout=10)
         assert page.status_code == 200 and "const view = 1, shows = \"Planar2R\";" in page.text
-        assert '<iframe src="/static/"' in page.text                 # the scene, until replaced
+        assert '<iframe src="../../static/"' in page.text            # the scene (a relative path, also behind a proxy)
         assert requests.get(f"{base}/tsidedu/view/3", timeout=10).status_code == 404
         with pytest.raises(ValueError, match="label must be a non-empty name"):
             first.server.claim("")

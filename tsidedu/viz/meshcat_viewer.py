@@ -27,30 +27,27 @@ import numpy as np
 
 from .._checks import as_array, as_positive, as_vector
 from ..robots import PinRobot, Planar2R
+from . import recording
+from .camera import ASPECT, ASPECTS, CAMERA_PRESETS, FOV, eye_position, fit_distance, scene_shift
 from .scene import (
     COLORS,
     CONTROLLER_COLORS,
     ROOT,
+    Meshes,
     RecordingWindow,
-    _chain,
-    _frame_from_axis,
-    _has_meshes,
-    _Meshes,
-    _pad3,
-    _Skeleton,
-    _transform,
-    _up_rotation,
+    Skeleton,
+    chain,
+    frame_from_axis,
+    has_meshes,
+    pad3,
+    transform,
+    up_rotation,
 )
-from .server import _meshcat, get_server, headless
+from .server import get_server, headless, meshcat_package
 
 __all__ = ["viewer", "Viewer", "NullViewer", "CAMERA_PRESETS"]
 
-#: eye directions (world, z up) of the camera presets; the camera looks at the framed point
-CAMERA_PRESETS = {"front": (0.0, -1.0, 0.25), "iso": (1.0, -1.0, 0.75),
-                  "side": (1.0, 0.0, 0.25), "top": (0.0, -0.05, 1.0)}
-_FOV = np.deg2rad(75.0)                 # meshcat's default perspective camera
-_AXES_LENGTH = 0.5                      # meshcat's world axes helper (three.js AxesHelper(0.5))
-_ASPECT = 4 / 3                         # the narrowest viewport framed for (notebook iframes are wider)
+AXES_LENGTH = 0.5                       # meshcat's world axes helper (three.js AxesHelper(0.5))
 
 
 # ---------------------------------------------------------------- viewers
@@ -77,14 +74,15 @@ class Viewer:
     ['/meshcat/tsidedu/robot/joint1', '/meshcat/tsidedu/robot/link0']
     >>> log = simulate(arm, lambda t, q, dq: arm.g(q), [0.3, 0.2], [0.0, 0.0], T=1.0, dt=0.01)
     >>> v.play(log, fps=10)                               # 11 frames; returns at once without a server
-    >>> v.html().count('fetch("data:') > 5                # everything inlined as data: URLs
+    >>> page = v.html()                                   # everything inlined, nothing fetched
+    >>> 'name="viewport"' in page and "http" not in page.split("<script>")[0]
     True
     """
 
     live = True
 
     def __init__(self, robot, window=None, host="127.0.0.1", geometry="auto", q0=None):
-        meshcat = _meshcat()
+        meshcat = meshcat_package()
         q0 = _checked_options(robot, geometry, q0)
         self.robot = robot
         self.server = get_server(host) if window is None else None
@@ -97,20 +95,20 @@ class Viewer:
         self.failed_meshes = []
         self.view = self.server.claim(getattr(robot, "name", type(robot).__name__)) if self.live else None
         self.vis[ROOT].delete()
-        self._skeleton = _Skeleton(robot, self.q, COLORS["link"])
-        use_meshes = geometry == "meshes" or (geometry == "auto" and _has_meshes(robot))
+        self._skeleton = Skeleton(robot, self.q, COLORS["link"])
+        use_meshes = geometry == "meshes" or (geometry == "auto" and has_meshes(robot))
         self.parts = []
         if use_meshes:
-            self.parts.append(_Meshes(robot))
+            self.parts.append(Meshes(robot))
             self.failed_meshes = self.parts[0].load(self.vis)
         if self.failed_meshes:
             warnings.warn(f"meshcat could not load the meshes {self.failed_meshes}: "
                           "the arm is completed with its skeleton (orange links)", stacklevel=2)
-            self.parts.append(_Skeleton(robot, self.q, COLORS["skeleton_fallback"]))
+            self.parts.append(Skeleton(robot, self.q, COLORS["skeleton_fallback"]))
         elif not use_meshes:
             self.parts.append(self._skeleton)
         for part in self.parts:
-            if isinstance(part, _Skeleton):
+            if isinstance(part, Skeleton):
                 part.load(self.vis)
         self._load_tip()
         self.set_camera()
@@ -144,16 +142,26 @@ class Viewer:
     def poses(self, q):
         """Transform (4 x 4, relative to the ``tsidedu`` node) of every moving node at ``q``."""
         q = self._q(q)
-        points = _chain(self.robot, q)
-        out = {f"{ROOT}/tip": _transform(p=points[-1])}
+        points = chain(self.robot, q)
+        out = {f"{ROOT}/tip": transform(p=points[-1])}
         for part in self.parts:
             out.update(part.poses(q, points))
         return out
 
     def display(self, q):
-        """Show the arm at configuration ``q`` (its forward kinematics)."""
+        """Show the arm at configuration ``q`` (its forward kinematics); a motion played before
+        is dropped, so a page opened later shows this pose too."""
+        import meshcat.animation as ma
+
         self.q = self._q(q)
-        for path, T in self.poses(self.q).items():
+        if self._animation is not None:
+            self._animation = None
+            self.vis[f"{ROOT}/ghosts"].delete()
+            self.vis.set_animation(ma.Animation(), play=False)
+        self._set_poses(self.poses(self.q))
+
+    def _set_poses(self, poses):
+        for path, T in poses.items():
             self.vis[path].set_transform(T)
 
     def _frames(self, log, speed, fps):
@@ -193,33 +201,39 @@ class Viewer:
         anim = ma.Animation(default_framerate=fps)
         for k in range(n):
             with anim.at_frame(self.vis, k) as at:
-                for j, (q, _) in enumerate(frames.values()):
-                    qk = q[min(k, len(q) - 1)]
-                    poses = self.poses(qk) if j == 0 else ghosts[j - 1].poses(qk, _chain(self.robot, qk))
-                    for node, T in poses.items():
-                        at[node].set_transform(T)
+                for node, T in self._frame_poses(frames, ghosts, k).items():
+                    at[node].set_transform(T)
+        self._set_poses(self._frame_poses(frames, ghosts, 0))      # a page opened later starts here
         self._animation = anim
         self.legend = [(label or "actual", CONTROLLER_COLORS[j % len(CONTROLLER_COLORS)], j > 0)
                        for j, label in enumerate(logs)]
         if path:
             for j, one in enumerate(logs.values()):
-                tips = [_chain(self.robot, q)[-1] for q in np.asarray(one.q)]
+                tips = [chain(self.robot, q)[-1] for q in np.asarray(one.q)]
                 self.show_path(tips, "actual" if j == 0 else f"ghost{j}",
                                color=CONTROLLER_COLORS[j % len(CONTROLLER_COLORS)])
         if frame:
             self.frame(np.vstack([np.asarray(one.q, dtype=float)[:: max(1, len(one.q) // 60)]
                                   for one in logs.values()]))
-        self.q = next(iter(frames.values()))[0][-1]
+        self.q = next(iter(frames.values()))[0][0]
         self.vis.set_animation(anim, play=True, repetitions=1)
         if self.live if wait is None else wait:
             time.sleep((n - 1) / fps)
+
+    def _frame_poses(self, frames, ghosts, k):
+        """Poses of the arm and of every ghost at frame ``k`` (a shorter log holds its last frame)."""
+        out = {}
+        for j, (q, _) in enumerate(frames.values()):
+            qk = q[min(k, len(q) - 1)]
+            out.update(self.poses(qk) if j == 0 else ghosts[j - 1].poses(qk, chain(self.robot, qk)))
+        return out
 
     def _ghosts(self, count):
         """``count`` translucent skeleton arms below ``tsidedu/ghosts/k`` (k = 1, 2, ...)."""
         self.vis[f"{ROOT}/ghosts"].delete()
         ghosts = []
         for k in range(1, count + 1):
-            ghost = _Skeleton(self.robot, self.q, CONTROLLER_COLORS[k % len(CONTROLLER_COLORS)],
+            ghost = Skeleton(self.robot, self.q, CONTROLLER_COLORS[k % len(CONTROLLER_COLORS)],
                               node=f"{ROOT}/ghosts/{k}", opacity=0.55)
             ghost.load(self.vis)
             ghosts.append(ghost)
@@ -241,7 +255,7 @@ class Viewer:
             raise ValueError(f"points must be a finite N x 2 or N x 3 array with N >= 2, got shape {pts.shape}")
         color = COLORS.get(name, COLORS["reference"]) if color is None else color
         self.vis[f"{ROOT}/paths/{name}"].set_object(
-            mg.Line(mg.PointsGeometry(_pad3(pts).T.astype(np.float32)),
+            mg.Line(mg.PointsGeometry(pad3(pts).T.astype(np.float32)),
                     mg.LineBasicMaterial(color=color, linewidth=3)))
 
     def show_frame(self, pose, name="target", scale=None):
@@ -251,7 +265,7 @@ class Viewer:
         pose = as_array(pose, "pose")
         if pose.shape not in ((4, 4), (2,), (3,)):
             raise ValueError(f"pose must be a finite 4 x 4 transform or a 2- or 3-vector, got shape {pose.shape}")
-        T = pose if pose.shape == (4, 4) else _transform(p=_pad3(pose))
+        T = pose if pose.shape == (4, 4) else transform(p=pad3(pose))
         scale = 0.1 * self._skeleton.reach if scale is None else as_positive(scale, "scale")
         node = self.vis[f"{ROOT}/targets/{name}"]
         node["axes"].set_object(mg.triad(scale))
@@ -267,81 +281,78 @@ class Viewer:
             raise ValueError(f"wall must be a tsidedu.sim.SpringWall (with normal and point), "
                              f"got {type(wall).__name__}")
         size = 1.5 * self._skeleton.reach if size is None else as_positive(size, "size")
-        n, p = _pad3(wall.normal), _pad3(wall.point)
+        n, p = pad3(wall.normal), pad3(wall.point)
         thickness = 0.01 * self._skeleton.reach
         self.vis[f"{ROOT}/env/{name}"].set_object(
             mg.Box([thickness, size, size]),
             mg.MeshPhongMaterial(color=COLORS["wall"], opacity=0.5, transparent=True))
-        self.vis[f"{ROOT}/env/{name}"].set_transform(_transform(_frame_from_axis(n, 0), p - 0.5 * thickness * n))
+        self.vis[f"{ROOT}/env/{name}"].set_transform(transform(frame_from_axis(n, 0), p - 0.5 * thickness * n))
 
     def set_camera(self, preset=None, target=None, distance=None):
         """Point the camera at the arm: ``preset`` "front" (default for the 2R), "iso" (default
         for 3-D arms), "side" or "top"; ``target`` the framed point (robot coordinates);
         ``distance`` of the eye. meshcat's orbit controls turn about the world origin,
-        so the robot, grid and axes are shifted to put ``target`` there.
+        so the robot, grid and axes are shifted to put ``target`` there (:mod:`.camera`).
         """
         planar = self._planar()
         preset = ("front" if planar else "iso") if preset is None else preset
         if preset not in CAMERA_PRESETS:
             raise ValueError(f"preset must be one of {sorted(CAMERA_PRESETS)}, got {preset!r}")
-        R = _up_rotation(self.robot)
+        R = up_rotation(self.robot)
         reach = self._skeleton.reach        # a planar arm sweeps its whole disc, a 3-D arm stays nearer its base
         height, spread = (0.4, 1.05) if planar else (0.3, 0.65)
-        centre = R.T @ [0.0, 0.0, height * reach] if target is None else _pad3(_coordinates(target, "target"))
-        distance = spread * reach / np.tan(_FOV / 2) if distance is None else as_positive(distance, "distance")
-        self.root = _transform(R, -R @ centre)
+        centre = R.T @ [0.0, 0.0, height * reach] if target is None else pad3(_coordinates(target, "target"))
+        distance = spread * reach / np.tan(FOV / 2) if distance is None else as_positive(distance, "distance")
+        self.root = scene_shift(self.robot, centre)
         self.vis[ROOT].set_transform(self.root)
-        self.vis["/Grid"].set_transform(_transform(p=self.root[:3, 3]))
-        triad = min(1.0, 0.2 * min(self._skeleton.lengths) / _AXES_LENGTH)   # never longer than a link
-        self.vis["/Axes"].set_transform(_transform(triad * np.eye(3), self.root[:3, 3]))
+        self.vis["/Grid"].set_transform(transform(p=self.root[:3, 3]))
+        triad = min(1.0, 0.2 * min(self._skeleton.lengths) / AXES_LENGTH)   # never longer than a link
+        self.vis["/Axes"].set_transform(transform(triad * np.eye(3), self.root[:3, 3]))
         self.preset = preset
-        eye = distance * np.array(CAMERA_PRESETS[preset]) / np.linalg.norm(CAMERA_PRESETS[preset])
-        self.camera_position = eye
+        self.camera_position = eye_position(preset, distance)
+        self.framing = None
         self.vis["/Cameras/default"].set_transform(np.eye(4))
-        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [eye[0], eye[2], -eye[1]])
+        self.vis["/Cameras/default/rotated/<object>"].set_property("position", _camera_coordinates(
+            self.camera_position))
 
     def _planar(self):
         """True when the arm's points stay in the z = 0 plane (the 2R), asked of the robot."""
         rng = np.random.default_rng(0)
         qs = [self.q] + [rng.uniform(-np.pi, np.pi, self.robot.nq) for _ in range(3)]
-        return bool(all(np.abs(_chain(self.robot, q)[:, 2]).max() < 1e-12 for q in qs))
+        return bool(all(np.abs(chain(self.robot, q)[:, 2]).max() < 1e-12 for q in qs))
 
     def frame(self, qs, points=None, preset=None, fill=0.85):
         """Fit the camera to the swept volume of configurations ``qs`` (N x nq; every joint
         origin and tip) and extra ``points`` (robot coordinates): the box of all of them is
         centred and the eye moved along the ``preset`` direction until the farthest point
         reaches ``fill`` of the half-frame (the taller of width and height, a 4:3 viewport).
+        A recording (:meth:`html`) also carries the distances for narrower viewports, down to a
+        phone held upright (:data:`tsidedu.viz.camera.ASPECTS`).
         """
         qs = np.atleast_2d(as_array(qs, "qs"))
         if qs.shape[1] != self.robot.nq:
             raise ValueError(f"qs must hold configurations of {self.robot.nq} joints, got shape {qs.shape}")
-        pts = np.vstack([_chain(self.robot, q) for q in qs]
-                        + ([] if points is None else [_pad3(np.atleast_2d(_coordinates(points, "points")))]))
+        pts = np.vstack([chain(self.robot, q) for q in qs]
+                        + ([] if points is None else [pad3(np.atleast_2d(_coordinates(points, "points")))]))
         centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         self.set_camera(preset, target=centre, distance=1.0)
         world = self.to_world(pts)
-        size = max(float(np.ptp(world, axis=0).max()), 0.05 * self._skeleton.reach)
-        lo, hi = 1e-3 * size, 1e3 * size
-        for _ in range(60):                       # bisection: the extent shrinks as the eye moves away
-            mid = np.sqrt(lo * hi)
-            lo, hi = (mid, hi) if _extent(world, mid * self._eye_direction()) > fill else (lo, mid)
-        self.set_camera(self.preset, target=centre, distance=hi)
-
-    def _eye_direction(self):
-        d = np.array(CAMERA_PRESETS[self.preset], dtype=float)
-        return d / np.linalg.norm(d)
+        distances = {aspect: fit_distance(world, self.preset, fill, aspect) for aspect in ASPECTS}
+        self.set_camera(self.preset, target=centre, distance=distances[ASPECT])
+        self.framing = [(aspect, _camera_coordinates(eye_position(self.preset, d))) for aspect, d in distances.items()]
 
     def to_world(self, points):
         """meshcat world coordinates of robot-frame ``points`` (N x 2 or N x 3); the camera
         is at ``camera_position`` and looks at the world origin."""
-        pts = _pad3(np.atleast_2d(_coordinates(points, "points")))
+        pts = pad3(np.atleast_2d(_coordinates(points, "points")))
         return pts @ self.root[:3, :3].T + self.root[:3, 3]
 
     def html(self, loop=True):
-        """The scene and the last recording as one self-contained HTML page (meshcat's static_html)."""
+        """The scene and the last recording as one self-contained HTML page (:func:`.recording.page`)."""
         if self._animation is not None:
             self.vis.set_animation(self._animation, play=True, repetitions=1_000_000 if loop else 1)
-        return _with_header(self.vis.static_html(), self.title, self.caption, self.legend)
+        return recording.page(self.vis.static_html(), self.title, self.caption, self.legend,
+                              COLORS["reference"], self.framing)
 
     def save_html(self, path, loop=True):
         """Write :meth:`html` to ``path`` (folders created); it opens offline from file://."""
@@ -368,46 +379,9 @@ class Viewer:
         self.vis[ROOT].delete()
 
 
-def _extent(world, eye, aspect=_ASPECT):
-    """Largest |normalised device coordinate| of ``world`` points seen from ``eye`` (looking at the
-    origin, meshcat's 75 deg vertical field of view, ``aspect`` = width / height); inf behind the eye."""
-    forward = -eye / np.linalg.norm(eye)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    rays = world - eye
-    depth = rays @ forward
-    if (depth <= 0).any():
-        return np.inf
-    f = 1.0 / np.tan(_FOV / 2)
-    return float(max(np.abs(f / aspect * (rays @ right) / depth).max(), np.abs(f * (rays @ up) / depth).max()))
-
-
-def _with_header(page, title, caption, legend):
-    """meshcat's static page with ``title`` as its <title> and a box (top left) holding the
-    title, the caption and one swatch per controller (arm and tip path colour)."""
-    from html import escape
-
-    if title is None and not legend:
-        return page
-    name = escape(title or "tsidedu recording")
-    rows = [f"<div style='font-weight:bold;font-size:18px'>{name}</div>"]
-    if caption:
-        rows.append(f"<div style='max-width:46em'>{escape(caption)}</div>")
-    for label, color, ghost in legend:
-        kind = "ghost arm and tip path" if ghost else "arm and tip path"
-        rows.append(f"<div class='tsidedu-legend'><span style='display:inline-block;width:28px;height:6px;"
-                    f"background:#{color:06x};vertical-align:middle;margin-right:6px'></span>"
-                    f"{escape(label)} <span style='color:#666'>({kind})</span></div>")
-    if legend:
-        rows.append(f"<div class='tsidedu-legend'><span style='display:inline-block;width:28px;height:6px;"
-                    f"background:#{COLORS['reference']:06x};vertical-align:middle;margin-right:6px'></span>"
-                    "reference tip path</div>")
-    box = ("<div id='tsidedu-header' style='position:absolute;top:8px;left:8px;z-index:10;"
-           "font:15px sans-serif;background:rgba(255,255,255,0.85);padding:6px 10px;border-radius:4px;"
-           "pointer-events:none'>" + "".join(rows) + "</div>")
-    page = page.replace("<title>MeshCat</title>", f"<title>{name}</title>", 1)
-    return page.replace("<body>", "<body>" + box, 1)
+def _camera_coordinates(eye):
+    """meshcat's camera node is y-up: the world eye (z up) in its coordinates."""
+    return [float(eye[0]), float(eye[2]), float(-eye[1])]
 
 
 def _checked_options(robot, geometry, q0):
@@ -416,7 +390,7 @@ def _checked_options(robot, geometry, q0):
         raise ValueError(f"robot must be a Planar2R or a PinRobot, got {type(robot).__name__}")
     if geometry not in ("auto", "meshes", "skeleton"):
         raise ValueError(f"geometry must be 'auto', 'meshes' or 'skeleton', got {geometry!r}")
-    if geometry == "meshes" and not _has_meshes(robot):
+    if geometry == "meshes" and not has_meshes(robot):
         raise ValueError("geometry='meshes' needs a PinRobot with a visual model (e.g. PinRobot.ur5())")
     return np.zeros(robot.nq) if q0 is None else as_vector(q0, "q0", robot.nq)
 

@@ -2,11 +2,11 @@
 
 * :class:`RecordingWindow` -- a meshcat window that keeps the scene in this process
   (meshcat's own server logic), so a scene exports as HTML without any server.
-* ``_Skeleton`` -- links as cylinders between the joint origins, joints as spheres
+* ``Skeleton`` -- links as cylinders between the joint origins, joints as spheres
   (the 2R, any model without meshes, and the visible fallback when a mesh fails);
-* ``_Meshes`` -- the visual meshes of a pinocchio model through pinocchio's
+* ``Meshes`` -- the visual meshes of a pinocchio model through pinocchio's
   ``MeshcatVisualizer`` (the UR5 of example-robot-data);
-* ``_chain(robot, q)`` -- joint origins and tip (closed form for the 2R, pinocchio otherwise).
+* ``chain(robot, q)`` -- joint origins and tip (closed form for the 2R, pinocchio otherwise).
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 
 from ..robots import Planar2R
-from .server import _meshcat
+from .server import meshcat_package
 
 __all__ = ["RecordingWindow", "ROOT", "COLORS", "CONTROLLER_COLORS"]
 
@@ -43,7 +43,7 @@ class RecordingWindow:
             self.data = data
 
     def __init__(self):
-        self.tree = _meshcat().servers.tree.SceneTree()
+        self.tree = meshcat_package().servers.tree.SceneTree()
         self.commands = []
         self.zmq_socket = self._Reply()
 
@@ -51,7 +51,7 @@ class RecordingWindow:
         """No browser is connected."""
 
     def _handle(self, frames):
-        _meshcat().servers.zmqserver.ZMQWebSocketBridge.handle_zmq(self, frames)
+        meshcat_package().servers.zmqserver.ZMQWebSocketBridge.handle_zmq(self, frames)
 
     def send(self, command):
         import umsgpack
@@ -66,12 +66,12 @@ class RecordingWindow:
 
 
 # ---------------------------------------------------------------- geometry helpers
-def _pad3(p):
+def pad3(p):
     p = np.asarray(p, dtype=float)
     return np.concatenate([p, np.zeros(p.shape[:-1] + (3 - p.shape[-1],))], axis=-1)
 
 
-def _transform(R=None, p=None):
+def transform(R=None, p=None):
     T = np.eye(4)
     if R is not None:
         T[:3, :3] = R
@@ -80,7 +80,7 @@ def _transform(R=None, p=None):
     return T
 
 
-def _frame_from_axis(axis, column):
+def frame_from_axis(axis, column):
     """A rotation whose ``column`` (0 = x, 1 = y) is the unit vector ``axis``."""
     a = axis / np.linalg.norm(axis)
     helper = np.eye(3)[np.argmin(np.abs(a))]
@@ -91,10 +91,10 @@ def _frame_from_axis(axis, column):
     return np.column_stack(cols)
 
 
-def _up_rotation(robot):
+def up_rotation(robot):
     """Rotation from robot coordinates to meshcat's world, taking -gravity to +z.
 
-    >>> np.round(_up_rotation(Planar2R()) @ [0.0, 1.0, 0.0], 12) + 0.0   # the 2R's +y goes up
+    >>> np.round(up_rotation(Planar2R()) @ [0.0, 1.0, 0.0], 12) + 0.0   # the 2R's +y goes up
     array([0., 0., 1.])
     """
     if isinstance(robot, Planar2R):
@@ -110,18 +110,18 @@ def _up_rotation(robot):
     return np.eye(3) + K + K @ K / (1.0 + c)          # Rodrigues: rotates up onto z
 
 
-def _chain(robot, q):
+def chain(robot, q):
     """Joint origins and tip of the arm at ``q``, robot coordinates (k x 3): ``robot.joint_positions``."""
     return np.asarray(robot.joint_positions(q), dtype=float)
 
 
-class _Skeleton:
+class Skeleton:
     """Links as cylinders between consecutive points of ``robot.joint_positions``, joints as
     spheres (any robot); ``node`` is where it hangs in the scene, ``opacity`` < 1 for a ghost arm."""
 
     def __init__(self, robot, q, color, node=f"{ROOT}/robot", opacity=1.0):
         self.robot, self.color, self.node, self.opacity = robot, color, node, opacity
-        points = _chain(robot, q)
+        points = chain(robot, q)
         self.segments = [(i - 1, i) for i in range(1, len(points))
                          if np.linalg.norm(points[i] - points[i - 1]) > 1e-9]
         self.lengths = [float(np.linalg.norm(points[b] - points[a])) for a, b in self.segments]
@@ -143,14 +143,14 @@ class _Skeleton:
     def poses(self, q, points):
         out = {}
         for k, (a, b) in enumerate(self.segments):
-            out[f"{self.node}/link{k}"] = _transform(_frame_from_axis(points[b] - points[a], 1),
+            out[f"{self.node}/link{k}"] = transform(frame_from_axis(points[b] - points[a], 1),
                                                       0.5 * (points[a] + points[b]))
         for j in self.joints:
-            out[f"{self.node}/joint{j}"] = _transform(p=points[j])
+            out[f"{self.node}/joint{j}"] = transform(p=points[j])
         return out
 
 
-class _Meshes:
+class Meshes:
     """The robot's visual meshes through pinocchio's ``MeshcatVisualizer``."""
 
     def __init__(self, robot):
@@ -180,7 +180,7 @@ class _Meshes:
                 for i, g in enumerate(viz.visual_model.geometryObjects)}
 
 
-def _has_meshes(robot):
+def has_meshes(robot):
     """True when the robot brings visual meshes (``robot.visual_model``, None on the 2R)."""
     model = getattr(robot, "visual_model", None)
     return model is not None and model.ngeoms > 0

@@ -39,7 +39,7 @@ def _checked_host(host):
     return host
 
 
-def _meshcat():
+def meshcat_package():
     """The meshcat package (its import of pyzmq's deprecated ioloop silenced)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
@@ -86,7 +86,7 @@ class MeshcatServer:
             self.close()
             raise
         with contextlib.redirect_stdout(io.StringIO()):     # meshcat prints the URL itself
-            self.visualizer = _meshcat().Visualizer(zmq_url=self.zmq_url)
+            self.visualizer = meshcat_package().Visualizer(zmq_url=self.zmq_url)
         socket = self.visualizer.window.zmq_socket
         socket.setsockopt(zmq.RCVTIMEO, int(timeout * 1000))   # a dead server raises, never hangs
         socket.setsockopt(zmq.LINGER, 0)
@@ -185,13 +185,35 @@ VIEW_PAGE = """<!DOCTYPE html>
 <style>html, body { margin: 0; height: 100%; overflow: hidden; }
 iframe { border: 0; width: 100%; height: 100%; }
 .tsidedu-replaced { display: none; box-sizing: border-box; height: 100%; padding: 1.5em;
-  font: 16px/1.4 sans-serif; color: #333; background: #f4f4f4; }</style></head>
-<body><iframe src="/static/" title="meshcat scene"></iframe><div class="tsidedu-replaced"></div>
+  font: 16px/1.4 sans-serif; color: #333; background: #f4f4f4; }
+#tsidedu-play { position: absolute; left: 10px; bottom: 10px; min-width: 44px; height: 44px; padding: 0 14px;
+  font: bold 18px sans-serif; border: 0; border-radius: 22px; color: #fff; background: rgba(0,0,0,0.7);
+  cursor: pointer; display: none; }</style></head>
+<body><iframe src="../../static/" title="meshcat scene"></iframe><div class="tsidedu-replaced"></div>
+<button id="tsidedu-play" type="button" aria-label="play or pause the motion"></button>
 <script>
+const button = document.getElementById("tsidedu-play");
+function animator() {
+  const frame = document.querySelector("iframe");
+  const viewer = frame && frame.contentWindow && frame.contentWindow.viewer;
+  return viewer && viewer.animator && viewer.animator.duration > 0 ? viewer.animator : null;
+}
+function label() {
+  const a = animator();
+  button.style.display = a ? "block" : "none";
+  if (a) button.textContent = a.playing ? "\u275a\u275a pause" : "\u25b6 play";
+}
+button.addEventListener("click", () => {
+  const a = animator();
+  if (!a) return;
+  if (a.playing) { a.pause(); } else { if (a.time >= a.duration) a.reset(); a.play(); }
+  label();
+});
+setInterval(label, 500);
 const view = VIEW, shows = SHOWS;
 async function look() {
   let owner;
-  try { owner = await (await fetch("/tsidedu/owner", {cache: "no-store"})).json(); } catch (e) { return; }
+  try { owner = await (await fetch("../owner", {cache: "no-store"})).json(); } catch (e) { return; }
   if (owner.view === view) return;
   clearInterval(timer);
   document.querySelector("iframe").remove();
@@ -206,10 +228,20 @@ look();
 """
 
 
+def paused(animation):
+    """A packed meshcat ``set_animation`` command with ``play`` off (the motion waits at its first frame)."""
+    import umsgpack
+
+    command = umsgpack.unpackb(animation)
+    command["options"] = {**command.get("options", {}), "play": False}
+    return umsgpack.packb(command)
+
+
 def main(argv=None):
     """Run a ``LocalBridge`` until killed or until the parent process exits."""
     import tornado.ioloop
     import tornado.web
+    from meshcat.servers.tree import walk
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class LocalBridge(ZMQWebSocketBridge):
@@ -224,6 +256,19 @@ def main(argv=None):
                                      (r"/tsidedu/view/([0-9]+)", ViewHandler, {"bridge": self})])
             app.listen = functools.partial(app.listen, address=self.host)
             return app
+
+        def send_scene(self, websocket):
+            """A page that connects gets the scene's objects and poses first, then the last motion,
+            paused at its first frame (meshcat sends the motion first, before the arm it moves,
+            and plays it: a page opened later showed the arm in pieces)."""
+            nodes = list(walk(self.tree))
+            for node in nodes:
+                for data in [node.object, *node.properties, node.transform]:
+                    if data is not None:
+                        websocket.write_message(data, binary=True)
+            for node in nodes:
+                if node.animation is not None:
+                    websocket.write_message(paused(node.animation), binary=True)
 
         def handle_zmq(self, frames):
             if frames[0] == b"clients":
