@@ -14,9 +14,9 @@ SCORES = {("ada", "01_dc_motor"): {"t1": 1.0, "t2": 1.5}, ("ada", "02_second_ord
           ("bob", "01_dc_motor"): {"t1": 0.0, "t2": 2.0}}          # bob did not submit 02
 
 
-@pytest.fixture
-def graded(tmp_path):
-    c = course(tmp_path, [])
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory):
+    c = course(tmp_path_factory.mktemp("course"), [])
     gradebook(c, SCORES, POINTS, emails={"ada": "ada@uni.example", "bob": "bob@uni.example"})
     return c
 
@@ -61,7 +61,10 @@ def test_an_ungraded_submission_is_empty_not_zero(graded):
         w.writerow(["assignment", "student_id", "score", "max_score", "status"])
         w.writerow(["01_dc_motor", "bob", "0", "3", "not graded: NotJSONError: bad file"])
         w.writerow(["01_dc_motor", "ada", "2.5", "3", "graded"])
-    assert main(["export", "--course", str(graded.root)]) == 0
+    try:
+        assert main(["export", "--course", str(graded.root)]) == 0
+    finally:
+        (graded.root / "grades.csv").unlink()                  # the other tests see every submission graded
     header, ada, bob = rows(graded.root / "grades-csv.csv")
     assert header == ["student_id", "last_name", "first_name", "email", "01_dc_motor", "02_second_order"]
     assert ada[4:] == ["2.50", "3.00"] and bob[4:] == ["", ""]
