@@ -49,6 +49,10 @@ samples: $(STAMP)       ## write the sample class into course/submitted (generat
 student: $(STAMP)       ## the student edition: build/tsidedu-student/ and build/tsidedu-student.zip
 	$(PY) -m tsidedu student --out build
 
+.PHONY: book
+book: $(STAMP)          ## the course website in build/book/ (Sphinx + myst-nb; lectures executed, cached in build/book-cache)
+	$(PY) -m tsidedu.instructor.book
+
 bench: $(STAMP)         ## benchmark ratios (control step vs bare pinocchio, QP vs quadprog)
 	$(PY) benchmarks/run.py
 
