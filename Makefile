@@ -29,9 +29,8 @@ test-fast: $(STAMP)     ## the library tests only (no notebooks, grading runs or
 lint: $(STAMP)          ## ruff on the package, tests, benchmarks and solution notebooks
 	$(VENV)/bin/ruff check .
 
-lab: $(STAMP)           ## JupyterLab on 127.0.0.1 as the instructor's home: Formgrader sees the course
-	cd course && PATH=$(abspath $(VENV))/bin:$$PATH JUPYTER_CONFIG_DIR=$(CURDIR)/course/jupyter \
-	    jupyter lab $(if $(LAB_PORT),--port=$(LAB_PORT)) $(if $(filter 0,$(shell id -u)),--allow-root)
+lab: $(STAMP)           ## JupyterLab on 127.0.0.1 as the instructor's home (as root: as user tsidedu-instructor)
+	$(PY) -m tsidedu.instructor.lab $(if $(LAB_PORT),--port=$(LAB_PORT))
 
 release: $(STAMP)       ## generate lectures/ (student release) from solutions/; LECTURE=NN_name for one
 	$(PY) -m tsidedu release $(LECTURE)

@@ -12,6 +12,8 @@ import os
 import secrets
 import shutil
 import socket
+import stat
+import sys
 from pathlib import Path
 
 import pytest
@@ -24,6 +26,7 @@ CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader"]
 STUDENTS = ("ada", "ben", "cleo")
+LAB = {}                  # who the lab runs as: lab_command's note and the server's pid
 if not CHROMIUM.exists():
     pytest.skip("headless browser tests need /usr/bin/chromium (apt-get install chromium; "
                 ".ci/run installs it)", allow_module_level=True)
@@ -53,18 +56,30 @@ def _course_tree(root):
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory):
     """(base URL, token, course folder, server log) of a lab started the way `make lab` does."""
+    from tsidedu.instructor.lab import lab_command
+
     root = tmp_path_factory.mktemp("lab")
     course = _course_tree(root)
+    # pytest's temporary folders and pyenv's Python (under /root here) are closed to other users; on an
+    # instructor's machine they are not: open them (o+x) while the lab runs, as the JupyterHub test does
+    python = Path(os.path.realpath(sys.executable)).parents[3]
+    reach = {a for top in (root, python) for a in (top, *top.parents)}
+    modes = {p: p.stat().st_mode for p in reach if p != Path("/") and not p.stat().st_mode & stat.S_IXOTH}
     port, token = _free_port(), secrets.token_hex(16)
-    env = dict(os.environ, JUPYTER_CONFIG_DIR=str(course / "jupyter"), JUPYTER_TOKEN=token,
-               PATH=f"{REPO / '.venv' / 'bin'}:{os.environ['PATH']}")
-    log = root / "lab.log"
-    cmd = [str(REPO / ".venv" / "bin" / "jupyter"), "lab", f"--port={port}", f"--ServerApp.root_dir={root}",
-           *(["--allow-root"] if os.getuid() == 0 else [])]
-    base = f"http://127.0.0.1:{port}"
-    with serving(cmd, ready=f"{base}/api/status", headers={"Authorization": f"token {token}"}, log=log,
-                 cwd=course, env=env):
-        yield base, token, course, log
+    try:
+        for p, mode in modes.items():
+            p.chmod(mode | stat.S_IXOTH)
+        cmd, env, note = lab_command(course, [f"--port={port}", f"--ServerApp.root_dir={root}"])
+        env["JUPYTER_TOKEN"] = token
+        log = root / "lab.log"
+        base = f"http://127.0.0.1:{port}"
+        with serving(cmd, ready=f"{base}/api/status", headers={"Authorization": f"token {token}"}, log=log,
+                     cwd=course, env=env) as proc:
+            LAB["note"], LAB["pid"] = note, proc.pid
+            yield base, token, course, log
+    finally:
+        for p, mode in modes.items():
+            p.chmod(mode)
 
 
 @pytest.fixture(scope="module")
@@ -169,3 +184,20 @@ def test_validate_in_the_student_lab_shows_each_failing_exercise_in_two_lines(st
         assert len(lines) <= 2 and "Traceback" not in error and "grading.py" not in error, error
         assert lines[-1].startswith("(in the test cell, line "), error
     page.get_by_role("button", name="Ok").first.click()
+
+
+def test_the_lab_does_not_run_as_root(lab, page):
+    """As root, `make lab` starts the server as the instructor account, which owns the course outputs."""
+    import pwd
+
+    from tsidedu.instructor.lab import INSTRUCTOR_USER
+
+    base, _, course, _ = lab
+    uid = next(int(line.split()[1]) for line in open(f"/proc/{LAB['pid']}/status") if line.startswith("Uid:"))
+    if os.geteuid() != 0:
+        assert uid == os.geteuid(), LAB["note"]
+        return
+    assert (uid, LAB["note"]) == (pwd.getpwnam(INSTRUCTOR_USER).pw_uid, LAB["note"])
+    assert "AS ROOT" not in LAB["note"]
+    _rows(page, f"{base}/formgrader/manage_students")      # Formgrader wrote the gradebook as that user
+    assert (course / "gradebook.db").stat().st_uid == uid
