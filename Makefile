@@ -58,5 +58,24 @@ bench: $(STAMP)         ## benchmark ratios (control step vs bare pinocchio, QP 
 bench-grading: $(STAMP) ## grading throughput: serial vs 2 local workers vs a 2-worker Dask cluster
 	$(PY) benchmarks/grading.py
 
+.PHONY: similarity report export draws bench-similarity
+similarity: $(STAMP)    ## answers compared across the class and with the package: table, course/similarity.html; LECTURE=NN_name
+	$(PY) -m tsidedu similarity $(LECTURE)
+
+report: $(STAMP)        ## per exercise: mean, full/partial/zero, discrimination, failures; course/report.html; LECTURE=NN_name
+	$(PY) -m tsidedu report $(LECTURE)
+
+FORMAT ?= canvas
+export: $(STAMP)        ## the gradebook as the LMS imports it: FORMAT=canvas|moodle|csv MAP=ids.csv -> course/grades-FORMAT.csv
+	$(PY) -m tsidedu export --format $(FORMAT) $(if $(MAP),--map $(MAP))
+
+DRAWS ?= 20
+draws: $(STAMP)         ## each solution's test cells over DRAWS fresh draws (SEED=S: reproducible); LECTURE=NN_name
+	$(PY) -m tsidedu validate --draws $(DRAWS) $(if $(SEED),--seed $(SEED)) $(LECTURE)
+
+bench-similarity: $(STAMP) ## similarity on a planted class: recall, honest pairs flagged, time for 300 students
+	$(PY) benchmarks/similarity.py
+
 clean:
-	rm -rf build course/autograded course/feedback course/gradebook.db course/grades.csv
+	rm -rf build course/autograded course/feedback course/gradebook.db course/grades.csv \
+	    course/similarity.html course/report.html course/grades-*.csv
