@@ -10,7 +10,14 @@ the ratios, not the absolute times):
 3. a whole lecture's grading (``course/submitted/perfect``, sandboxed): nbgrader's execute
    with every cell in the kernel (RobustExecute) vs VerdictExecute.
 
+``--memory`` instead measures what a flooding kernel costs the grader: in a fresh process,
+the grader's end reads frames from a unix socket (``recv_frame``, then ``loads`` and
+``decode`` as a test cell's reply is read) and the peak resident memory above the start is
+printed per kind of frame, with the frame's size (the kernel may send at most
+``MAX_MESSAGE`` bytes).
+
     .venv/bin/python benchmarks/verdict.py [--repeat 3] [--lectures 01_dc_motor 04_computed_torque]
+    .venv/bin/python benchmarks/verdict.py --memory
 """
 import argparse
 import os
@@ -111,11 +118,77 @@ def lecture_times(lectures, repeat):
     return out
 
 
+FLOODS = {   # kind -> (frame text of about `mib` MiB, how many frames, mib): what a kernel may send
+    "3 frames of a 32 MiB list of numbers": (lambda size: "[" + "0.5," * (size // 4 - 1) + "0.5]", 3, 32),
+    "a 16 MiB list of numbers": (lambda size: "[" + "0.5," * (size // 4 - 8) + "0.5]", 1, 16),
+    "a 16 MiB list of empty dicts": (lambda size: "[" + "{}," * (size // 3 - 8) + "{}]", 1, 16),
+    "a 16 MiB string": (lambda size: '"' + "x" * (size - 64) + '"', 1, 16),
+    "a 11 MiB float array (15 MiB frame)": (None, 1, 11),
+}
+
+
+def _flood_child(kind):
+    """In a fresh process: peak RSS (MiB) above the start while the grader's end reads ``kind``'s frames.
+
+    The kernel's end is a forked process of its own, so only the reading side is measured.
+    """
+    import resource
+    import socket
+
+    import numpy as np
+
+    from tsidedu.grading import channel
+
+    make, count, mib = FLOODS[kind]
+    grader, kernel = socket.socketpair()
+    if os.fork() == 0:                                     # the kernel: build and send, then leave
+        grader.close()
+        text = channel.encode(np.zeros(mib * 2**20 // 8), id, "kernel") if make is None else make(mib * 2**20)
+        for _ in range(count):
+            channel.send_frame(kernel, text)
+        os._exit(0)
+    kernel.close()
+    start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    outcome, size = "accepted", 0
+    for _ in range(count):
+        try:
+            text = channel.recv_frame(grader)
+            size = len(text)
+            channel.decode(text, lambda tag: None)
+            del text
+        except channel.ChannelError as error:
+            outcome = "refused: " + str(error)[:70]
+            break
+    grader.close()                                       # a kernel still sending stops
+    os.wait()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"{peak - start:.0f} {size / 2**20:.1f} {outcome}")
+
+
+def flood_memory():
+    """Run :func:`_flood_child` for each kind in its own process and print the table."""
+    import subprocess
+
+    print(f"{'what the kernel sends':<40}{'read MiB':>10}{'grader +MiB':>13}   outcome")
+    for kind in FLOODS:
+        out = subprocess.run([sys.executable, __file__, "--flood-child", kind], capture_output=True, text=True,
+                             check=True).stdout.split(maxsplit=2)
+        print(f"{kind:<40}{out[1]:>10}{out[0]:>13}   {out[2].strip()}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--lectures", nargs="*", default=["01_dc_motor", "04_computed_torque"])
+    parser.add_argument("--memory", action="store_true", help="measure the grader's memory under a flood")
+    parser.add_argument("--flood-child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.flood_child:
+        _flood_child(args.flood_child)
+        return 0
+    if args.memory:
+        flood_memory()
+        return 0
     os.chdir(tempfile.mkdtemp(prefix="tsidedu-bench-"))
     costs = channel_costs(args.repeat)
     base = costs["call in kernel"]

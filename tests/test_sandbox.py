@@ -64,3 +64,20 @@ def test_the_kernel_runs_one_blas_thread(kernel):
     reply = kc.execute_interactive(code, timeout=60, output_hook=lambda m: None, user_expressions={"t": "threads"})
     assert reply["content"]["status"] == "ok", reply["content"]
     assert reply["content"]["user_expressions"]["t"]["data"]["text/plain"] == "1"
+
+
+def test_each_kernel_has_a_cpu_group_of_its_own(kernel):
+    """As root with a writable cgroup file system, the kernel's processes are in a CPU group of equal
+    weight (so a kernel spinning many threads gets one kernel's share); the group goes with the kernel."""
+    km, _ = kernel
+    group = km._group
+    if group is None:
+        pytest.skip("no writable cgroup cpu controller here (or not root)")
+    pid = km.provisioner.process.pid
+    with open(f"/proc/{pid}/cgroup") as f:
+        lines = f.read().splitlines()
+    assert any(line.endswith("/" + group.rsplit("/", 1)[1]) for line in lines), lines
+    with open(f"{group}/cgroup.procs") as f:
+        assert str(pid) in f.read().split()
+    run_sync(km.shutdown_kernel)(now=True)
+    assert not sandbox.os.path.exists(group)

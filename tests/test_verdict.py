@@ -56,30 +56,61 @@ def test_objects_stay_on_their_side_as_handles():
     assert handle == "handle"
 
 
+_MOTOR = {"Jm": 2e-5, "fm": 1e-5, "Jl": 1.0, "fl": 0.05, "n": 0.01, "Kt": 0.05, "Kg": 0.05, "Ra": 1.0, "La": 0.0}
+_VIEWER = {"$": "object", "class": "tsidedu.viz.meshcat_viewer:NullViewer", "state": {"caption": "\nimport os\n"}}
+
+
 @pytest.mark.parametrize("text", [
     '{"$": "pickle", "data": "gASV"}',
     '{"$": "object", "class": "tsidedu.robots:Planar2R", "state": {}}',     # the kernel cannot build objects
+    json.dumps({"$": "method", "self": _VIEWER, "name": "save_html"}),      # nor name a method of one
+    json.dumps({"$": "dataclass", "class": "tsidedu.motor:DCMotorLink", "fields": _MOTOR}),   # nor a dataclass
+    '{"$": "dataclass", "class": "tsidedu.__main__:main", "fields": {}}',   # nor a module to import
     '{"$": "dataclass", "class": "os:system", "fields": {}}',
-    '{"$": "nd", "dtype": "object", "shape": [1], "data": [1]}',
-    '{"$": "nd", "dtype": "float64", "shape": [3], "data": [1, 2]}',
-    '{"$": "nd", "dtype": "float64", "shape": [1], "data": ["__import__(\'os\')"]}',
+    '{"$": "nd", "dtype": "object", "shape": [1], "b64": "AA=="}',
+    '{"$": "nd", "dtype": "float64", "shape": [3], "b64": "AAAAAAAAAAA="}',   # 8 bytes do not fill 3 floats
+    '{"$": "nd", "dtype": "float64", "shape": [1], "data": [1.0]}',           # numbers as a list: not an array
+    '{"$": "nd", "dtype": "float64", "shape": [1], "b64": "__import__(\'os\')"}',
     "[" * 100 + "]" * 100,
+    "[" + ",".join(["0"] * (channel.MAX_ITEMS + 1)) + "]",                  # too many values to parse
+    '"' + "x" * (channel.MAX_MESSAGE + 1) + '"',                             # too long
 ])
 def test_the_grader_refuses_anything_but_plain_data(text):
     with pytest.raises(channel.ChannelError):
         channel.decode(text, lambda tag: None)
 
 
-def test_a_package_dataclass_is_rebuilt_through_its_constructor():
+def test_what_the_kernel_sends_is_never_described_for_rebuilding():
+    """The kernel's side sends a package dataclass (01's motor) as a handle, not as its fields."""
     from tsidedu.motor import DCMotorLink
 
-    motor = DCMotorLink(Jm=2e-5, fm=1e-5, Jl=1.0, fl=0.05, n=0.01, Kt=0.05, Kg=0.05, Ra=1.0)
-    back, _ = _roundtrip(motor)
+    motor = DCMotorLink(**_MOTOR)
+    (handle, number), kept = _roundtrip(motor)
+    assert handle == "handle" and kept[number] is motor
+
+
+def test_a_package_dataclass_the_grader_sends_is_rebuilt_through_its_constructor():
+    from tsidedu.motor import DCMotorLink
+
+    motor = DCMotorLink(**_MOTOR)
+    text = channel.encode(motor, id, "grader", rebuildable=True)
+    back = channel.decode(text, lambda tag: None, rebuild=True)             # in the kernel
     assert back == motor and back is not motor
-    bad = json.loads(channel.encode(motor, id, "kernel"))
-    bad["fields"]["Ra"] = -1.0                                   # the constructor's check still applies
-    with pytest.raises(channel.ChannelError, match="Ra"):
-        channel.decode(json.dumps(bad), lambda tag: None)
+    bad = {"$": "dataclass", "class": "tsidedu.motor:DCMotorLink", "fields": {**_MOTOR, "Ra": -1.0}}
+    with pytest.raises(channel.ChannelError, match="Ra"):       # the constructor's check still applies
+        channel.decode(json.dumps(bad), lambda tag: None, rebuild=True)
+    with pytest.raises(channel.ChannelError, match="only tsidedu classes"):   # the kernel imports no __main__ either
+        channel.decode('{"$": "dataclass", "class": "tsidedu.__main__:main", "fields": {}}', lambda tag: None,
+                       rebuild=True)
+
+
+def test_an_array_costs_a_few_times_its_size_to_decode():
+    """A numeric array crosses as its bytes: the message is 4/3 of them, not ~20 characters a number."""
+    value = np.random.default_rng(0).normal(size=(1000, 6))
+    text = channel.encode(value, id, "kernel")
+    assert len(text) < 1.4 * value.nbytes
+    back = channel.decode(text, lambda tag: None)
+    assert back.flags.writeable and np.array_equal(back, value)
 
 
 def test_free_names_are_what_a_test_cell_takes_from_the_notebook():
@@ -352,3 +383,61 @@ def test_the_students_own_output_is_kept_as_stdout(graded):
 @pytest.mark.slow
 def test_no_channel_socket_is_left_behind(graded):
     assert not list(graded.root.rglob(".tsidedu-verdict-*"))
+
+
+# --- an earlier answer substituted by the reference: any call its signature takes -----------------
+
+def _substituted_references():
+    """(lecture, helper name, reference) for every ``substitute`` mapping of every lecture's test cells."""
+    import ast
+
+    from tsidedu.instructor.verdict import is_test_cell
+
+    out = []
+    for lecture in withhold.lectures():
+        nb = nbformat.read(REPO / "solutions" / lecture / f"{lecture}.ipynb", as_version=4)
+        for cell in nb.cells:
+            if not is_test_cell(cell) or "substitute=" not in cell.source:
+                continue
+            tree = ast.parse(cell.source)
+            defs = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom, ast.FunctionDef))]
+            namespace = {}
+            exec(compile(ast.Module(body=defs, type_ignores=[]), "<test cell>", "exec"), namespace)  # noqa: S102
+            for node in ast.walk(tree):
+                if isinstance(node, ast.Dict):
+                    out += [(lecture, k.value, namespace[v.id]) for k, v in zip(node.keys, node.values)
+                            if isinstance(k, ast.Constant) and isinstance(v, ast.Name)
+                            and callable(namespace.get(v.id))]
+    return out
+
+
+def test_every_substituted_reference_takes_keywords_and_defaults():
+    import functools
+    import inspect
+
+    from tsidedu.grading.checks import _Recorder
+
+    found = _substituted_references()
+    assert len({lecture for lecture, _, _ in found}) >= 2, found      # the lectures that reuse earlier answers
+    for lecture, helper, reference in found:
+        seen = []
+
+        def spy(*args, _reference=reference, _seen=seen, **kwargs):
+            _seen.append(inspect.signature(_reference).bind(*args, **kwargs).arguments)
+            return 0.0
+
+        spy = functools.wraps(reference)(spy)
+
+        calls = []
+        recorder = _Recorder(helper, spy, calls)
+        params = [p for p in inspect.signature(reference).parameters.values()
+                  if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        values = {p.name: float(i) for i, p in enumerate(params)}
+        recorder(**values)                                               # every argument by keyword
+        assert seen[-1] == values, (lecture, helper)
+        required = [p.name for p in params if p.default is p.empty]
+        recorder(*[values[n] for n in required])                         # the defaults left out
+        assert calls[-1][2] == {**{p.name: p.default for p in params}, **{n: values[n] for n in required}}
+        with pytest.raises(TypeError) as error:
+            recorder(not_an_argument=1.0)
+        assert str(error.value).startswith(f"{helper}(): ") and "Recorder" not in str(error.value)

@@ -8,14 +8,18 @@ the student's code runs, a callable the grader passed (a reference policy, a tra
 robot it cannot rebuild) calls back the same way, so both sides nest calls freely.
 
 What crosses is :func:`encode`'s JSON: numbers, strings, None, bools, lists, and tagged
-objects for tuples, dicts with other keys, numeric numpy arrays, handles (an object that
-stays on its side, named by a number) and -- from the grader only -- package objects
-rebuilt from their state. :func:`decode` accepts exactly these tags and nothing else: no
-pickle, no eval, no class named by the kernel is ever instantiated by the grader except a
-``tsidedu`` dataclass through its own constructor.
+objects for tuples, dicts with other keys, numeric numpy arrays (their bytes, base64),
+handles (an object that stays on its side, named by a number) and -- from the grader to the
+kernel only -- package objects described by their state. The grader decodes
+(:func:`decode` without ``rebuild``) numbers, arrays, strings, lists, tuples, dicts, None,
+bools and handles of kernel objects, which stay proxies that only send messages: no
+pickle, no eval, no object rebuilt, no method looked up, no module imported by a name the
+kernel sends. A message is at most :data:`MAX_MESSAGE` bytes and :data:`MAX_ITEMS` JSON
+values, so decoding one costs a few times its size in memory.
 """
 from __future__ import annotations
 
+import base64
 import builtins
 import dataclasses
 import importlib
@@ -27,10 +31,13 @@ import types
 
 import numpy as np
 
-__all__ = ["encode", "decode", "serve", "withheld", "Withheld", "ChannelError", "MAX_MESSAGE", "REFERENCE_SOCKET"]
+__all__ = ["encode", "decode", "loads", "serve", "withheld", "Withheld", "ChannelError", "MAX_MESSAGE",
+           "MAX_ITEMS", "REFERENCE_SOCKET"]
 
-MAX_MESSAGE = 64 * 1024**2          # characters of one message
+MAX_MESSAGE = 16 * 1024**2          # bytes (and characters) of one message
+MAX_ITEMS = 250_000                 # JSON values of one message (lists/dicts of numbers: send an array)
 _DTYPES = {"b": "bool", "i": "int64", "u": "int64", "f": "float64", "c": "complex128"}
+_WIRE = {"bool": "|b1", "int64": "<i8", "float64": "<f8", "complex128": "<c16"}   # the bytes of an array
 
 
 class ChannelError(ValueError):
@@ -89,7 +96,7 @@ def _worked_example(name, arguments):
         send_frame(sock, text)
         return recv_frame(sock)
 
-    agent = _Kernel(sys.modules["__main__"].__dict__, ask, rebuildable=True)
+    agent = _Kernel(sys.modules["__main__"].__dict__, ask)
     _ACTIVE.append(agent)
     try:
         answer = agent.exchange({"callback": {"op": "reference", "name": name, "arguments": agent.send(arguments)}})
@@ -132,7 +139,8 @@ def encode(value, handles, side, rebuildable=False):
     """JSON text of ``value``; objects that are not plain data become handles via ``handles(obj)``.
 
     ``side`` ("kernel" or "grader") names where those objects stay; ``rebuildable``:
-    describe package objects by their state (the grader's side only).
+    describe package objects (and ``tsidedu`` dataclasses) by their state, for the kernel to
+    rebuild (the grader's side only: the grader rebuilds nothing).
     """
     text = json.dumps(_encode(value, (handles, side), rebuildable, 0), allow_nan=True, separators=(",", ":"))
     if len(text) > MAX_MESSAGE:
@@ -157,9 +165,9 @@ def _encode(v, handles, rebuildable, depth):
     if isinstance(v, (complex, np.complexfloating)):
         return {"$": "complex", "v": [v.real, v.imag]}
     if isinstance(v, np.ndarray) and v.dtype.kind in _DTYPES:
-        a = v.astype(_DTYPES[v.dtype.kind])
-        data = a.ravel().tolist() if a.dtype.kind != "c" else [[z.real, z.imag] for z in a.ravel().tolist()]
-        return {"$": "nd", "dtype": a.dtype.name, "shape": list(a.shape), "data": data}
+        dtype = _DTYPES[v.dtype.kind]
+        data = np.ascontiguousarray(v, dtype=_WIRE[dtype]).tobytes()
+        return {"$": "nd", "dtype": dtype, "shape": list(v.shape), "b64": base64.b64encode(data).decode("ascii")}
     if type(v) is list:
         return [enc(x) for x in v]
     if type(v) is tuple:
@@ -172,7 +180,8 @@ def _encode(v, handles, rebuildable, depth):
         described = _describe_object(v, enc)
         if described is not None:
             return described
-    if dataclasses.is_dataclass(v) and not isinstance(v, type) and type(v).__module__.startswith("tsidedu."):
+    if rebuildable and dataclasses.is_dataclass(v) and not isinstance(v, type) \
+            and type(v).__module__.startswith("tsidedu."):
         try:
             fields = {f.name: enc(getattr(v, f.name)) for f in dataclasses.fields(v) if f.init}
         except ChannelError:
@@ -220,16 +229,26 @@ def _text(v):
 def decode(text, handles, rebuild=False):
     """The value of a message of :func:`encode`; ``handles(tag)`` turns a handle tag into an object.
 
-    ``rebuild``: accept package objects described by their state (the kernel's side only).
-    Raises :class:`ChannelError` on anything else.
+    ``rebuild``: accept package objects and dataclasses described by their state (the
+    kernel's side only, for what the grader sends). Raises :class:`ChannelError` on
+    anything else.
     """
+    return _decode(loads(text), handles, rebuild, 0)
+
+
+def loads(text):
+    """The JSON value of one message, refused (:class:`ChannelError`) above :data:`MAX_MESSAGE`
+    characters or :data:`MAX_ITEMS` values, before it is parsed."""
     if not isinstance(text, str) or len(text) > MAX_MESSAGE:
-        raise ChannelError("a message must be a text of at most MAX_MESSAGE characters")
+        raise ChannelError(f"a message must be a text of at most {MAX_MESSAGE} characters")
+    items = text.count(",") + text.count("[") + text.count("{")       # an upper bound of the values in it
+    if items > MAX_ITEMS:
+        raise ChannelError(f"a message of about {items} values is too large (limit {MAX_ITEMS}; "
+                           "send numbers as a numpy array)")
     try:
-        raw = json.loads(text, parse_constant=_constant)
+        return json.loads(text, parse_constant=_constant)
     except (ValueError, RecursionError) as exc:
         raise ChannelError(f"a message is not valid JSON: {exc}") from None
-    return _decode(raw, handles, rebuild, 0)
 
 
 def _constant(name):
@@ -261,7 +280,7 @@ def _decode(v, handles, rebuild, depth):
             return _array(v)
         if tag == "handle":
             return handles(v)
-        if tag == "dataclass":
+        if rebuild and tag == "dataclass":
             return _dataclass(v["class"], {str(k): dec(x) for k, x in dict(v["fields"]).items()})
         if rebuild and tag == "object":
             return _rebuild(v["class"], {str(k): dec(x) for k, x in dict(v["state"]).items()})
@@ -291,22 +310,25 @@ def _key(k):
 
 
 def _array(v):
-    dtype, shape, data = v["dtype"], [int(n) for n in _list(v["shape"])], _list(v["data"])
-    if dtype not in _DTYPES.values() or any(n < 0 for n in shape) or len(shape) > 32:
+    """A numeric array from its dtype, shape and bytes (base64); nothing but these is read."""
+    dtype, shape, data = v["dtype"], _list(v["shape"]), v["b64"]
+    if dtype not in _WIRE or len(shape) > 32 or not all(type(n) is int and n >= 0 for n in shape) \
+            or not isinstance(data, str):
         raise ChannelError(f"an array must be numeric with a valid shape, got dtype {dtype!r}, shape {shape}")
-    if dtype == "complex128":
-        data = [complex(_real(p[0]), _real(p[1])) for p in map(_list, data)]
-    elif not all(isinstance(x, (int, float)) for x in data):
-        raise ChannelError("array data must be numbers")
-    a = np.array(data, dtype=dtype)
-    if a.size != math.prod(shape):
-        raise ChannelError(f"array data of {a.size} entries does not fill shape {shape}")
-    return a.reshape(shape)
+    try:
+        raw = base64.b64decode(data, validate=True)
+    except ValueError:
+        raise ChannelError("array data must be base64") from None
+    wire = np.dtype(_WIRE[dtype])
+    if len(raw) != math.prod(shape) * wire.itemsize:
+        raise ChannelError(f"array data of {len(raw)} bytes does not fill shape {shape} of {dtype}")
+    return np.frombuffer(raw, dtype=wire).astype(dtype).reshape(shape)
 
 
 def _class(path):
+    """The package class ``module:qualname`` the grader described (the kernel's side only)."""
     module, _, qualname = str(path).partition(":")
-    if not module.startswith("tsidedu.") or not qualname:
+    if not module.startswith("tsidedu.") or "__main__" in module.split(".") or not qualname:
         raise ChannelError(f"only tsidedu classes can be rebuilt, got {path!r}")
     obj = importlib.import_module(module)
     for part in qualname.split("."):
@@ -343,9 +365,8 @@ class _End(Exception):
 class _Kernel:
     """The kernel's end: notebook objects by handle, calls into the grader's callables."""
 
-    def __init__(self, namespace, ask, rebuildable=False):
+    def __init__(self, namespace, ask):
         self.namespace, self.ask, self.objects, self.bound = namespace, ask, {}, []
-        self.rebuildable = rebuildable     # package objects sent by their state (to a worked example's peer)
 
     def keep(self, obj):
         self.objects[id(obj)] = obj
@@ -357,7 +378,7 @@ class _Kernel:
         return self.objects[int(tag["id"])]
 
     def send(self, value):
-        return encode(value, self.keep, "kernel", rebuildable=self.rebuildable)
+        return encode(value, self.keep, "kernel")
 
     def exchange(self, message):
         """Send ``message`` (a dict) in a prompt; serve requests until an answer comes back."""
@@ -452,9 +473,12 @@ def send_frame(sock, text):
 def recv_frame(sock):
     """The next message of :func:`send_frame`; ChannelError on a closed socket or an oversized frame."""
     size = int.from_bytes(_recv_exactly(sock, 8), "big")
-    if size > 4 * MAX_MESSAGE:
-        raise ChannelError(f"a message of {size} bytes is too large (limit {4 * MAX_MESSAGE})")
-    return _recv_exactly(sock, size).decode("utf-8")
+    if size > MAX_MESSAGE:
+        raise ChannelError(f"a message of {size} bytes is too large (limit {MAX_MESSAGE})")
+    try:
+        return _recv_exactly(sock, size).decode("utf-8")
+    except UnicodeDecodeError:
+        raise ChannelError("a message is not UTF-8 text") from None
 
 
 def _recv_exactly(sock, n):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import inspect
 import warnings
 
 import numpy as np
@@ -95,15 +96,32 @@ def _names(substitute):
 
 
 class _Recorder:
-    """A reference helper that remembers the arguments it is called with."""
+    """A reference helper that remembers the arguments it is called with.
+
+    It takes every call the reference's own signature takes (positional, keyword, defaults);
+    a call it does not take fails as the helper would, naming the helper.
+    """
 
     def __init__(self, name, fn, calls):
         self.__name__, self.fn, self.calls = name, fn, calls
+        try:
+            self.__signature__ = inspect.signature(fn)
+        except (TypeError, ValueError):           # a callable without a signature: any call goes through
+            self.__signature__ = None
 
-    def __call__(self, *args):
+    def __call__(self, *args, **kwargs):
+        if self.__signature__ is not None:
+            try:
+                bound = self.__signature__.bind(*args, **kwargs)
+            except TypeError as exc:
+                raise TypeError(f"{self.__name__}(): {exc}") from None
+            bound.apply_defaults()
+            named = dict(bound.arguments)
+        else:
+            named = {**{f"x{i + 1}": v for i, v in enumerate(args)}, **kwargs}
         if len(self.calls) < 20:
-            self.calls.append(_copied(list(args)))
-        return self.fn(*args)
+            self.calls.append((list(args), dict(kwargs), named))
+        return self.fn(*args, **kwargs)
 
 
 class _substituted:
@@ -150,13 +168,13 @@ def _helper_verdicts(student_fn, substitute, calls, rtol, atol):
     out = []
     for name, reference in substitute.items():
         own = lookup(name)
-        for args in calls[name]:
-            where = "at " + ", ".join(f"x{i + 1}={_fmt(v)}" for i, v in enumerate(args))
+        for args, kwargs, named in calls[name]:
+            where = "at " + ", ".join(f"{k}={_fmt(v)}" for k, v in named.items())
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    _compare(_call_student(own, _copied(args), where), reference(*_copied(args)),
-                             rtol, atol, "", name, where)
+                    _compare(_call_student(own, _copied(args), where, _copied([kwargs])[0]),
+                             reference(*_copied(args), **_copied([kwargs])[0]), rtol, atol, "", name, where)
             except AssertionError as exc:
                 out.append(f"; your {name} is wrong: {exc}")
                 break
@@ -269,13 +287,13 @@ def _copied(values):
             else v for v in values]
 
 
-def _call_student(student_fn, values, where):
+def _call_student(student_fn, values, where, keywords=None):
     """The student's result, or an AssertionError that says what went wrong and where."""
     name = getattr(student_fn, "__name__", "the function")
     if not callable(student_fn):
         raise AssertionError(f"{name} must be a function, got {type(student_fn).__name__} {student_fn!r}")
     try:
-        got = student_fn(*values)
+        got = student_fn(*values, **(keywords or {}))
     except NotImplementedError:
         raise AssertionError(f"{name} is not implemented yet") from None
     except Exception as exc:

@@ -26,6 +26,9 @@ Preprocessors:
   follows the cell timeout (SIGINT ignored, a loop in C) gets an error output saying so and
   scores 0; the kernel is killed with everything it started, and the next cells run in a fresh
   kernel. Subclass it to change how cells run; the sandbox comes with the kernel manager.
+  A submission still running ``submission_timeout`` seconds after its first cell started
+  runs no further cell and is reported "not graded" (whatever the number of workers: the
+  limit is the job's own, at most one cell's time limit late).
 - :class:`CapOutput` -- every text output cut to ``max_chars`` characters and every other
   output (images, HTML) dropped above ``max_bytes`` (nbgrader's ``LimitOutput`` counts lines).
 """
@@ -46,7 +49,7 @@ from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import Execute, NbGraderPreprocessor
 from nbgrader.utils import determine_grade, setenv
-from traitlets import Integer
+from traitlets import Float, Integer
 from traitlets.config import Config
 
 from .sandbox import SandboxedKernelManager
@@ -201,14 +204,32 @@ def _import(dotted):
     return getattr(importlib.import_module(module), name)
 
 
+class SubmissionTimeout(RuntimeError):
+    """A submission ran past its wall-clock limit (:attr:`RobustExecute.submission_timeout`)."""
+
+
 class RobustExecute(Execute):
     """nbgrader's Execute on sandboxed kernels, killing and restarting a kernel a cell broke."""
+
+    submission_timeout = Float(1500.0, help="seconds of wall time per submission: past them no further cell "
+                                            "runs and the submission is not graded").tag(config=True)
 
     def __init__(self, **kwargs):
         kwargs.setdefault("kernel_manager_class", SandboxedKernelManager)
         super().__init__(**kwargs)
 
+    def preprocess(self, nb, resources=None, km=None):
+        self._started = time.monotonic()
+        return super().preprocess(nb, resources, km)
+
+    def within_limit(self):
+        """Raise :class:`SubmissionTimeout` once the submission has run past ``submission_timeout``."""
+        if time.monotonic() - getattr(self, "_started", time.monotonic()) > self.submission_timeout:
+            raise SubmissionTimeout(f"the submission was still running after {self.submission_timeout:g} s, "
+                                    "its limit (cells that sleep or loop until their own time limit?)")
+
     def preprocess_cell(self, cell, resources, index):
+        self.within_limit()
         try:
             return super().preprocess_cell(cell, resources, index)
         except DeadKernelError:

@@ -30,6 +30,11 @@ preprocessor starts through it (nbclient's ``kernel_manager_class``; :class:`Rob
   missing and run as root): the process limit, counted per uid, is the kernel's alone. Without
   root, bwrap maps the caller's own user in a user namespace.
 
+- **CPU share.** As root, each kernel runs in a CPU control group of its own (cgroup v1
+  ``cpu.shares`` or v2 ``cpu.weight``, :func:`cpu_group`), all of equal weight: a kernel that
+  spins many threads or processes gets one kernel's share of the cores, not one per thread,
+  so the kernel graded next to it keeps its pace.
+
 Interrupts go over the control channel (``interrupt_request``): bwrap does not forward SIGINT.
 With ``sandbox = False`` (``tsidedu grade --unsafe-no-sandbox``, a trusted class) the kernel
 keeps the limits but runs as the grader's user with the grader's files in reach.
@@ -64,6 +69,9 @@ PACKAGE_MOUNT = "/opt/tsidedu"  # the read-only package copy, first on PYTHONPAT
 #: on 2 cores spin against each other), and one thread sums in one order on every worker
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 SYSTEM = ("/usr", "/etc", "/bin", "/lib", "/lib64", "/sbin")
+#: (cgroup root holding the kernels' CPU groups, weight file, the default weight there) for cgroup v1 and v2:
+#: each kernel's group sits at the root, weighted as one ordinary process
+CPU_GROUPS = (("/sys/fs/cgroup/cpu", "cpu.shares", "1024"), ("/sys/fs/cgroup", "cpu.weight", "100"))
 
 
 class SandboxUnavailable(RuntimeError):
@@ -156,6 +164,63 @@ def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size):
     return args + list(cmd)
 
 
+def cpu_group(name):
+    """A new CPU control group ``name`` for one kernel, weighted as one process at the root, or None.
+
+    All of a kernel's threads and processes share that one weight, so a kernel that spins
+    many of them competes as one process. Needs root and a writable cgroup file system with
+    the cpu controller (v1, or v2 with ``cpu`` in ``cgroup.controllers``); elsewhere kernels
+    share the CPU as plain processes.
+    """
+    if os.geteuid() != 0:
+        return None
+    for root, weight, value in CPU_GROUPS:
+        if not os.path.isdir(root) or (weight == "cpu.weight" and "cpu" not in _read(
+                os.path.join(root, "cgroup.controllers")).split()):
+            continue
+        try:
+            if weight == "cpu.weight":
+                with open(os.path.join(root, "cgroup.subtree_control"), "w") as f:
+                    f.write("+cpu")
+            group = os.path.join(root, name)
+            os.mkdir(group)
+            with open(os.path.join(group, weight), "w") as f:
+                f.write(value)
+            return group
+        except OSError:
+            continue
+    return None
+
+
+def _read(path):
+    try:
+        with open(path) as f:
+            return f.read()
+    except OSError:
+        return ""
+
+
+def in_group(cmd, group):
+    """``cmd`` started inside the CPU control group ``group`` (the shell joins it, then execs)."""
+    if group is None:
+        return list(cmd)
+    return ["/bin/sh", "-c", 'echo $$ > "$0/cgroup.procs" && exec "$@"', group, *cmd]
+
+
+def remove_group(group):
+    """Remove a kernel's CPU group once its processes are gone (a few tries: they exit asynchronously)."""
+    import time
+
+    for _ in range(50):
+        try:
+            os.rmdir(group)
+            return
+        except FileNotFoundError:
+            return
+        except OSError:
+            time.sleep(0.1)
+
+
 def _parents(paths):
     """``--dir`` arguments for the parents of mount points, mode 0755 (bwrap would copy a host 0700)."""
     parents = sorted({str(q) for p in paths for q in Path(p).parents if str(q) not in ("/", "/tmp")}, key=len)
@@ -193,11 +258,13 @@ class SandboxedKernelManager(AsyncKernelManager):
     cpu_seconds = Integer(900, help="CPU seconds per kernel (hard limit)").tag(config=True)
     tmp_size = Integer(256 * 1024**2, help="bytes of the kernel's private /tmp").tag(config=True)
     kernel_env = Dict(help="more environment variables for the kernel (the grader's worked-example socket)")
+    cpu_share = Bool(True, help="run each kernel in a CPU control group of its own, all of equal weight "
+                                "(root and a writable cgroup file system only)").tag(config=True)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.transport = "ipc"
-        self._socket_dir = self._ids = None
+        self._socket_dir = self._ids = self._group = None
 
     def _limits(self):
         return dict(memory=self.memory, processes=self.processes, file_size=self.file_size,
@@ -223,7 +290,9 @@ class SandboxedKernelManager(AsyncKernelManager):
                                   self._limits(), self.tmp_size)
         else:
             cmd = limits_command(cmd, self._limits())
-        return cmd, kw
+        if self.cpu_share and self._group is None:
+            self._group = cpu_group(f"tsidedu-kernel-{os.getpid()}-{secrets.token_hex(6)}")
+        return in_group(cmd, self._group), kw
 
     def _kernel_env(self, env):
         """The kernel's environment: in the sandbox nothing of the grader's but what a kernel needs."""
@@ -257,6 +326,9 @@ class SandboxedKernelManager(AsyncKernelManager):
         if not restart and self._socket_dir is not None:
             shutil.rmtree(self._socket_dir, ignore_errors=True)
             self._socket_dir = None
+        if not restart and self._group is not None:
+            remove_group(self._group)
+            self._group = None
 
 
 def _installed_package():

@@ -5,17 +5,20 @@ Answer cells and worked examples run in the student's (sandboxed) kernel as befo
 cell (nbgrader ``grade=True, solution=False``) runs here, in the grader's own process:
 
 - the names the cell uses without defining or importing them (read off its code with
-  :mod:`symtable`) are looked up in the kernel; a module becomes the grader's own import of
-  the same installed module (``np``), plain data is copied, a ``tsidedu`` dataclass (the
-  notebook's ``motor``) is rebuilt through its constructor, and anything else -- the
-  student's functions, classes, objects -- is a proxy that calls into the kernel;
-- only plain data crosses (:mod:`tsidedu.grading.channel`: numbers, numeric arrays,
-  strings, tuples/lists/dicts of those, strict JSON). A package object the test passes to
-  the student (a robot, a trajectory) is rebuilt in the kernel from its state; a callable
-  the test passes (a reference policy, a callable C(q, v)) stays here and is called back.
-  What the student returns that is not plain data (a policy) stays in the kernel and is
-  called through the channel, so a closed-loop simulation runs here and asks the kernel
-  for one torque per step;
+  :mod:`symtable`): a value the lecture's own cells assign (01's ``motor``) is built here by
+  that assignment (:func:`tsidedu.instructor.source.instructor_values`); the rest is looked
+  up in the kernel: a module becomes the module of that name the grader has already
+  imported (``np``; nothing is imported by a name the kernel sends), plain data is copied,
+  and anything else -- the student's functions, classes, objects -- is a proxy that only
+  sends messages to the kernel;
+- only plain data crosses from the kernel (:mod:`tsidedu.grading.channel`: numbers, numeric
+  arrays, strings, tuples/lists/dicts of those, strict JSON, bounded in size); nothing the
+  kernel sends is rebuilt into an object here. A package object the test passes to the
+  student (a robot, a trajectory) is rebuilt in the kernel from its state; a callable the
+  test passes (a reference policy, a callable C(q, v)) stays here and is called back. What
+  the student returns that is not plain data (a policy) stays in the kernel and is called
+  through the channel, so a closed-loop simulation runs here and asks the kernel for one
+  torque per step; a conversation is at most :data:`MAX_REQUESTS` messages;
 - expected values, the hidden inputs drawn after the call, the tolerances and the
   comparison never exist in the kernel, so nothing the student's code does there (an
   input transformer, an import hook, a thread, an object that inspects the call stack)
@@ -34,7 +37,6 @@ from __future__ import annotations
 import builtins
 import contextlib
 import importlib
-import importlib.util
 import io
 import json
 import os
@@ -54,20 +56,20 @@ from tsidedu.grading.channel import (
     REFERENCE_SOCKET,
     ChannelError,
     Handle,
-    _constant,
     _error,
     decode,
     encode,
+    loads,
     recv_frame,
     send_frame,
 )
+from tsidedu.instructor.execute import RobustExecute
 
-try:                                              # where the sandbox helper keeps it
-    from tsidedu.instructor.execute import RobustExecute
-except ImportError:                               # pragma: no cover - before the move
-    from tsidedu._sandbox import RobustExecute
+__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "free_names", "is_test_cell", "KernelError",
+           "MAX_REQUESTS"]
 
-__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "free_names", "is_test_cell", "KernelError"]
+#: messages of one conversation with the kernel (a test cell, or a worked example's cell)
+MAX_REQUESTS = 200_000
 
 SERVE = "__import__('tsidedu.grading.channel', fromlist=['serve']).serve({path!r})"
 _TRUSTED_ROOTS = tuple(os.path.realpath(p) + os.sep for p in {sys.prefix, sys.base_prefix, sys.exec_prefix})
@@ -171,9 +173,8 @@ class KernelPeer:
 
     def _conversation(self, deadline, listener, conn):
         self.deadline, self.callbacks, self.pending, self.msg_id = deadline, {}, None, None
-        self.listener, self.conn, self.calls = listener, conn, 0
+        self.listener, self.conn, self.calls, self.messages = listener, conn, 0, 0
         self.grant = set()           # withheld references this conversation may have computed here
-        self.rebuild = False         # accept package objects the kernel describes by their state
         self.expired = False         # the deadline passed while waiting for the kernel
 
     # -- the conversation -------------------------------------------------------------------
@@ -245,10 +246,10 @@ class KernelPeer:
                 return self._pending(msg["content"]["prompt"])
 
     def _pending(self, text):
-        try:
-            self.pending = json.loads(text, parse_constant=_constant)
-        except ValueError:
-            raise ChannelError("the kernel answered with something that is not the channel's data") from None
+        self.messages += 1
+        if self.messages > MAX_REQUESTS:
+            raise ChannelError(f"the kernel sent more than {MAX_REQUESTS} messages in one cell")
+        self.pending = loads(text)
         if not isinstance(self.pending, dict):
             raise ChannelError("the kernel answered with something that is not the channel's data")
         return self.pending
@@ -290,18 +291,18 @@ class KernelPeer:
             raise ChannelError("the kernel answered with something that is not the channel's data")
         if "error" in reply:
             raise _kernel_exception(reply["error"] if isinstance(reply["error"], dict) else {})
-        return decode(reply.get("ok"), self.handle, rebuild=self.rebuild)
+        return decode(reply.get("ok"), self.handle)
 
     def answer(self, request):
         """Run a callback of the kernel on a grader object (a reference policy, a robot)."""
         try:
             if request["op"] == "reference":
-                arguments = decode(request["arguments"], self.handle, rebuild=self.rebuild)
+                arguments = decode(request["arguments"], self.handle)
                 return {"ok": self.send(self.reference(str(request["name"]), arguments))}
             target = self.callbacks[int(request["target"])]
             if request["op"] == "call":
-                args = decode(request["args"], self.handle, rebuild=self.rebuild)
-                value = target(*args, **decode(request["kwargs"], self.handle, rebuild=self.rebuild))
+                args = decode(request["args"], self.handle)
+                value = target(*args, **decode(request["kwargs"], self.handle))
             elif request["op"] == "getattr" and not str(request["name"]).startswith("_"):
                 value = getattr(target, str(request["name"]))
             else:
@@ -311,8 +312,11 @@ class KernelPeer:
             return {"error": _error(exc)}
 
     def reference(self, name, arguments):
-        """A withheld reference computed here, if this test cell is not graded against it."""
-        if name not in self.grant or not isinstance(arguments, dict):
+        """A withheld reference computed here, if this conversation may have it (its name was granted).
+
+        ``arguments`` are plain data and proxies of kernel objects (decoded without rebuilding).
+        """
+        if name not in self.grant or not isinstance(arguments, dict) or not all(type(k) is str for k in arguments):
             raise PermissionError(name)
         module, qualname = _split(name)
         obj = importlib.import_module(module)
@@ -329,8 +333,11 @@ class KernelPeer:
         return encode(value, self.keep, "grader", rebuildable=True)
 
     def handle(self, tag):
+        """A handle the kernel sent: one of the objects this conversation gave it, or a proxy of a kernel object."""
         if tag.get("side") == "grader":
-            return self.callbacks[int(tag["id"])]
+            if not isinstance(tag.get("id"), int) or tag["id"] not in self.callbacks:
+                raise ChannelError("the kernel named an object the grader did not give it")
+            return self.callbacks[tag["id"]]
         return KernelProxy(self, "kernel", int(tag["id"]), bool(tag.get("callable")), str(tag.get("text", "")))
 
     def call(self, handle, args, kwargs):
@@ -385,14 +392,15 @@ class KernelPeer:
 class ReferencePeer(KernelPeer):
     """The grader's end of one conversation a worked example's withheld call opens (a unix socket).
 
-    The kernel's :func:`tsidedu.grading.channel.withheld` connects, asks for one reference and
-    answers the calls it makes into the notebook (a V(q, v), a robot) until the value is back.
+    The kernel's :func:`tsidedu.grading.channel.withheld` connects, asks for one reference
+    (plain-data arguments; a callable or an object of the notebook is a proxy whose calls go
+    back to the kernel) and gets its value; ``messages``: what the cell has sent already.
     """
 
-    def __init__(self, conn, deadline, grant):
+    def __init__(self, conn, deadline, grant, messages=0):
         self.kc = None
         self._conversation(deadline, (None, None), conn)
-        self.grant, self.rebuild = set(grant), True       # a worked example's objects: rebuilt here, used for it
+        self.grant, self.messages = set(grant), messages
 
     def serve(self):
         """Answer the kernel's one request for a reference (through its callbacks)."""
@@ -414,40 +422,84 @@ class ReferencePeer(KernelPeer):
 class WorkedExamples:
     """Withheld references computed in the grader for a lecture's worked examples.
 
-    While a cell that is neither an answer nor a test runs (:meth:`open`), a withheld function
-    it calls is computed here from the arguments the kernel sends (plain data; anything else
-    stays in the kernel and is called back), so a worked example shows what it shows in the
-    lab. Answer and test cells get nothing from here. ``names``: the dotted names withheld.
+    While a worked example of the source notebook runs (:meth:`open`: a cell whose id and
+    source are those of a cell of ``solutions/``, :func:`tsidedu.instructor.source.cell_key`),
+    a withheld function it calls is computed here from the arguments the kernel sends (plain
+    data; a notebook callable stays in the kernel and is called back), one connection at a
+    time, at most :data:`MAX_REQUESTS` messages per cell, so a worked example shows what it
+    shows in the lab. Every connection is closed when the cell ends; one made before it
+    opened is dropped. Any other cell -- an answer, a test, a cell the student inserted or
+    edited -- has every connection closed unanswered (its call raises ``Withheld``).
+    ``names``: the dotted names withheld; ``keys``: the source's worked-example cell keys.
     """
 
-    def __init__(self, workdir, names):
+    def __init__(self, workdir, names, keys):
         self.listener, self.path = _listen(workdir)
-        self.names, self.deadline = set(names), 0.0
-        self._open, self._stop = threading.Event(), threading.Event()
+        self.names, self.keys = set(names), frozenset(keys)
+        self._window = None                       # {"deadline", "messages"} while a worked example runs
+        self._conn, self._lock, self._idle = None, threading.Lock(), threading.Event()
+        self._idle.set()
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="tsidedu-worked-examples", daemon=True)
         if self.listener is not None:
+            self.listener.setblocking(False)      # accept() never waits: two threads take from it
             self._thread.start()
 
     @contextlib.contextmanager
-    def open(self, timeout):
-        """Serve the references during a ``with`` block of at most ``timeout`` seconds."""
-        self.deadline = time.monotonic() + timeout
-        self._open.set()
+    def open(self, cell, timeout):
+        """Serve the references while ``cell`` runs (at most ``timeout`` s), if it is a worked example of the source."""
+        from tsidedu.instructor.source import cell_key
+
+        if self.listener is None or cell_key(cell) not in self.keys:
+            yield
+            return
+        self._drop_pending()
+        self._window = {"deadline": time.monotonic() + timeout, "messages": 0}
         try:
             yield
         finally:
-            self._open.clear()
+            self._window = None
+            with self._lock:
+                if self._conn is not None:
+                    with contextlib.suppress(OSError):
+                        self._conn.shutdown(2)    # a conversation still open ends with its cell
+            self._idle.wait()
+            self._drop_pending()
+
+    def _drop_pending(self):
+        """Close every connection waiting to be accepted (made outside a worked example)."""
+        with contextlib.suppress(OSError):
+            while True:
+                conn, _ = self.listener.accept()
+                conn.close()
 
     def _run(self):
         while not self._stop.is_set():
             if not select.select([self.listener], [], [], 0.2)[0]:
                 continue
-            with contextlib.suppress(OSError):
-                conn, _ = self.listener.accept()
-                with contextlib.closing(conn):
-                    if self._open.is_set():
-                        with contextlib.suppress(ChannelError, TimeoutError, OSError, ValueError, KeyError):
-                            ReferencePeer(conn, self.deadline, self.names).serve()
+            self._idle.clear()
+            try:
+                with contextlib.suppress(OSError):
+                    conn, _ = self.listener.accept()
+                    with contextlib.closing(conn):
+                        self._serve(conn)
+            finally:
+                self._idle.set()
+
+    def _serve(self, conn):
+        window = self._window
+        if window is None:
+            return
+        with self._lock:
+            self._conn = conn
+        peer = ReferencePeer(conn, window["deadline"], self.names, window["messages"])
+        try:
+            with contextlib.suppress(ChannelError, TimeoutError, OSError, ValueError, KeyError):
+                peer.serve()
+        finally:
+            window["messages"] = peer.messages
+            with self._lock:
+                self._conn = None
 
     def close(self):
         self._stop.set()
@@ -499,18 +551,14 @@ def _listen(workdir):
 
 
 def _trusted_module(name):
-    """The grader's import of an installed module (numpy, not a file of the student's folder)."""
-    if name in sys.modules and name != "__main__":
-        module = sys.modules[name]
-    else:
-        try:
-            spec = importlib.util.find_spec(name)
-        except (ImportError, ValueError):
-            return None
-        origin = os.path.realpath(spec.origin) if spec and spec.origin else ""
-        if not origin.startswith(_TRUSTED_ROOTS + (_PACKAGE_ROOT,)):
-            return None
-        module = importlib.import_module(name)
+    """The module ``name`` as the grader has already imported it (numpy), or None.
+
+    Nothing is imported here by a name the kernel sends (a ``tsidedu.__main__`` would run the
+    command line): a test cell that needs another module imports it itself.
+    """
+    module = sys.modules.get(name) if isinstance(name, str) else None
+    if module is None or "__main__" in name.split("."):
+        return None
     origin = os.path.realpath(getattr(module, "__file__", "") or "")
     return module if origin.startswith(_TRUSTED_ROOTS + (_PACKAGE_ROOT,)) else None
 
@@ -524,7 +572,7 @@ class VerdictExecute(RobustExecute):
     """
 
     def preprocess(self, nb, resources=None, km=None):
-        from tsidedu.instructor import withhold
+        from tsidedu.instructor import source, withhold
 
         workdir = ((resources or {}).get("metadata") or {}).get("path") or os.getcwd()
         lecture = ((resources or {}).get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
@@ -534,7 +582,7 @@ class VerdictExecute(RobustExecute):
             if lecture in withhold.lectures():
                 self._package = withhold.prepare_package(lecture, tmp)
                 names = withhold.withheld_names(lecture)
-                self._worked = WorkedExamples(workdir, names) if names else None
+                self._worked = WorkedExamples(workdir, names, source.worked_example_keys(lecture)) if names else None
             else:
                 self.log.warning("no test cells of %r in %s: its references are NOT withheld from the kernel",
                                  lecture, withhold.SOLUTIONS)
@@ -554,11 +602,12 @@ class VerdictExecute(RobustExecute):
         return km
 
     def preprocess_cell(self, cell, resources, index):
+        self.within_limit()
         if not is_test_cell(cell):
             worked = getattr(self, "_worked", None)
             if worked is None or cell.get("metadata", {}).get("nbgrader", {}).get("solution"):
                 return super().preprocess_cell(cell, resources, index)
-            with worked.open(self.timeout if self.timeout and self.timeout > 0 else 3600):
+            with worked.open(cell, self.timeout if self.timeout and self.timeout > 0 else 3600):
                 return super().preprocess_cell(cell, resources, index)
         workdir = (self.resources.get("metadata") or {}).get("path") or os.getcwd()
         lecture = (self.resources.get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
@@ -606,13 +655,16 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
     here when it is not graded against them.
     """
     peer = KernelPeer(connection_info, time.monotonic() + timeout, workdir)
+    names, own = free_names(source), {}
     if lecture:
         peer.grant = _grantable(lecture, source, grade_id)
+        own = _instructor_values(lecture, names)
     stdout, outputs, kernel_text = io.StringIO(), [], ""
     try:
         peer.start()
         namespace = {"__name__": "__main__", "__builtins__": builtins}
-        namespace.update(peer.namespace(free_names(source)))
+        namespace.update(peer.namespace([n for n in names if n not in own]))
+        namespace.update(own)
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stdout):
             result = _execute(source, namespace)
         if result is not None:
@@ -637,6 +689,16 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
                 kernel_text = peer.stop()
     text = kernel_text + stdout.getvalue()
     return ([new_output("stream", name="stdout", text=text)] if text else []) + outputs
+
+
+def _instructor_values(lecture, names):
+    """The values the lecture's own cells give ``names`` (built here), or {} without its source."""
+    from tsidedu.instructor import source
+
+    try:
+        return source.instructor_values(lecture, names)
+    except (OSError, ValueError):
+        return {}
 
 
 def _grantable(lecture, source, grade_id=""):
