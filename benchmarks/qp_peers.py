@@ -88,10 +88,10 @@ def compare(problems, repeats):
         for k, solve_all in enumerate(calls):
             if solve_all is None:
                 continue
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             for solve, a in zip(solve_all, wants):
                 solve(a)
-            times[k].append((time.perf_counter() - t0) / len(problems) * 1e6)
+            times[k].append((time.process_time() - t0) / len(problems) * 1e6)
     rows = []
     for (name, ver, _), solve_all, t in zip(table, calls, times):
         if solve_all is None:

@@ -15,8 +15,10 @@ tsidedu/qp/ (the file as git has it at the parent of the commit that removed it,
 as a module of this run): an in-process A/B, old and new controller taking turns in one
 process, so that machine load hits both alike.
 
-Each timing is the median of several repeats (time.perf_counter); the two sides of a
-ratio are measured alternately so that machine load hits both alike.  The reference (a
+Each timing is the median of several repeats of this process's CPU time
+(time.process_time: the time other processes hold the cores does not count, their
+pressure on the caches still does); the two sides of a ratio are measured alternately so
+that machine load hits both alike.  The reference (a
 1 s quintic of all six joints) is sampled once on the time grid and looked up by both
 loops, so neither pays for evaluating polynomials.  In (3) each joint's torque limit is
 its gravity torque along the motion plus half the rest of its computed-torque peak: the
@@ -100,9 +102,9 @@ def alternate(*runs, repeats):
 
 def timed(fn, units):
     def run():
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        return time.perf_counter() - t0, units
+        return time.process_time() - t0, units
     return run
 
 

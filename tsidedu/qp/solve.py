@@ -89,17 +89,24 @@ class Solver:
                 self._test_in = SHORTCUT_EVERY - 1
         try:
             x, f, _, iters, lam, iact = quadprog.solve_qp(G, g, prog.qp_C, prog.qp_b, prog.meq, self.factorized)
-        except ValueError:                 # checked again, relaxed, or the error named
-            try:
-                x, f, _, iters, lam, iact = solve_qp(G, g, prog.qp_C, prog.qp_b, prog.meq, self.factorized)
-            except (Inconsistent, NotPositiveDefinite) as exc:
-                return self._failure(exc, G, g)
+        except ValueError:
+            return self._relaxed(G, g)
+        return x, f, iters, lam, iact
+
+    def _relaxed(self, G, g):
+        """quadprog raised: checked again, relaxed (:func:`tsidedu._quadprog.solve_qp`), or the error named."""
+        prog = self.program
+        try:
+            x, f, _, iters, lam, iact = solve_qp(G, g, prog.qp_C, prog.qp_b, prog.meq, self.factorized)
+        except (Inconsistent, NotPositiveDefinite) as exc:
+            return self._failure(exc, G, g)
         return x, f, iters, lam, iact
 
     def _finite(self, tau, f):
         """False if a NaN in M, h, g (or v, q) reached the torque (the checked path then names it)."""
+        prog = self.program
         return (math.isfinite(tau.dot(tau)) and (f is None or math.isfinite(f))
-                and (not self.program.needs_v or math.isfinite(self.program.b.dot(self.program.b))))
+                and (not prog.needs_v or math.isfinite(prog.b.dot(prog.b))))
 
     def _result(self, M, h, v, q, G, g, offset=None, shortcut=False):
         """The :class:`IDQPResult` of the program at this state; cost = 2 f + offset."""
