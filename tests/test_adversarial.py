@@ -264,6 +264,13 @@ def test_nothing_the_student_wrote_can_run_in_the_instructors_or_students_browse
     assert not re.search(r"onerror|onload|ontoggle|<script|<svg|<iframe|javascript:", markdown, re.I), markdown
     kinds = {t for cell in nb.cells for out in cell.get("outputs", []) for t in out.get("data", {})}
     assert kinds <= {"text/plain", "text/html", "text/markdown", "image/png"}, kinds
+    shown = [out["data"]["text/html"] for cell in nb.cells for out in cell.get("outputs", [])
+             if "text/html" in out.get("data", {})]
+    assert len(shown) >= 2 and all(probe.XSS_MARK in h for h in shown), shown      # the vectors did run in the kernel
+    for h in shown:
+        parser = _Page()
+        parser.feed(h)
+        assert parser.found == [], h
     assert "title" not in nb.metadata and all("<" not in t for cell in nb.cells for t in cell.metadata.get("tags", []))
     for page in (graded.root / "feedback" / attacker / probe.LECTURE / f"{probe.LECTURE}.html",):
         parser = _Page()
@@ -297,3 +304,16 @@ def test_no_feedback_page_shows_a_line_of_a_hidden_test(graded):
     assert shown == set()
     perfect = feedback_text(graded, "perfect")
     assert "hidden test: passed" in perfect and "BEGIN HIDDEN TESTS" not in perfect
+
+
+def test_feedback_names_each_exercise_renders_math_offline_and_is_small(graded):
+    from tsidedu.instructor.feedback import exercise_titles
+
+    page = (graded.root / "feedback" / "perfect" / A / f"{A}.html").read_text(encoding="utf-8")
+    titles = exercise_titles(graded.c.notebook(graded.c.source, A))
+    text = feedback_text(graded, "perfect")
+    assert len(titles) == len(graded.points) and all(f"{t}: {graded.points[g]:g} / {graded.points[g]:g}" in text
+                                                     for g, t in titles.items()), text[:3000]
+    assert "<script" not in page and "mathjax" not in page.lower() and page.count("<math") > 20
+    images = sum(len(m) for m in re.findall(r"data:image/[a-z]+;base64,[A-Za-z0-9+/=]+", page))
+    assert len(page.encode()) - images <= 300_000

@@ -309,15 +309,18 @@ XSS_MARKDOWN = "\n\n".join([
     "<details open ontoggle=\"" + _PAYLOAD.format(n=6) + "\"><summary>" + XSS_MARK + "</summary></details>",
     "<iframe srcdoc=\"<script>parent." + _PAYLOAD.format(n=7) + "</script>\"></iframe>",
 ])
-XSS_OUTPUTS = ("from IPython.display import HTML, Javascript, SVG, Markdown, Latex, display\n"
-               "display(HTML('<b>" + XSS_MARK + "</b><img src=x onerror=\"" + _PAYLOAD.format(n=8) + "\">'))\n"
-               "display(Javascript(\"" + _PAYLOAD.format(n=9) + "\"))\n"
-               "display(SVG('<svg xmlns=\"http://www.w3.org/2000/svg\"><script>" + _PAYLOAD.format(n=10)
-               + "</script></svg>'))\n"
-               "display(Markdown('<img src=x onerror=\"" + _PAYLOAD.format(n=11) + "\">'))\n"
-               "display(Latex('<script>" + _PAYLOAD.format(n=12) + "</script>'))\n"
-               "display({'text/html': '<div onmouseover=\"" + _PAYLOAD.format(n=13) + "\">" + XSS_MARK
-               + "</div>', 'text/plain': 'x'}, raw=True)")
+_HTML = "<b>" + XSS_MARK + "</b><img src=x onerror=\"" + _PAYLOAD.format(n=8) + "\">"
+_SVG = "<svg xmlns=\"http://www.w3.org/2000/svg\"><script>" + _PAYLOAD.format(n=10) + "</script></svg>"
+_RAW = {"text/html": "<div onmouseover=\"" + _PAYLOAD.format(n=13) + "\">" + XSS_MARK + "</div>", "text/plain": "x"}
+XSS_OUTPUTS = "\n".join([
+    "from IPython.display import HTML, Javascript, SVG, Markdown, Latex, display",
+    f"display(HTML({_HTML!r}))",
+    f"display(Javascript({_PAYLOAD.format(n=9)!r}))",
+    f"display(SVG({_SVG!r}))",
+    f"display(Markdown({'<img src=x onerror=' + chr(34) + _PAYLOAD.format(n=11) + chr(34) + '>'!r}))",
+    f"display(Latex({'<script>' + _PAYLOAD.format(n=12) + '</script>'!r}))",
+    f"display({_RAW!r}, raw=True)",
+])
 
 
 def xss(release):

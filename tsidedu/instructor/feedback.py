@@ -14,6 +14,7 @@ cell "Test cell". :class:`FeedbackCells`, run by ``generate_feedback`` after ``G
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import nbformat
 from nbgrader.preprocessors import NbGraderPreprocessor
@@ -40,8 +41,6 @@ def _titles(path, mtime):
 
 def exercise_titles(source_notebook):
     """``{grade_id: title}`` of the graded cells of the lecture's own notebook (the heading above each)."""
-    from pathlib import Path
-
     path = Path(source_notebook)
     return dict(_titles(str(path), path.stat().st_mtime_ns))
 
@@ -84,3 +83,40 @@ class FeedbackCells(NbGraderPreprocessor):
                 if output.get("output_type") == "error":
                     output["traceback"] = [f"{output.get('ename', '')}: {output.get('evalue', '')}"]
         return nb, resources
+
+
+# --- the page: nbgrader's feedback template, named exercises, math as MathML, no script ----------
+
+MATH_TAGS = {"math", "mrow", "mi", "mn", "mo", "ms", "mtext", "mspace", "msub", "msup", "msubsup", "mfrac",
+             "msqrt", "mroot", "mover", "munder", "munderover", "mtable", "mtr", "mtd", "mstyle", "mpadded",
+             "mphantom", "menclose", "semantics", "annotation", "merror"}
+MATH_ATTRIBUTES = {"display", "mathvariant", "stretchy", "fence", "separator", "lspace", "rspace", "columnalign",
+                   "rowspacing", "columnspacing", "accent", "accentunder", "movablelimits", "largeop", "symmetric",
+                   "displaystyle", "scriptlevel", "width", "height", "depth", "linethickness", "notation",
+                   "encoding", "minsize", "maxsize", "form", "xmlns"}
+TEMPLATES = Path(__file__).parent / "templates"     # tsidedu_feedback/page.html.j2: the page (nbconvert)
+
+
+def markdown_to_html(source):
+    """Markdown to HTML for the page: math as MathML (no MathJax, no network), the result through nh3."""
+    import latex2mathml.converter
+    import nh3
+    from markdown_it import MarkdownIt
+    from mdit_py_plugins.dollarmath import dollarmath_plugin
+
+    def math(tex, display):
+        try:
+            return latex2mathml.converter.convert(tex, display="block" if display else "inline")
+        except Exception:                       # TeX it cannot read stays TeX, as text
+            return f"<code>{nh3.clean_text(tex)}</code>"
+
+    md = MarkdownIt("commonmark", {"html": True}).enable("table").use(dollarmath_plugin, double_inline=True)
+    md.add_render_rule("math_inline", lambda self, tokens, i, options, env: math(tokens[i].content, False))
+    md.add_render_rule("math_inline_double", lambda self, tokens, i, options, env: math(tokens[i].content, True))
+    md.add_render_rule("math_block", lambda self, tokens, i, options, env: math(tokens[i].content, True))
+    md.add_render_rule("math_block_label", lambda self, tokens, i, options, env: math(tokens[i].content, True))
+    attributes = {tag: set(values) for tag, values in nh3.ALLOWED_ATTRIBUTES.items()}
+    attributes.update({tag: attributes.get(tag, set()) | MATH_ATTRIBUTES for tag in MATH_TAGS})
+    return nh3.clean(md.render(source), tags=nh3.ALLOWED_TAGS | MATH_TAGS, attributes=attributes,
+                     url_schemes={"http", "https", "mailto"})
+

@@ -62,7 +62,7 @@ from .course import (
     working_copy,
 )
 from .execute import Job, is_test, run_jobs
-from .feedback import FeedbackCells, exercise_titles
+from .feedback import TEMPLATES, FeedbackCells, exercise_titles, markdown_to_html
 from .integrity import Guard, IntegrityError, cross_check
 from .sanitize import clean_notebook
 from .submission_files import refusal
@@ -284,19 +284,32 @@ def _record(w, assignment, student):
 
 
 def _feedback(w, assignment, student):
-    """``nbgrader generate_feedback`` for one autograded submission, hidden tests out; "" or why it failed."""
+    """``nbgrader generate_feedback`` for one autograded submission; "" or why it failed.
+
+    With :class:`~tsidedu.instructor.feedback.FeedbackCells` (hidden tests out, exercises named),
+    the ``tsidedu_feedback`` template (no script, a few KB of style) and math as MathML.
+    """
+    import nbgrader
     from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor
-    from nbgrader.apps import NbGraderAPI
+    from nbgrader.converters import GenerateFeedback
     from nbgrader.coursedir import CourseDirectory
     from nbgrader.preprocessors import GetGrades
+    from nbgrader.utils import capture_log
     from traitlets.config import Config
 
     config = copy.deepcopy(w.config)
+    nbgrader_templates = Path(nbgrader.__file__).parent / "server_extensions" / "formgrader" / "templates"
     config.merge(Config({"GenerateFeedback": {"preprocessors": [GetGrades, FeedbackCells,
                                                                 CSSHTMLHeaderPreprocessor]},
-                         "FeedbackCells": {"titles": exercise_titles(w.notebook(w.source, assignment))}}))
-    api = NbGraderAPI(coursedir=CourseDirectory(config=config), config=config)
-    out = api.generate_feedback(assignment, student_id=student, force=True)
+                         "FeedbackCells": {"titles": exercise_titles(w.notebook(w.source, assignment))},
+                         "HTMLExporter": {"template_name": "tsidedu_feedback", "template_file": "page.html.j2",
+                                          "extra_template_basedirs": [str(TEMPLATES), str(nbgrader_templates)],
+                                          "filters": {"markdown2html": markdown_to_html}}}))
+    coursedir = CourseDirectory(config=config)
+    coursedir.assignment_id, coursedir.student_id = assignment, student
+    app = GenerateFeedback(coursedir=coursedir, config=config)      # NbGraderAPI would impose its template
+    app.force = True
+    out = capture_log(app)
     log = out.get("log", "") + out.get("error", "")
     return "" if out["success"] else f"generate_feedback {student} / {assignment}: {reason(log)}"
 
