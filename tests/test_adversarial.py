@@ -312,8 +312,9 @@ def test_feedback_names_each_exercise_renders_math_offline_and_is_small(graded):
     page = (graded.root / "feedback" / "perfect" / A / f"{A}.html").read_text(encoding="utf-8")
     titles = exercise_titles(graded.c.notebook(graded.c.source, A))
     text = feedback_text(graded, "perfect")
-    assert len(titles) == len(graded.points) and all(f"{t}: {graded.points[g]:g} / {graded.points[g]:g}" in text
-                                                     for g, t in titles.items()), text[:3000]
+    full = {g: float(p) for g, p in graded.points.items()}
+    assert len(titles) == len(full)
+    assert all(f"{t}: {full[g]} / {full[g]}" in text for g, t in titles.items()), text[:3000]
     assert "<script" not in page and "mathjax" not in page.lower() and page.count("<math") > 20
     images = sum(len(m) for m in re.findall(r"data:image/[a-z]+;base64,[A-Za-z0-9+/=]+", page))
     assert len(page.encode()) - images <= 300_000
