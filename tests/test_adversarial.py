@@ -200,6 +200,7 @@ def test_grading_again_gives_the_same_results(graded, tmp_path):
         shutil.rmtree(tmp / "course" / "submitted" / student)
     rc, out = run_grade(tmp / "course", graded.package, lectures=[A])
     assert rc == 0, out
+    assert "no submissions for" not in out          # 90_probe has submissions: it was not asked for
     with open(tmp / "course" / "grades.csv", newline="") as f:
         again = {r["student_id"]: r["score"] for r in csv.DictReader(f) if r["assignment"] == A}
     assert again == {s: graded.rows[(s, A)]["score"] for s in RERUN}
