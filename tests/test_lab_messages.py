@@ -4,7 +4,7 @@ A small notebook runs through nbclient in a real python3 kernel (tsidedu.grading
 and the untouched release of 01 runs through nbgrader's Validator with the course's
 configuration (tsidedu.grading.validation).
 """
-import shutil
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -85,7 +85,7 @@ def test_a_failing_check_shows_its_message_then_the_line_and_scores_0(executed):
 def test_an_untouched_stub_names_the_exercise_without_a_traceback(executed):
     error = _error(executed[2])
     assert error.ename == "NotImplementedError"
-    assert error.traceback == ["NotImplementedError: speed_gain is not implemented yet", "(in the test cell, line 1)"]
+    assert error.traceback == ["NotImplementedError: `speed_gain` is not implemented yet", "(in the test cell, line 1)"]
     assert determine_grade(executed[2]) == (0, 1)
     assert _error(executed[5]).traceback == [
         "NotImplementedError: the answer is not written yet: replace `raise NotImplementedError()` with it",
@@ -108,35 +108,69 @@ def test_outside_ipython_importing_the_checks_changes_nothing():
 
 
 @pytest.mark.slow
-def test_validate_lists_the_failing_exercises_first_and_each_error_is_its_message(tmp_path):
-    """The untouched release fails every graded test; the summary names each exercise, in order."""
+def test_validate_lists_every_exercise_first_and_fails_while_a_test_fails(tmp_path):
+    """The untouched release with exercise 1 solved: the summary names each exercise in order with
+    its points, pass for the solved one, FAIL and "`NAME` is not implemented yet (exercise N)" for
+    the others (N from the notebook's own headings); then nbgrader's details; exit status 1."""
     notebook = tmp_path / "01_dc_motor" / "01_dc_motor.ipynb"
     notebook.parent.mkdir()
-    shutil.copy(RELEASE_01, notebook)
+    release = nbformat.read(RELEASE_01, as_version=4)
+    headings, tests, stubs, number = [], [], [], None
+    for cell in release.cells:
+        meta = cell.metadata.get("nbgrader", {})
+        if cell.cell_type == "markdown":
+            found = re.findall(r"^### (Exercise (\d+) .*)$", cell.source, re.M)
+            headings += [h for h, _ in found]
+            number = int(found[-1][1]) if found else number
+        elif meta.get("solution"):
+            stubs.append((re.search(r"def (\w+)\(", cell.source).group(1), number))
+        elif meta.get("grade"):
+            tests.append(cell)
+    solved = next(c for c in release.cells if c.metadata.get("nbgrader", {}).get("grade_id") == "dc_reflected_inertia")
+    solved.source = solved.source.replace("# YOUR CODE HERE\n    raise NotImplementedError()", "return Jm + n**2 * Jl")
+    nbformat.write(release, notebook)
     done = subprocess.run([sys.executable, "-m", "tsidedu.grading.validation", str(notebook)], cwd=REPO / "course",
                           capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.returncode == 1, done.stderr[-3000:]
     lines = done.stdout.splitlines()
-
-    release = nbformat.read(RELEASE_01, as_version=4)
-    headings, tests = [], []
-    for cell in release.cells:
-        if cell.cell_type == "markdown":
-            headings += [t.lstrip("#").strip() for t in cell.source.splitlines() if t.startswith("### Exercise")]
-        elif cell.metadata.get("nbgrader", {}).get("grade"):
-            tests.append(cell)
-    assert len(headings) == len(tests) >= 10
-    assert lines[0].startswith(f"VALIDATION FAILED ON {len(tests)} CELL(S)")
-    assert lines[3].startswith("Failing tests")
-    summary = lines[4:4 + len(tests)]
-    assert 4 + len(tests) <= 17
-    for heading, line in zip(headings, summary, strict=True):
-        assert line.strip().startswith(f"{heading}: ") and line.endswith(" is not implemented yet"), line
-    assert "The following cell failed:" not in "\n".join(lines[:4 + len(tests)])
+    assert len(headings) == len(tests) == len(stubs) >= 10
+    points = sum(c.metadata["nbgrader"]["points"] for c in tests)
+    first = tests[0].metadata["nbgrader"]["points"]
+    assert lines[1] == f"1 of {len(tests)} exercises pass ({first:g} of {points:g} points):", lines[:3]
+    summary = lines[2:2 + len(tests)]
+    assert summary[0] == f"pass  {headings[0]}"
+    for heading, (name, n), line in zip(headings[1:], stubs[1:], summary[1:], strict=True):
+        assert line == f"FAIL  {heading}: NotImplementedError: `{name}` is not implemented yet (exercise {n})", line
+    assert "The following cell failed:" not in "\n".join(lines[:2 + len(tests)])
+    assert lines[3 + len(tests)].startswith(f"VALIDATION FAILED ON {len(tests) - 1} CELL(S)")
 
     # The details: each failing cell's source, then its error in two lines, no traceback.
     text = done.stdout
-    assert text.count("The following cell failed:") == len(tests)
+    assert text.count("The following cell failed:") == len(tests) - 1
     assert "Traceback (most recent call last)" not in text and "tsidedu/grading" not in text
-    source_lines = sum(len(c.source.strip().splitlines()) for c in tests)
-    assert len(lines) <= 5 + len(tests) + source_lines + 11 * len(tests), len(lines)
+
+
+def test_the_validate_dialog_starts_with_the_summary():
+    """What the lab's Validate button gets (nbgrader's handler builds the class the config chose):
+    the first failing cell's block opens with the summary, the others are nbgrader's."""
+    from nbgrader.server_extensions.validate_assignment import handlers
+
+    from tsidedu.grading import validation
+
+    before = handlers.Validator
+    try:
+        validation.use_summary_validator()
+        assert handlers.Validator is validation.SummaryValidator
+    finally:
+        handlers.Validator = before
+    v = validation.SummaryValidator()
+    v.summary = ["0 of 1 exercises pass (0 of 1 point):", "FAIL  Exercise 1 (1 point) — x: AssertionError: no"]
+    real = validation.Validator.validate
+    validation.Validator.validate = lambda self, f: {"failed": [{"source": "check(x)", "error": "e"},
+                                                                {"source": "check(y)", "error": "f"}]}
+    try:
+        results = v.validate("nb.ipynb")
+    finally:
+        validation.Validator.validate = real
+    assert results["failed"][0]["source"].splitlines()[:2] == v.summary
+    assert results["failed"][0]["source"].endswith("check(x)") and results["failed"][1]["source"] == "check(y)"

@@ -92,7 +92,64 @@ def test_the_edition_holds_what_students_need_and_nothing_of_the_instructor(buil
     with zipfile.ZipFile(out / "tsidedu-student.zip") as z:
         assert {n.split("/", 1)[1] for n in z.namelist()} == names
     makefile = (folder / "Makefile").read_text()
-    assert "\nlab:" in makefile and "\ntest:" in makefile and "nbgrader validate" in makefile
+    assert "\nlab:" in makefile and "\ntest:" in makefile and "-m tsidedu.grading.validation" in makefile
+    assert (folder / "environment.txt").read_text() == (REPO / edition.STUDENT_LOCK).read_text()
+    disabled = json.loads((folder / "jupyter" / "labconfig" / "page_config.json").read_text())["disabledExtensions"]
+    assert "@jupyter/nbgrader:menu" in disabled and "@jupyter/nbgrader:validate-assignment" not in disabled
+    assert "use_summary_validator()" in (folder / "nbgrader_config.py").read_text()
+
+
+#: what the students' lock must not hold: the instructor's, the website's and the tests' tools
+NOT_FOR_STUDENTS = ("playwright", "jupyterhub", "dask", "distributed", "pytest", "ruff", "sphinx", "copydetect",
+                    "proxsuite", "daqp", "myst-nb", "jupyter-cache")
+
+
+def _pins(path):
+    return {line.split("==")[0].lower().replace("_", "-"): line.split("==")[1].strip()
+            for line in path.read_text().splitlines() if "==" in line and not line.startswith("#")}
+
+
+def test_the_student_lock_is_the_lectures_and_the_lab_pinned_as_the_course():
+    student, course = _pins(REPO / edition.STUDENT_LOCK), _pins(REPO / "environment.txt")
+    assert not [name for name in student if name in NOT_FOR_STUDENTS or name.startswith(NOT_FOR_STUDENTS)]
+    for needed in ("jupyterlab", "nbgrader", "numpy", "scipy", "control", "matplotlib", "meshcat", "pin",
+                   "quadprog", "example-robot-data", "ipywidgets", "jupyter-server-proxy"):
+        assert needed in student, needed
+    assert {name: v for name, v in student.items() if course.get(name) != v} == {}   # the same versions
+    assert len(student) < 0.75 * len(course)
+
+
+def _make_n(folder, target, user=None):
+    """``make -n TARGET`` in the edition (what it would run), as root or as ``user``."""
+    import subprocess
+
+    cmd = ["make", "-n", "-C", str(folder), target]
+    if user is not None:
+        cmd = ["setpriv", f"--reuid={user}", f"--regid={user}", "--clear-groups", *cmd]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+
+def test_make_lab_passes_allow_root_only_as_root_and_says_so(built, tmp_path):
+    import os
+    import shutil
+    import tempfile
+
+    _, folder = built
+    if os.geteuid() != 0:
+        pytest.skip("needs root to compare root with a normal user")
+    plain = Path(tempfile.mkdtemp(prefix="edition-make-"))           # readable by an unprivileged user
+    try:
+        shutil.copy(folder / "Makefile", plain / "Makefile")
+        (plain / "environment.txt").write_text("")
+        plain.chmod(0o755)
+        as_root, as_user = _make_n(plain, "lab"), _make_n(plain, "lab", user=65534)
+        assert as_root.returncode == 0 and as_user.returncode == 0, (as_root.stderr, as_user.stderr)
+        lab = [line for line in as_root.stdout.splitlines() if "jupyter lab" in line or "--ServerApp" in line]
+        assert "--allow-root" in " ".join(lab) and "running as root" in as_root.stdout
+        assert "--allow-root" not in as_user.stdout and "running as root" not in as_user.stdout
+        assert "tsidedu-student.pth" in as_user.stdout           # the kernels import the edition's tsidedu
+    finally:
+        shutil.rmtree(plain)
 
 
 @pytest.mark.slow
@@ -109,3 +166,28 @@ def test_the_package_of_the_edition_imports_without_the_instructor_parts(built, 
             "import importlib.util as u; assert u.find_spec('tsidedu.instructor') is None; print('ok')")
     proc = subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True, cwd=tmp_path)
     assert proc.stdout.strip() == "ok", proc.stderr
+
+
+def test_slim_env_keeps_the_ur5_and_removes_only_what_is_never_used(built, tmp_path):
+    """slim_env.py on a stand-in of the edition's .venv: the UR5's model and the libraries stay,
+    the other robots, the C++ headers and the CMake files go; nothing outside that .venv is touched."""
+    import shutil
+    import subprocess
+    import sys
+
+    _, folder = built
+    copy = tmp_path / "edition"
+    copy.mkdir()
+    shutil.copy(folder / "slim_env.py", copy / "slim_env.py")
+    prefix = copy / ".venv" / "lib" / "python3.11" / "site-packages" / "cmeel.prefix"
+    keep = [prefix / "share/example-robot-data/robots/ur_description/urdf/ur5.urdf", prefix / "lib/libpinocchio.so",
+            copy / "lectures/include/notes.txt"]
+    drop = [prefix / "share/example-robot-data/robots/talos_data/meshes/a.stl", prefix / "include/boost/x.hpp",
+            prefix / "share/cmake/pinocchio/config.cmake", prefix / "share/doc/readme"]
+    for path in keep + drop:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("x")
+    done = subprocess.run([sys.executable, str(copy / "slim_env.py")], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert [p.exists() for p in keep] == [True] * len(keep)
+    assert [p.exists() for p in drop] == [False] * len(drop)

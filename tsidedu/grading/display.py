@@ -17,11 +17,17 @@ library, keeps IPython's full traceback.
 from __future__ import annotations
 
 import itertools
+import json
 import os
+import re
 import traceback
 
 BRIEF_ERRORS = (AssertionError, NotImplementedError)
 GRADING_DIR = os.path.dirname(os.path.abspath(__file__))
+#: a check's message for a stub that raised NotImplementedError (tsidedu.grading.checks)
+UNFINISHED = re.compile(r"`?([A-Za-z_]\w*)`? is not implemented yet")
+#: an exercise heading of a lecture: "### Exercise 3 (2 points) — ..."
+EXERCISE = re.compile(r"^#+\s*Exercise\s+(\d+)\b", re.M)
 
 
 def show_checks_briefly():
@@ -71,10 +77,12 @@ def error_lines(etype, value, tb):
     stub = issubclass(etype, NotImplementedError) and os.path.dirname(frames[-1].filename) == os.path.dirname(cell)
     if not (checked or own or stub):
         return None
-    message = str(value) or _not_implemented(etype, frames[-1])
+    unfinished = _unfinished(str(value))      # a check's report of a stub: shown as the stub's own error
+    message = unfinished or str(value) or _not_implemented(etype, frames[-1])
+    name = "NotImplementedError" if unfinished else etype.__name__
     line = [f for f in frames if f.filename == cell][-1].lineno
     where = "this cell" if own and not checked else "the test cell"
-    return [f"{etype.__name__}: {message}", f"(in {where}, line {line})"]
+    return [f"{name}: {message}", f"(in {where}, line {line})"]
 
 
 def _not_implemented(etype, frame):
@@ -82,8 +90,48 @@ def _not_implemented(etype, frame):
     if not issubclass(etype, NotImplementedError):
         return ""
     if frame.name.isidentifier():
-        return f"{frame.name} is not implemented yet"
+        return not_implemented(frame.name)
     return "the answer is not written yet: replace `raise NotImplementedError()` with it"
+
+
+def _unfinished(message):
+    """A check's "NAME is not implemented yet" in the one form of :func:`not_implemented`."""
+    found = UNFINISHED.fullmatch(message)
+    return not_implemented(found.group(1)) if found else ""
+
+
+def not_implemented(name):
+    """``"`NAME` is not implemented yet (exercise N)"``: the one message of an unfinished exercise.
+
+    N is the number of the "Exercise N" heading above the cell that defines ``name`` in the
+    notebook being run (the kernel's ``JPY_SESSION_NAME`` in the lab, else the notebook of
+    the kernel's folder, as nbgrader's Validate runs it); without it, the message has no N.
+    """
+    number = exercise_number(name)
+    return f"`{name}` is not implemented yet" + (f" (exercise {number})" if number else "")
+
+
+def exercise_number(name, folder="."):
+    """The number N of the last "Exercise N" heading above the cell that defines ``name``, or None."""
+    session = os.path.basename(os.environ.get("JPY_SESSION_NAME", ""))
+    notebooks = [session] if session.endswith(".ipynb") else []
+    notebooks += sorted(p for p in os.listdir(folder) if p.endswith(".ipynb") and p != session)
+    definition = re.compile(rf"^\s*(def|class)\s+{re.escape(name)}\b|^\s*{re.escape(name)}\s*=", re.M)
+    for notebook in notebooks:
+        try:
+            with open(os.path.join(folder, notebook), encoding="utf-8") as f:
+                cells = json.load(f).get("cells", [])
+        except (OSError, ValueError):
+            continue
+        number = None
+        for cell in cells:
+            source = "".join(cell.get("source", ""))
+            if cell.get("cell_type") == "markdown":
+                headings = EXERCISE.findall(source)
+                number = headings[-1] if headings else number
+            elif number and definition.search(source):
+                return int(number)
+    return None
 
 
 def _grading_frame(filename):
