@@ -141,7 +141,9 @@ def _grade(w, todo, refused, package, sandbox, workers, scheduler, watched):
         reports = {(s, a): Submission(s, a) for s, a in todo}
         guard = Guard({**watched, "the gradebook": w.root / "gradebook.db", "autograded/": w.autograded})
         failures, done, generated, own = [], iter(range(1, len(todo) + 1)), {}, {}
-        bar = tqdm(total=len(todo), unit="submission", desc="graded", disable=len(todo) < 2)
+        # serial: this bar counts every submission, refused ones too (parallel runs show the workers' own)
+        bar = tqdm(total=len(todo), unit="submission", desc="graded",
+                   disable=len(todo) < 2 or workers != 1 or bool(scheduler))
 
         def say(name, outcome):
             with tqdm.external_write_mode():              # above the progress bar, when there is one
