@@ -47,13 +47,14 @@ def graded(tmp_path_factory):
         w = csv.writer(f)
         w.writerow(["assignment", "student_id", "score", "max_score", "status"])
         w.writerow([L, "s5", "0", "5", "not graded: NotJSONError: bad file"])
+        w.writerow([L, "s6", "", "5", "not graded: the kernel died"])     # in no table of the gradebook
     return c
 
 
 def test_figures_match_a_hand_computation(graded):
     t = read(graded.root)
     its, counts = item_report.items(graded, t, L)
-    assert counts == {"graded": 4, "ungraded": 1}
+    assert counts == {"graded": 4, "ungraded": 2}           # s6: only in grades.csv, still not a zero
     graded_students = ["s1", "s2", "s3", "s4"]                  # s5 is not graded: not a zero
     by = {i.cell: i for i in its}
     for gid, points in POINTS[L].items():
@@ -77,12 +78,12 @@ def test_failure_messages_are_grouped_with_numbers_masked(graded):
 def test_the_command_prints_the_table_and_writes_the_page(graded, capsys):
     assert main(["report", "--course", str(graded.root)]) == 0
     out = capsys.readouterr().out
-    assert "4 graded, 1 ungraded" in out
+    assert "4 graded, 2 ungraded" in out
     row = next(line.split() for line in out.splitlines() if line.strip().startswith("t2 "))
     assert row[:3] == ["t2", "2", "0.62"]                      # (2 + 1 + 0 + 2) / 4 / 2
     assert "t2: 2 x AssertionError: J is … kg·m²" in out
     page = (graded.root / "report.html").read_text()
-    assert page.count("data:image/png;base64,") == 2 and "1 ungraded" in page
+    assert page.count("data:image/png;base64,") == 2 and "2 ungraded" in page
     assert "&#x27;zoh&#x27;" in page                            # messages escaped
 
 

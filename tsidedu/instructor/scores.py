@@ -109,12 +109,15 @@ def table(gb, c, lectures=()):
     status = _statuses(c.root / "grades.csv") if c is not None else {}
     points = {a: _points(gb, c, a) for a in wanted}
     students = [Student(s.id, s.first_name or "", s.last_name or "", s.email or "") for s in gb.students]
+    students += [Student(sid) for sid in sorted({sid for sid, a in status if a in wanted} - {s.id for s in students})]
     entries = {}
     for a in wanted:
         for s in students:
             try:
                 sub = gb.find_submission(a, s.id)
             except MissingEntry:
+                if status.get((s.id, a), "").startswith("not graded"):    # sent, but nbgrader kept nothing
+                    entries[(s.id, a)] = Entry(s.id, a, status[(s.id, a)])
                 continue
             grades = [g for nb in sub.notebooks for g in nb.grades]
             scored = any(g.auto_score is not None or g.manual_score is not None for g in grades)
