@@ -22,7 +22,7 @@ def kernel(tmp_path):
     tmp_path.chmod(0o777)
     km = sandbox.SandboxedKernelManager(kernel_name="python3")
     run_sync(km.start_kernel)(cwd=str(tmp_path))
-    kc = BlockingKernelClient()
+    kc = BlockingKernelClient(parent=km)         # alive while its process is (no heartbeat under load)
     kc.load_connection_info(km.get_connection_info(session=False))
     kc.start_channels()
     try:

@@ -12,11 +12,13 @@ can run in this process, a worker process or on a Dask worker:
   ``preprocessors`` (dotted class names, run in order), ``sandbox`` and ``max_notebook_bytes``;
 - :class:`Result` -- ``assignment``, ``student``, ``notebook`` (bytes of the executed notebook,
   outputs capped), ``scores`` (``((grade_id, score, points), ...)``, nbgrader's
-  ``determine_grade``), ``seconds`` and ``why`` (why it was not executed, "" when it was).
+  ``determine_grade``), ``seconds``, ``why`` (why it was not executed, "" when it was) and
+  ``flags`` (plain strings: answer cells to review, e.g. one that uses package code computing
+  its exercise's answer, :func:`tsidedu.instructor.review.review_flags`; the score stands).
 
 :func:`run_jobs` is the one place where the list of jobs of a grading run is executed (serially
-here; ``workers``/``scheduler`` are handed to ``tsidedu.instructor.jobs.run_jobs`` when that
-module exists). The gradebook is never touched here: the parent records the results.
+here; ``workers``/``scheduler`` are handed to ``tsidedu.instructor.jobs.run_jobs``). The gradebook
+is never touched here: the parent records the results.
 
 Preprocessors:
 
@@ -92,6 +94,7 @@ class Result:
     scores: tuple = ()
     seconds: float = 0.0
     why: str = ""
+    flags: tuple = ()
 
 
 def execute_submission(job):
@@ -131,6 +134,7 @@ def execute_submission(job):
                       f"{job.max_notebook_bytes / 2**20:.1f} MiB")
         return result
     result.notebook, result.scores = text, cell_scores(nb)
+    result.flags = tuple(str(flag) for flag in resources.get("review_flags", ()))
     return result
 
 
@@ -142,11 +146,8 @@ def run_jobs(jobs, on_result=None, workers=1, scheduler=None, total=None):
     the jobs go to ``tsidedu.instructor.jobs.run_jobs(jobs, on_result, workers, scheduler, total=total)``.
     """
     if workers != 1 or scheduler:
-        try:
-            from . import jobs as parallel
-        except ImportError:
-            raise ValueError("--workers/--scheduler need tsidedu.instructor.jobs (parallel grading), "
-                             "which this installation does not have; grade with --workers 1") from None
+        from . import jobs as parallel
+
         return parallel.run_jobs(jobs, on_result=on_result, workers=workers, scheduler=scheduler,
                                  total=total)
     results = []

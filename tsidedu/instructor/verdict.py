@@ -70,6 +70,8 @@ __all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "free_names", 
 
 #: messages of one conversation with the kernel (a test cell, or a worked example's cell)
 MAX_REQUESTS = 200_000
+#: seconds from a worked example's connection to its request
+FIRST_REQUEST = 2.0
 
 SERVE = "__import__('tsidedu.grading.channel', fromlist=['serve']).serve({path!r})"
 _TRUSTED_ROOTS = tuple(os.path.realpath(p) + os.sep for p in {sys.prefix, sys.base_prefix, sys.exec_prefix})
@@ -403,8 +405,14 @@ class ReferencePeer(KernelPeer):
         self.grant, self.messages = set(grant), messages
 
     def serve(self):
-        """Answer the kernel's one request for a reference (through its callbacks)."""
+        """Answer the kernel's one request for a reference (through its callbacks).
+
+        The request must come within :data:`FIRST_REQUEST` seconds of the connection (a
+        withheld call asks at once): a connection held open unused does not block the cell's.
+        """
+        deadline, self.deadline = self.deadline, min(self.deadline, time.monotonic() + FIRST_REQUEST)
         first = self.prompt()
+        self.deadline = deadline
         if "callback" not in first or not isinstance(first["callback"], dict) \
                 or first["callback"].get("op") != "reference":
             raise ChannelError("a worked example's connection must ask for a reference")
@@ -569,10 +577,13 @@ class VerdictExecute(RobustExecute):
     The kernel imports :func:`tsidedu.instructor.withhold.prepare_package`'s copy of the
     package for the lecture graded (the name of the notebook's folder, as nbgrader lays
     submissions out), so the references of its exercises are not in the kernel at all.
+    ``resources["review_flags"]``: the answer cells to review
+    (:func:`tsidedu.instructor.review.review_flags`).
     """
 
     def preprocess(self, nb, resources=None, km=None):
         from tsidedu.instructor import source, withhold
+        from tsidedu.instructor.review import review_flags
 
         workdir = ((resources or {}).get("metadata") or {}).get("path") or os.getcwd()
         lecture = ((resources or {}).get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
@@ -587,10 +598,12 @@ class VerdictExecute(RobustExecute):
                 self.log.warning("no test cells of %r in %s: its references are NOT withheld from the kernel",
                                  lecture, withhold.SOLUTIONS)
             try:
-                return super().preprocess(nb, resources, km)
+                nb, resources = super().preprocess(nb, resources, km)
             finally:
                 if self._worked is not None:
                     self._worked.close()
+        resources["review_flags"] = review_flags(nb, lecture)
+        return nb, resources
 
     def create_kernel_manager(self):
         km = super().create_kernel_manager()

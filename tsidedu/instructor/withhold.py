@@ -28,7 +28,7 @@ from pathlib import Path
 import nbformat
 
 __all__ = ["prepare_package", "references", "withheld", "withheld_names", "lectures",
-           "NEEDED", "THIRD_PARTY", "INVITED"]
+           "NEEDED", "THIRD_PARTY", "INVITED", "DOORS"]
 
 PACKAGE = Path(__file__).resolve().parents[1]
 SOLUTIONS = PACKAGE.parent / "solutions"
@@ -44,6 +44,13 @@ THIRD_PARTY = {
 #: references a test is built on that its exercise invites the answer to use (granted in that test cell only)
 INVITED = {
     "05_operational_space": {"os_null_space_test": ("tsidedu.control.task_inertia",)},
+}
+
+#: package classes the lecture's worked examples need (so not withheld) that compute an exercise's answer
+#: (``DCMotorLink(...).J`` is ``reflected_inertia``): an answer cell that uses one is flagged for review
+#: (:func:`tsidedu.instructor.review.review_flags`)
+DOORS = {
+    "01_dc_motor": ("tsidedu.motor.DCMotorLink",),
 }
 
 #: references the rest of the package or the lecture's own notebook runs on: not withheld
