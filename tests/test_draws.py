@@ -1,5 +1,5 @@
-"""tsidedu validate --draws: failures over many seeded draws found and reproducible, margins measured, the course's
-hidden tests fair to the solutions over 5 fixed-seed draws each."""
+"""tsidedu validate --draws: failures over many seeded draws found and reproducible, margins measured, the cheap
+lectures' hidden tests fair to their solutions over 5 fixed-seed draws each."""
 from pathlib import Path
 
 import nbformat
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tsidedu.cli import main
-from tsidedu.instructor.course import load
+from tsidedu.instructor.course import graded_cells
 from tsidedu.instructor.draws import run_draws
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,15 +52,23 @@ def test_seeded_draws_find_the_unfair_test_reproducibly_and_measure_margins(tmp_
     assert again[1].failures == unfair.failures and again[0].runs == fair.runs
 
 
+#: the lectures whose hidden tests CI runs over 5 seeded draws: the cheap ones (about 45 s each on a loaded
+#: 2-core machine); 03-07 cost 2-5 min each (simulations), see `make draws` in docs/instructor.md
+CI_LECTURES = ("00_trajectories", "01_dc_motor", "02_second_order")
+
+
 @pytest.mark.slow
-def test_every_hidden_test_of_the_course_passes_five_seeded_draws(capsys):
-    """CI's fixed-seed run over every lecture's solution (``tsidedu validate --draws 5 --seed 0``)."""
-    rc = main(["validate", "--draws", "5", "--seed", "0", "--course", str(REPO / "course")])
+def test_the_hidden_tests_of_the_cheap_lectures_pass_five_seeded_draws(capsys):
+    """CI's fixed-seed run (``tsidedu validate --draws 5 --seed 0`` on :data:`CI_LECTURES`)."""
+    rc = main(["validate", "--draws", "5", "--seed", "0", "--course", str(REPO / "course"), *CI_LECTURES])
     out = capsys.readouterr().out
     assert rc == 0, out
-    lectures = load(REPO / "course").assignments
-    assert all(f"{a}: " in out for a in lectures), out
-    assert " 5/5 pass" in out and "FAILED" not in out
+    for lecture in CI_LECTURES:
+        head = next(line for line in out.splitlines() if line.startswith(f"{lecture}: "))
+        cells = int(head.split()[1])
+        assert cells == len(graded_cells(nbformat.read(REPO / "solutions" / lecture / f"{lecture}.ipynb", 4)))
+    assert out.count(" 5/5 pass") == sum(int(line.split()[1]) for line in out.splitlines()
+                                          if line.split(":")[0] in CI_LECTURES), out
 
 
 def test_bad_draws_are_clear_errors(tmp_path):

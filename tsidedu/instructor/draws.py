@@ -59,8 +59,12 @@ def _tsidedu_draws(seed):
             try:
                 g, e = np.asarray(got, dtype=float), np.asarray(expected, dtype=float)
                 if g.shape == e.shape and e.size:
-                    r = float(np.max(np.abs(g - e) / (atol + rtol * np.abs(e))))
-                    state["margin"] = r if state["margin"] is None else max(state["margin"], r)
+                    with np.errstate(all="ignore"):          # the probe never writes to stderr
+                        err, tol = np.abs(g - e), atol + rtol * np.abs(e)
+                        ratio = np.where(tol > 0, err / np.where(tol > 0, tol, 1.0), np.where(err > 0, np.inf, 0.0))
+                    r = float(np.nanmax(ratio)) if np.isfinite(ratio).any() or np.isinf(ratio).any() else None
+                    if r is not None:
+                        state["margin"] = r if state["margin"] is None else max(state["margin"], r)
             except (TypeError, ValueError):
                 pass
         return compare(got, expected, rtol, atol, *rest)
