@@ -34,9 +34,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tsidedu import contact, control, grading, lecture, lyapunov, motor, plants, qp, response, sim, trajectory, viz
+from tsidedu.contact import SpringWall
 from tsidedu.qp import QPInfeasible
 from tsidedu.robots import PinRobot, Planar2R
-from tsidedu.sim import SimulationDiverged, SpringWall
+from tsidedu.sim import SimulationDiverged
 from tsidedu.viz import NullViewer, RecordingWindow, Viewer
 from tsidedu.viz import server as viz_server
 from tsidedu.viz import widgets as viz_widgets

@@ -7,6 +7,7 @@ dt/2 |a_ref|; the PD turns it into a tracking error |e| <= dt |a_ref|max Kd / (2
 import numpy as np
 import pytest
 
+from tsidedu.contact import SpringWall
 from tsidedu.control import (
     PID,
     ComputedTorqueController,
@@ -26,7 +27,7 @@ from tsidedu.control import (
 from tsidedu.lyapunov import pd_equilibrium
 from tsidedu.plants import MassSpring
 from tsidedu.robots import PinRobot, Planar2R
-from tsidedu.sim import SpringWall, simulate
+from tsidedu.sim import simulate
 from tsidedu.trajectory import cubic, line
 
 

@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
+from tsidedu.contact import SpringWall
 from tsidedu.control import computed_torque
-from tsidedu.sim import SimulationDiverged, SpringWall, simulate
+from tsidedu.sim import SimulationDiverged, simulate
 
 
 def zero_torque(t, q, v):
