@@ -19,6 +19,8 @@ HTML-escaped (copydetect's ``highlight_overlap(escape_html=True)`` and :func:`ht
 """
 from __future__ import annotations
 
+import ast
+import functools
 import html
 import importlib
 import inspect
@@ -53,8 +55,14 @@ class Pair:
     score: float                     # max of the two sides' similarities
     matched: int                     # filtered characters matching
     flagged: bool
-    html_a: str = field(default="", repr=False)
-    html_b: str = field(default="", repr=False)
+    prints: tuple = field(default=(), repr=False)     # the two copydetect fingerprints
+
+    def highlighted(self):
+        """The two sources as escaped HTML with the matching code in ``<mark>`` (copydetect's slices)."""
+        from copydetect.detector import compare_files
+
+        fa, fb = self.prints
+        return _highlight(fa, fb, compare_files(fa, fb)[2])
 
 
 def _fingerprint(code, name, boiler=None):
@@ -93,36 +101,38 @@ def reference_sources(lecture, defined=(), solutions=None):
     names = {f"{module}.{name}" for module, qual in
              withhold.references(lecture, **({"solutions": solutions} if solutions else {})).items()
              for name in qual}
-    for module in _package_modules():
-        for name in defined:
-            if callable(getattr(module, name, None)) and getattr(getattr(module, name), "__module__", "") \
-                    == module.__name__:
-                names.add(f"{module.__name__}.{name}")
+    wanted = set(defined)
+    for module, functions in _package_functions().items():
+        names.update(f"{module}.{name}" for name in functions & wanted)
     out = {}
     for dotted in sorted(names):
         obj = _resolve(dotted)
         obj = getattr(obj, "fget", obj)           # a property: its getter
         try:
-            out[dotted] = inspect.getsource(obj)
+            source = inspect.getsource(obj)
         except (OSError, TypeError):
             continue
+        if source not in out.values():            # a function re-exported by its package: once
+            out[dotted] = source
     return out
 
 
-def _package_modules():
-    import pkgutil
-
+@functools.cache
+def _package_functions():
+    """``{module: {top-level function names}}`` of the package (not ``tsidedu.instructor``), read with
+    :mod:`ast` (importing every module to look for a name would load the robot models and viewers)."""
     import tsidedu
 
-    mods = []
-    for info in pkgutil.walk_packages(tsidedu.__path__, "tsidedu."):
-        if ".instructor" in info.name or "._" in info.name:
+    root = Path(tsidedu.__file__).parent
+    out = {}
+    for path in sorted(root.rglob("*.py")):
+        parts = path.relative_to(root.parent).with_suffix("").parts
+        if "instructor" in parts or any(p.startswith("_") and p != "__init__" for p in parts):
             continue
-        try:
-            mods.append(importlib.import_module(info.name))
-        except ImportError:
-            continue
-    return mods
+        module = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        out[module] = {n.name for n in tree.body if isinstance(n, ast.FunctionDef) and not n.name.startswith("_")}
+    return out
 
 
 def _resolve(dotted):
@@ -144,10 +154,8 @@ def compare(lecture, by_student, references=None, boiler=(), top=None):
     ``by_student``: ``{student: {grade_id: source}}``; ``references``: ``{name: source}``;
     ``boiler``: sources whose fingerprints never count. Returns the pairs with any match, highest
     score first (``top``: keep at most that many); pairs that cannot be flagged (:func:`_may_flag`)
-    are left out, and only flagged pairs get the highlighted sources.
+    are left out.
     """
-    from copydetect.detector import compare_files
-
     boiler_hashes = np.array(sorted(set().union(*[_fingerprint(b, "boilerplate").hashes for b in boiler]))
                              if boiler else [], dtype=np.int64)
     refs = {REFERENCE + name: _fingerprint(src, name) for name, src in (references or {}).items()}
@@ -171,9 +179,8 @@ def compare(lecture, by_student, references=None, boiler=(), top=None):
             if scored[key] is None:
                 continue
             matched, score = scored[key]
-            flagged = bool(score >= THRESHOLD and matched >= MIN_MATCH)
-            pairs.append(Pair(lecture, exercise, a, b, score, matched, flagged,
-                              *(_highlight(fa, fb, compare_files(fa, fb)[2]) if flagged else ("", ""))))
+            pairs.append(Pair(lecture, exercise, a, b, score, matched,
+                              bool(score >= THRESHOLD and matched >= MIN_MATCH), (fa, fb)))
     pairs.sort(key=lambda p: (-p.flagged, -p.score, -p.matched, p.exercise, p.a, p.b))
     return pairs[:top] if top else pairs
 
@@ -327,9 +334,10 @@ def write_html(results, path, side_by_side=200):
         parts.append("</table>")
         parts += [f"<p>not compared (unreadable notebook): {e(u)}</p>" for u in unreadable]
         for i, p in enumerate(flagged[:side_by_side]):
+            html_a, html_b = p.highlighted()
             parts.append(f"<h3 id='{e(lecture)}-{i}'>{e(p.exercise)}: {e(p.a)} / {e(p.b)} ({p.score:.2f})</h3>"
                          f"<table class='pair'><tr><th>{e(p.a)}</th><th>{e(p.b)}</th></tr><tr>"
-                         f"<td><pre>{p.html_a}</pre></td><td><pre>{p.html_b}</pre></td></tr></table>")
+                         f"<td><pre>{html_a}</pre></td><td><pre>{html_b}</pre></td></tr></table>")
     parts.append("</body></html>")
     Path(path).write_text("\n".join(parts), encoding="utf-8")
     return Path(path)
