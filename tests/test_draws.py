@@ -79,3 +79,5 @@ def test_bad_draws_are_clear_errors(tmp_path):
         run_draws(path, 2, seed=-1)
     with pytest.raises(SystemExit):
         main(["validate", "--draws", "0"])
+    with pytest.raises(SystemExit, match="--seed goes with --draws"):
+        main(["validate", "--seed", "1", "--course", str(REPO / "course"), "01_dc_motor"])

@@ -55,6 +55,8 @@ def _instructor(action):
                 for path in samples.make_samples(args.course):
                     print(course.rel(path))
                 return 0
+            if action == "validate" and args.seed is not None and not args.draws:
+                raise ValueError("--seed goes with --draws N (a plain validate draws once, fresh)")
             if action == "validate" and args.draws:
                 from .instructor import draws
 
@@ -129,8 +131,8 @@ def build_parser():
                           help="run each solution's test cells N times in one kernel with fresh hidden draws; "
                                "report failures and the worst margin per test cell (default: one plain run)")
     validate.add_argument("--seed", type=_seed, default=None, metavar="S",
-                          help="with --draws: seed the draws (S, S+1, ... per run) so a run is reproducible, as in "
-                               "CI (default: fresh entropy)")
+                          help="with --draws: seed every unseeded numpy default_rng in the kernel from (S, cell, "
+                               "run, call), so the run is reproducible, as in CI (default: fresh draws)")
     sub.choices["similarity"].add_argument("--top", type=_positive, default=20, metavar="N",
                                            help="rows of the ranked table per lecture besides the flagged pairs "
                                                 "(default: 20)")
