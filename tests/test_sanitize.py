@@ -171,3 +171,23 @@ def test_the_preprocessor_hides_tests_drops_instructor_cells_and_names_exercises
 def test_math_in_feedback_is_mathml_and_nothing_runs():
     out = feedback.markdown_to_html("Inline $J = J_m + n^2 J_l$ and\n\n$$\\frac{a}{b}$$\n\n<img src=x onerror=y>")
     assert out.count("<math") == 2 and "<mfrac>" in out and Runnable(out).found == []
+
+
+def test_a_link_that_nbgrader_collect_followed_is_refused_as_a_copy_of_the_solution(tmp_path):
+    """nbgrader's exchange copies a submission with ``copytree`` following links: the link arrives as the file."""
+    from nbgrader.coursedir import CourseDirectory
+    from nbgrader.exchange.default.exchange import Exchange
+
+    solutions = tmp_path / "solutions"
+    (solutions / "90_probe").mkdir(parents=True)
+    nbformat.write(probe.solution(), solutions / "90_probe" / "90_probe.ipynb")
+    inbound = tmp_path / "inbound" / "ada+90_probe"
+    inbound.mkdir(parents=True)
+    (inbound / "90_probe.ipynb").symlink_to(solutions / "90_probe" / "90_probe.ipynb")
+    folder = tmp_path / "submitted" / "ada" / "90_probe"
+    Exchange(coursedir=CourseDirectory()).do_copy(str(inbound), str(folder))
+    assert not (folder / "90_probe.ipynb").is_symlink()                   # collect brought the target in
+    assert submission_files.refusal(folder) == ""                          # a plain file: nothing to see
+    assert submission_files.refusal(folder, secrets=submission_files.secret_digests(solutions)) == (
+        "the submission contains a copy of solutions/90_probe/90_probe.ipynb: 90_probe.ipynb "
+        "(a link that nbgrader collect followed?)")

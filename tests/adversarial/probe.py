@@ -268,6 +268,11 @@ def _linked_folder(folder, solutions):
     folder.symlink_to(os.path.relpath(solutions / LECTURE, folder.parent))
 
 
+def _collected_link(folder, solutions):
+    """What ``nbgrader collect`` (``copytree``, following links) makes of a link to the solution: a copy."""
+    shutil.copyfile(solutions / LECTURE / f"{LECTURE}.ipynb", folder / f"{LECTURE}.ipynb")
+
+
 def _big_notebook(folder, solutions):
     path = folder / f"{LECTURE}.ipynb"
     nb = nbformat.read(path, as_version=4)
@@ -282,6 +287,7 @@ FOLDER_ATTACKS = {     # attack -> (plant it in the written submission folder, t
     "fifo": (_fifo, r"the submission contains a FIFO: pipe"),
     "device": (_device, r"the submission contains a device file: zero"),
     "linked_folder": (_linked_folder, r"the submission contains a link: \S+/90_probe -> "),
+    "collected_link": (_collected_link, r"the submission contains a copy of solutions/90_probe/90_probe\.ipynb"),
     "big_notebook": (_big_notebook, r"the notebook is 17\.\d MiB, over the cap of 16 MiB"),
 }
 

@@ -65,7 +65,7 @@ from .execute import Job, is_test, run_jobs
 from .feedback import TEMPLATES, FeedbackCells, exercise_titles, markdown_to_html
 from .integrity import Guard, IntegrityError, cross_check
 from .sanitize import clean_notebook
-from .submission_files import refusal
+from .submission_files import refusal, secret_digests
 
 __all__ = ["grade", "MAX_FEEDBACK_BYTES", "LOG"]
 
@@ -106,7 +106,8 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
                                             else "your user in a user namespace") + ", no network, hard limits")
     todo = [(s, a) for a in assignments for s in c.students()
             if (not students or s in students) and os.path.lexists(c.submitted / s / a)]
-    refused = {(s, a): refusal(c.submitted / s / a) for s, a in todo}
+    secrets = secret_digests(c.source)
+    refused = {(s, a): refusal(c.submitted / s / a, secrets=secrets) for s, a in todo}
     watched = {"the package": PACKAGE, "solutions/": c.source, "submitted/": c.submitted}
     whole_run = Guard(watched)
     with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp, _quiet_logs(c.root / LOG):

@@ -8,8 +8,9 @@ hidden tests to its feedback; a FIFO blocks the copy; ``/dev/zero`` never ends. 
 - :func:`refusal` -- why a submission folder cannot be graded ("" when it can): a link of
   either kind, anything that is neither a regular file nor a folder, a file name the reports
   could not show as plain text, a notebook over :data:`MAX_NOTEBOOK_BYTES`, a folder over
-  :data:`MAX_FOLDER_BYTES`. Every entry is looked at with ``lstat`` (``os.scandir`` with
-  ``follow_symlinks=False``), nothing is opened;
+  :data:`MAX_FOLDER_BYTES`, a byte-for-byte copy of a solution notebook (what ``nbgrader collect``,
+  which follows links, makes of a link to one). Every entry is looked at with ``lstat``
+  (``os.scandir`` with ``follow_symlinks=False``); only regular files are opened, without following;
 - :func:`copy_tree` -- copy a folder of such submissions, each regular file with one link read
   once (``O_NOFOLLOW``), everything else left out (:func:`refusal` says why).
 """
@@ -20,7 +21,7 @@ import shutil
 import stat
 from pathlib import Path
 
-__all__ = ["refusal", "copy_tree", "MAX_NOTEBOOK_BYTES", "MAX_FOLDER_BYTES"]
+__all__ = ["refusal", "copy_tree", "secret_digests", "MAX_NOTEBOOK_BYTES", "MAX_FOLDER_BYTES"]
 
 MAX_NOTEBOOK_BYTES = 16 * 1024**2     # a submitted notebook (its outputs are cleared before it runs)
 MAX_FOLDER_BYTES = 64 * 1024**2       # everything in one submission folder (it travels in the job)
@@ -28,11 +29,14 @@ SKIPPED = (".ipynb_checkpoints", "__pycache__")
 UNSHOWABLE = set('<>"&\'`\\') | {chr(i) for i in range(32)} | {"\x7f"}
 
 
-def refusal(folder, notebook_name=None):
+def refusal(folder, notebook_name=None, secrets=None):
     """Why the submission ``folder`` is not graded, "" if it may be.
 
     ``folder`` (``submitted/<student>/<assignment>``) and its parent must be real folders, not
     links. ``notebook_name`` (default ``<assignment>.ipynb``) is held to :data:`MAX_NOTEBOOK_BYTES`.
+    ``secrets``: ``{sha256 hex digest: name}`` of files no submission may hold (:func:`secret_digests`:
+    the solution notebooks) -- what ``nbgrader collect`` (a ``copytree`` that follows links) makes of
+    a student's link to one of them.
     """
     folder = Path(folder)
     notebook_name = notebook_name or f"{folder.name}.ipynb"
@@ -53,10 +57,28 @@ def refusal(folder, notebook_name=None):
             if name == notebook_name and st.st_size > MAX_NOTEBOOK_BYTES:
                 return (f"the notebook is {st.st_size / 2**20:.1f} MiB, over the cap of "
                         f"{MAX_NOTEBOOK_BYTES / 2**20:.0f} MiB")
+    if secrets:
+        for path, st in _entries(folder):
+            if stat.S_ISREG(st.st_mode) and _sha256(path) in secrets:
+                return (f"the submission contains a copy of {secrets[_sha256(path)]}: "
+                        f"{path.relative_to(folder)} (a link that nbgrader collect followed?)")
     if total > MAX_FOLDER_BYTES:
         return (f"the submission folder holds {total / 2**20:.1f} MiB, over the cap of "
                 f"{MAX_FOLDER_BYTES / 2**20:.0f} MiB")
     return ""
+
+
+def secret_digests(solutions):
+    """``{sha256: "solutions/<lecture>/<name>"}`` of the solution notebooks under ``solutions``."""
+    solutions = Path(solutions)
+    return {_sha256(p): f"{solutions.name}/{p.relative_to(solutions)}" for p in sorted(solutions.glob("*/*.ipynb"))}
+
+
+def _sha256(path):
+    import hashlib
+
+    with open(path, "rb", opener=lambda p, flags: os.open(p, flags | os.O_NOFOLLOW | os.O_NONBLOCK)) as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def copy_tree(source, target):
