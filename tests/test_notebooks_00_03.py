@@ -38,7 +38,7 @@ def python(source):
 # ---------------------------------------------------------------- one vocabulary, one sign
 # the one place a deck's name may appear: the note that maps it to ours
 DECK_NOTE = re.compile(r"(?i)the deck's \$K_v\$ is our \$K_d\$|(the slide's|its design is) \$K_v = 2\\sqrt\{K_p\}\$")
-KV = re.compile(r"\bKv|K_v\b|K_\{v\}")
+KV = re.compile(r"\bKv|K_v\b|K_\{v")
 OTHER_SIGN = [re.compile(p) for p in (
     r"\be\s*=\s*q\s*-\s*q(_ref|\^r|\^\{r\}|_d)\b",                  # e = q - q_ref (Del Prete's sign)
     r"\be\s*=\s*x\s*-\s*x(_ref|\^r|_d)\b",
@@ -58,8 +58,8 @@ def test_no_kv_and_one_error_sign(lecture):
 
 
 def test_the_scan_finds_what_it_looks_for():
-    samples = ["Kp_pd, Kv_pd = gains", r"$K_v = 2\sqrt{K_p}$ here", "e = q - q_ref", r"$\tau = g - K_pe - K_dv$",
-               "arm.g(q) - Kp_arm @ (q - q_ref)"]
+    samples = ["Kp_pd, Kv_pd = gains", r"$K_v = 2\sqrt{K_p}$ here", r"$K_{v_i}\dot\theta_i$", "e = q - q_ref",
+               r"$\tau = g - K_pe - K_dv$", "arm.g(q) - Kp_arm @ (q - q_ref)"]
     assert all(KV.search(s) or any(p.search(s) for p in OTHER_SIGN) for s in samples)
     assert not KV.search(DECK_NOTE.sub("", r"(the deck's $K_v$ is our $K_d$) Kd = 2"))
 
@@ -161,6 +161,8 @@ FAIR = [
     ("01_dc_motor", "dc_best_gear_ratio_test", range(30)),
     ("01_dc_motor", "dc_kp_for_damping_test", range(30)),
     ("01_dc_motor", "dc_euler_step_limit_test", range(30)),
+    ("02_second_order", "so_critical_ki_test", range(20)),
+    ("02_second_order", "so_count_voltage_jump_test", range(10)),
 ]
 FAIR_SLOW = [
     ("03_lyapunov", "ly_critical_kp_test", range(3)),
