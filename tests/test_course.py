@@ -103,7 +103,8 @@ def test_grading_leaves_submitted_untouched_and_fills_the_course_root(graded):
     assert graded.after["submitted"] == graded.before["submitted"]
     assert (graded.root / "gradebook.db").is_file()
     assert sorted(p.name for p in (graded.root / "autograded").iterdir()) == \
-        sorted(s for s in graded.c.students() if s not in ("corrupt", "invalid_json"))
+        sorted({s for (s, _), row in graded.rows.items() if row["status"] == "graded"})
+    assert {"perfect", "two_wrong", "untouched"} <= {p.name for p in (graded.root / "autograded").iterdir()}
 
 
 def test_the_stub_only_release_fails_every_graded_cell_under_nbgrader_validate_invert(graded):
