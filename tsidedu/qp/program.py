@@ -58,9 +58,21 @@ class Program:
         self.C = self.CT.T                    # quadprog's C (F-ordered view)
         self.qp_C, self.qp_b = (self.C, self.b) if self.m else (None, None)    # quadprog: None if m = 0
         self.lam0, self._slack = np.zeros(self.m), np.zeros(self.m)
+        # the common program, both torque bounds on every joint and nothing else: C^T = [M; -M],
+        # b = [lo - h; h - hi], filled by four ufunc calls instead of two products
+        self._mirror = self.m == self.k == 2 * n and np.array_equal(self.P, np.vstack([np.eye(n), -np.eye(n)]))
+        if self._mirror:
+            self._halves = (self.CT[:n], self.CT[n:], self.b[:n], self.b[n:], self.c[:n], -self.c[n:])
 
     def update(self, M, h, v, q):
         """Fill C^T = [P M; S] and b = c - Z (h, v, q) in place (unchecked: numpy raises on bad shapes)."""
+        if self._mirror:
+            top, bottom, b_lo, b_hi, lo, hi = self._halves
+            np.copyto(top, M)
+            np.negative(M, out=bottom)
+            np.subtract(lo, h, out=b_lo)
+            np.subtract(h, hi, out=b_hi)
+            return
         if self.k:
             np.dot(self.P, M, out=self._CT_tau)
         if self.m:
