@@ -77,6 +77,10 @@ def test_the_command_ranks_a_copy_first_and_writes_the_page_next_to_grades(tmp_p
     assert "cyd" not in out.split("not compared")[0]              # the stub is boilerplate: no match
     page = (c.root / "similarity.html").read_text()
     assert "ada" in page and "<mark>" in page
+    (c.root / "similarity.html").unlink()
+    line = similarity.grade_line(c.root, ["01_dc_motor"])          # the line of the grade report
+    assert line.startswith("similarity: flagged pairs 01_dc_motor: 1 (") and line.endswith("similarity.html)")
+    assert (c.root / "similarity.html").is_file()
 
 
 def test_a_lecture_without_its_release_is_a_clear_error(tmp_path):
