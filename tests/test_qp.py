@@ -727,3 +727,45 @@ def test_skipping_the_qp_when_a_des_meets_every_limit_gives_the_qp_answer(ur5, r
     for feasible, took in outcomes:
         assert took == (feasible and wait == 0)
         wait = SHORTCUT_EVERY - 1 if (wait == 0 and not feasible) else max(wait - 1, 0)
+
+
+# -- the rows of each limit kind (tsidedu.qp.limits) against the inequality they stand for -------------------
+def _acceleration_giving(kind, u, M, h, v, q, k_tau, dt):
+    """The acceleration whose torque, current, next velocity or next position is u."""
+    if kind == "torque":
+        return np.linalg.solve(M, u - h)
+    if kind == "current":
+        return np.linalg.solve(M, u / k_tau - h)
+    if kind == "velocity":
+        return (u - v) / dt
+    return 2.0 * (u - q - dt * v) / dt**2
+
+
+@pytest.mark.parametrize("kind", ["torque", "current", "velocity", "position"])
+def test_each_limit_kind_admits_exactly_its_inequality(kind, rng):
+    """Program(limits(...)).admits(a) is True exactly when lecture 07's inequality holds (Del Prete,
+    Joint-Space Control, eqs. (10)-(15)), on random states and accelerations, decidable points only."""
+    from tsidedu.qp.limits import limits
+    from tsidedu.qp.program import Program
+
+    n, dt = 3, 1e-2
+    lo, hi = -rng.uniform(0.5, 2.0, n), rng.uniform(0.5, 2.0, n)
+    k_tau = rng.uniform(0.1, 2.0, n)
+    name = {"torque": "tau", "current": "i", "velocity": "v", "position": "q"}[kind]
+    prog = Program(limits(n, {f"{name}_min": lo, f"{name}_max": hi}, k_tau=k_tau, dt=dt))
+    outcomes = []
+    for _ in range(300):
+        A = rng.normal(size=(n, n))
+        M, h = A @ A.T + n * np.eye(n), rng.normal(size=n)
+        v, q, u = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(1.5 * lo, 1.5 * hi)
+        a = _acceleration_giving(kind, u, M, h, v, q, k_tau, dt)
+        value = {"torque": M @ a + h, "current": k_tau * (M @ a + h), "velocity": v + dt * a,
+                 "position": q + dt * v + 0.5 * dt**2 * a}[kind]
+        if np.min(np.abs(np.r_[value - lo, hi - value])) < 1e-9:
+            continue
+        prog.update(M, h, v, q)
+        inside = bool(np.all((lo < value) & (value < hi)))
+        assert prog.admits(a) == inside, (kind, value, lo, hi)
+        outcomes.append(inside)
+    assert len(outcomes) > 250 and 0 < sum(outcomes) < len(outcomes)      # both sides of the bounds met
+    assert prog.m == 2 * n and prog.kinds() == [name]
