@@ -43,7 +43,7 @@ __all__ = ["build", "prepare", "book_notebook", "lecture_map", "reference_pages"
 REPO = Path(__file__).resolve().parents[2]
 SOURCE = Path("build/book-src")       # relative to the repository
 OUT = Path("build/book")
-CACHE = Path("build/book-cache")      # jupyter-cache database, the 3-D recordings, the student edition
+CACHE = Path("build/book-cache")      # jupyter-cache database; static/: MathJax, the 3-D recordings; the edition
 GUIDES = {"docs/index.md": "index.md", "docs/students.md": "students.md", "docs/instructor.md": "instructor.md",
           "docs/lecturer.md": "lecturer.md", "docs/benchmarks.md": "benchmarks.md",
           "docs/conventions.md": "conventions.md", "docs/jupyterhub.md": "jupyterhub.md",
@@ -270,9 +270,7 @@ def prepare(repo=REPO):
     wanted.add(src / "downloads" / "tsidedu-student.zip")
     mathjax = mathjax_folder()
     for path in [mathjax / "tex-svg.js", *sorted((mathjax / "input/tex/extensions").rglob("*.js"))]:
-        target = src / "_static" / "mathjax" / path.relative_to(mathjax)
-        _write(target, path.read_bytes())
-        wanted.add(target)
+        _write(repo / CACHE / "static" / "mathjax" / path.relative_to(mathjax), path.read_bytes())
     for path in [p for p in src.rglob("*") if p.is_file()]:
         if path not in wanted:          # a lecture or guide that no longer exists
             path.unlink()
