@@ -201,12 +201,9 @@ ANSWER_NAME = re.compile(r"^def (\w+)\(", re.M)
 def test_every_design_exercise_has_at_least_3_hidden_draws(lecture, exercise, monkeypatch):
     nb = notebook(lecture)
     name = ANSWER_NAME.search(next(c.source for c in nb.cells if grade_id(c) == exercise)).group(1)
-    solution = kernel(lecture)[name]
-    calls = []
-
-    def counted(*args, **kwargs):
-        calls.append(args)
-        return solution(*args, **kwargs)
-
-    assert hidden_verdict(lecture, f"{exercise}_test", {name: counted}, 0, monkeypatch) is None
+    ns, calls = kernel(lecture), []
+    # the counting stand-in lives in the kernel's globals, where the grader's substitution of reused answers looks
+    ns.update(_calls=calls, _solution=ns[name])
+    exec("def _counted(*args, **kwargs):\n    _calls.append(args)\n    return _solution(*args, **kwargs)", ns)
+    assert hidden_verdict(lecture, f"{exercise}_test", {name: ns["_counted"]}, 0, monkeypatch) is None
     assert len(calls) >= 3, f"{exercise}: the hidden part calls {name} {len(calls)} times"
