@@ -110,7 +110,8 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
     refused = {(s, a): refusal(c.submitted / s / a, secrets=secrets) for s, a in todo}
     watched = {"the package": PACKAGE, "solutions/": c.source, "submitted/": c.submitted}
     whole_run = Guard(watched)
-    with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp, _quiet_logs(c.root / LOG):
+    with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp, \
+            _quiet_logs(c.root / LOG, parallel=workers != 1 or bool(scheduler)):
         w = working_copy(c, Path(tmp).resolve())
         print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, "
               f"{len({a for _, a in todo})} lectures) from {rel(c.submitted)}; {mode}")
@@ -410,8 +411,13 @@ class _tool_path:
 
 
 @contextlib.contextmanager
-def _quiet_logs(path):
-    """Dask's, Tornado's and nbgrader's log lines and warnings go to ``path``, not the instructor's terminal."""
+def _quiet_logs(path, parallel=False):
+    """Dask's, Tornado's and nbgrader's log lines and warnings go to ``path``, not the instructor's terminal.
+
+    ``parallel``: Dask will be used; it is imported first, since its import installs its own handlers.
+    """
+    if parallel:
+        import distributed  # noqa: F401
     handler = logging.FileHandler(path, mode="w", encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
     saved = {}
