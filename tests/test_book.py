@@ -168,7 +168,7 @@ def test_the_arm_lectures_embed_their_3d_recording(site):
         for src in sources:
             recording = (OUT / "lectures" / src).resolve()
             text = recording.read_text(encoding="utf-8")
-            assert recording.stat().st_size > 100_000 and "<canvas" in text or "three" in text.lower(), src
+            assert recording.stat().st_size > 100_000 and "three" in text.lower(), src    # meshcat's three.js inlined
             assert not re.search(r'(src|href)="(https?:)?//', text), src
 
 
