@@ -7,7 +7,7 @@ from scipy.optimize import brentq
 
 from tsidedu.control import pd_gravity
 from tsidedu.grading.checks import check_value
-from tsidedu.lyapunov import pd_lyapunov
+from tsidedu.lyapunov import pd_lyapunov, pendulum_energy
 from tsidedu.sim import simulate
 from tsidedu.trajectory import quintic
 
@@ -52,6 +52,8 @@ def check_vdot(pd_vdot, robot, qa, qb, T, offset, Kp, Kd, tol=0.03, stride=5):
 def saddle_level(m, l, g, Kp):
     """V(theta*, 0) of the damped pendulum with the spring Kp (theta_d = 0) at its nearest other equilibrium theta*,
     the smallest positive root of Kp theta + m g l sin(theta) (Kp <= 0.2 m g l: theta* in [pi, 3 pi / 2))."""
-    k = Kp / (m * g * l)
-    theta = np.pi if k == 0 else brentq(lambda th: k * th + np.sin(th), np.pi, 1.5 * np.pi, xtol=1e-14)
-    return m * g * l * (1.0 - np.cos(theta)) + 0.5 * Kp * theta**2
+    if Kp == 0:
+        theta = np.pi
+    else:
+        theta = brentq(lambda th: Kp * th + m * g * l * np.sin(th), np.pi, 1.5 * np.pi, xtol=1e-14)
+    return pendulum_energy(theta, 0.0, m, l, g, Kp=Kp)
