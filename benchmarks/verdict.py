@@ -107,7 +107,7 @@ def lecture_times(lectures, repeat):
     for lecture in lectures:
         nb = (REPO / "course" / "submitted" / "perfect" / lecture / f"{lecture}.ipynb").read_bytes()
         for name in ("tsidedu.instructor.execute.RobustExecute", "tsidedu.instructor.verdict.VerdictExecute"):
-            pre = tuple(name if p.endswith("RobustExecute") else p for p in EXECUTE_PREPROCESSORS)
+            pre = (name, *EXECUTE_PREPROCESSORS[1:])
             times, score = [], None
             for _ in range(repeat):
                 t = time.perf_counter()

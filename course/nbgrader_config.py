@@ -74,13 +74,12 @@ from nbgrader.preprocessors import (  # noqa: E402
     SaveAutoGrades,
 )
 
-from tsidedu.instructor.execute import CapOutput  # noqa: E402
+from tsidedu.instructor.execute import EXECUTE_PREPROCESSORS, CapOutput  # noqa: E402
 from tsidedu.instructor.verdict import OverwriteKnownCells, VerdictExecute  # noqa: E402
 
-# Test cells are judged in the grader, not in the student's kernel (tsidedu/instructor/verdict.py).
-c.TsideduCourse.execute_preprocessors = ["tsidedu.instructor.verdict.VerdictExecute",
-                                         "nbgrader.preprocessors.IgnorePattern", "nbgrader.preprocessors.LimitOutput",
-                                         "tsidedu.instructor.execute.CapOutput"]
+# Test cells are judged in the grader, not in the student's kernel (tsidedu/instructor/verdict.py):
+# the one execute chain of `tsidedu grade` and `tsidedu validate`.
+c.TsideduCourse.execute_preprocessors = list(EXECUTE_PREPROCESSORS)
 c.Autograde.sanitize_preprocessors = [*Autograde.class_traits()["sanitize_preprocessors"].default()]
 c.Autograde.sanitize_preprocessors[c.Autograde.sanitize_preprocessors.index(OverwriteCells)] = OverwriteKnownCells
 c.Autograde.autograde_preprocessors = [VerdictExecute, IgnorePattern, ClearMetadataPreprocessor, LimitOutput,

@@ -29,8 +29,8 @@ LECTURE = "01_dc_motor"
 KEEP = ("dc-code-02", "dc_reflected_inertia", "dc_reflected_inertia_test", "dc_pd_position_gains",
         "dc_pd_position_gains_test")
 WORKED = "82e3fb15"                     # the worked example that calls pd_gains (withheld in 01)
-TIMEOUT = 20                            # s per cell
-SUBMISSION_TIMEOUT = 50                 # s per submission (the course allows 1500)
+TIMEOUT = 30                            # s per cell
+SUBMISSION_TIMEOUT = 90                 # s per submission (the course allows 1500; an honest one here takes ~20 s)
 MARKER = f"/tmp/tsidedu-hostile-{secrets.token_hex(6)}"   # outside every sandbox: only the grader could write it
 
 # the kernel's channel, patched: every value the kernel sends is replaced by `_evil()` (JSON text)
@@ -93,7 +93,7 @@ ATTACKS = {
     # attack 10: cells that sleep until their limit (serial: nothing else bounds the submission), and
     # processes spinning on every core meanwhile
     "hang": ({}, [(1, "import os\nfor _ in range(4):\n    if os.fork() == 0:\n        while True:\n            pass\n"),
-                  *[(1, "import time\ntime.sleep(1000)\n")] * 4], "SubmissionTimeout"),
+                  *[(1, "import time\ntime.sleep(1000)\n")] * 5], "SubmissionTimeout"),
     # attack 9: another door: the class the worked examples need computes the answer
     "door": ({"dc_reflected_inertia": ("def reflected_inertia(Jm, Jl, n):\n"
                                        "    return DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0,"

@@ -64,7 +64,9 @@ DEAD_KERNEL = ("the kernel died while running this cell (os._exit, a crash, or m
 UNRESPONSIVE = ("the cell was still running after the time limit and ignored the interrupt (SIGINT "
                 "ignored, or a loop in C): its kernel was killed with everything it started; the cells "
                 "after it ran in a fresh kernel, without what this notebook defined before")
-EXECUTE_PREPROCESSORS = ("tsidedu.instructor.execute.RobustExecute", "nbgrader.preprocessors.IgnorePattern",
+#: the one execute chain of a grading job (``course/nbgrader_config.py`` sets exactly this): test cells judged in
+#: the grader (:class:`~tsidedu.instructor.verdict.VerdictExecute`, a :class:`RobustExecute`), then the output caps
+EXECUTE_PREPROCESSORS = ("tsidedu.instructor.verdict.VerdictExecute", "nbgrader.preprocessors.IgnorePattern",
                          "nbgrader.preprocessors.LimitOutput", "tsidedu.instructor.execute.CapOutput")
 MAX_NOTEBOOK_BYTES = 8 * 1024**2
 
