@@ -306,6 +306,83 @@ def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, mon
     (SHOTS / f"demo-{name}-plots.png").write_bytes(result.files["png"].read_bytes())   # for docs/img
 
 
+VIEWPORTS = {"laptop": (1280, 800), "projector": (1920, 1080), "phone": (390, 844)}
+
+
+@pytest.fixture(scope="module")
+def recording_2r(tmp_path_factory):
+    """The 2R demo's recording and the same scene without arms and paths (files, and the result)."""
+    out = tmp_path_factory.mktemp("recording-2r")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TSIDEDU_HEADLESS", "1")
+        result = demos.demo("2r-computed-torque", out=out)
+    blank = result.viewer.replay()
+    blank.clear()
+    return result, blank.save_html(out / "empty.html")
+
+
+def _swatches(page):
+    """(r, g, b) of each legend swatch, as the page computes its CSS colour."""
+    return [tuple(int(x) for x in re.findall(r"\d+", c)[:3]) for c in page.locator(".tsidedu-legend .swatch")
+            .evaluate_all("els => els.map(e => getComputedStyle(e).backgroundColor)")]
+
+
+@pytest.mark.parametrize("viewport", sorted(VIEWPORTS))
+def test_a_recording_fits_each_screen(context, recording_2r, viewport):
+    """At 1280 x 800, 1920 x 1080 and 390 x 844: no horizontal scroll, the whole motion (arms and
+    tip paths at three instants) inside the view, a play/pause button >= 32 px; at 1080p each tip
+    path is >= 3 px wide and drawn in its legend swatch's colour."""
+    from scipy import ndimage
+
+    result, empty_html = recording_2r
+    width, height = VIEWPORTS[viewport]
+    page = _page(context, ("file://",))
+    page.set_viewport_size({"width": width, "height": height})
+    page.goto(empty_html.as_uri())
+    page.wait_for_selector("canvas", state="attached")
+    empty = _shoot(page, f"empty-2r-{viewport}", lambda p: True)
+    page.goto(result.files["html"].as_uri())
+    page.wait_for_selector("canvas", state="attached")
+    assert page.evaluate("() => document.documentElement.scrollWidth") <= width
+    box = page.locator("#tsidedu-play").bounding_box()
+    assert box and min(box["width"], box["height"]) >= 32 and box["x"] >= 0 and box["y"] + box["height"] <= height
+    duration = float(next(iter(result.logs.values())).t[-1])
+    swept = np.zeros((height, width), dtype=bool)
+    for k, t in enumerate((0.0, 0.5 * duration, duration)):
+        page.evaluate(_SEEK, t)
+        shot = _shoot(page, f"recording-2r-{viewport}-{k}", lambda p: _changed(p, empty).sum() > 500)
+        swept |= _changed(shot, empty)
+    ys, xs = np.nonzero(swept)
+    inside = (xs.min(), ys.min(), width - 1 - xs.max(), height - 1 - ys.max())
+    print(f"{viewport}: the motion spans x {xs.min()}-{xs.max()} of {width}, y {ys.min()}-{ys.max()} of {height}")
+    assert min(inside) >= 2, f"{viewport}: the motion touches the border {inside} (see {shot})"
+    if viewport == "projector":
+        for path in ("/meshcat/tsidedu/robot", "/meshcat/tsidedu/tip", "/meshcat/tsidedu/ghosts",
+                     "/meshcat/tsidedu/targets"):
+            page.evaluate(_VISIBLE, [path, False])
+        page.wait_for_timeout(700)
+        shot = SHOTS / "recording-2r-paths-1080p.png"
+        page.screenshot(path=str(shot))
+        paths = _changed(shot, empty)
+        core = ndimage.binary_erosion(paths, structure=ndimage.generate_binary_structure(2, 1))
+        print(f"tip paths: {paths.sum()} pixels, {core.sum()} left after a 1-px erosion")
+        assert core.sum() >= 0.2 * paths.sum() > 0, f"the tip paths are thinner than 3 px (see {shot})"
+        names = ["actual", *(f"ghost{k}" for k in range(1, len(result.logs))), "reference"]
+        for name, color in zip(names, _swatches(page), strict=True):       # one path at a time
+            for other in names:
+                page.evaluate(_VISIBLE, [f"/meshcat/tsidedu/paths/{other}", other == name])
+            page.wait_for_timeout(500)
+            shot = SHOTS / f"recording-2r-path-{name}.png"
+            page.screenshot(path=str(shot))
+            drawn = _changed(shot, empty)
+            colours, counts = np.unique(np.asarray(Image.open(shot).convert("RGB"))[drawn], axis=0, return_counts=True)
+            most = colours[counts.argmax()].astype(int)                # the tube's inside (its edges are blended)
+            print(f"path {name}: {drawn.sum()} pixels, most in {most} (legend {color})")
+            assert drawn.sum() > 300 and np.abs(most - color).max() <= 8, (name, most, color, str(shot))
+    assert page.blocked == []
+    page.close()
+
+
 # ---------------------------------------------------------------- (c) JupyterLab
 NOTEBOOK_CELLS = [
     "import numpy as np\nfrom tsidedu import viz\nfrom tsidedu.robots import Planar2R\n"

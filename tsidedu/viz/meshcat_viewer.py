@@ -41,12 +41,15 @@ from .scene import (
     has_meshes,
     pad3,
     transform,
+    tube,
     up_rotation,
 )
 from .server import get_server, headless, meshcat_package
 
 __all__ = ["viewer", "Viewer", "NullViewer", "CAMERA_PRESETS"]
 
+#: radius of a drawn tip path, a share of the arm's reach (>= 3 px when the motion fills a 1080p screen)
+PATH_RADIUS = 0.004
 AXES_LENGTH = 0.5                       # meshcat's world axes helper (three.js AxesHelper(0.5))
 
 
@@ -91,6 +94,7 @@ class Viewer:
         self.live = window is None
         self._animation = None
         self.title, self.caption, self.legend = None, None, []
+        self.marks = {}                 # target frames shown: origin and axis tips, framed with the motion
         self.q = q0
         self.failed_meshes = []
         self.view = self.server.claim(getattr(robot, "name", type(robot).__name__)) if self.live else None
@@ -205,8 +209,9 @@ class Viewer:
                     at[node].set_transform(T)
         self._set_poses(self._frame_poses(frames, ghosts, 0))      # a page opened later starts here
         self._animation = anim
-        self.legend = [(label or "actual", CONTROLLER_COLORS[j % len(CONTROLLER_COLORS)], j > 0)
-                       for j, label in enumerate(logs)]
+        arm = "tip path (the arm in its own colours)" if isinstance(self.parts[0], Meshes) else "arm and tip path"
+        self.legend = [(label or "actual", CONTROLLER_COLORS[j % len(CONTROLLER_COLORS)],
+                        "ghost arm and tip path" if j else arm) for j, label in enumerate(logs)]
         if path:
             for j, one in enumerate(logs.values()):
                 tips = [chain(self.robot, q)[-1] for q in np.asarray(one.q)]
@@ -234,7 +239,7 @@ class Viewer:
         ghosts = []
         for k in range(1, count + 1):
             ghost = Skeleton(self.robot, self.q, CONTROLLER_COLORS[k % len(CONTROLLER_COLORS)],
-                              node=f"{ROOT}/ghosts/{k}", opacity=0.55)
+                             node=f"{ROOT}/ghosts/{k}", opacity=0.55, thickness=0.7)   # inside the arm where they meet
             ghost.load(self.vis)
             ghosts.append(ghost)
         return ghosts
@@ -254,9 +259,9 @@ class Viewer:
         if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2:
             raise ValueError(f"points must be a finite N x 2 or N x 3 array with N >= 2, got shape {pts.shape}")
         color = COLORS.get(name, COLORS["reference"]) if color is None else color
-        self.vis[f"{ROOT}/paths/{name}"].set_object(
-            mg.Line(mg.PointsGeometry(pad3(pts).T.astype(np.float32)),
-                    mg.LineBasicMaterial(color=color, linewidth=3)))
+        vertices, faces = tube(pad3(pts), PATH_RADIUS * self._skeleton.reach)
+        self.vis[f"{ROOT}/paths/{name}"].set_object(      # unlit: drawn in the legend's colour
+            mg.TriangularMeshGeometry(vertices, faces), mg.MeshBasicMaterial(color=color))
 
     def show_frame(self, pose, name="target", scale=None):
         """Draw a target frame: ``pose`` is a 4 x 4 transform or a 2/3-vector position."""
@@ -272,6 +277,7 @@ class Viewer:
         node["ball"].set_object(mg.Sphere(0.15 * scale),
                                 mg.MeshPhongMaterial(color=COLORS["target"], opacity=0.6, transparent=True))
         node.set_transform(T)
+        self.marks[name] = (T[:3, :3] @ (scale * np.vstack([np.zeros(3), np.eye(3)])).T).T + T[:3, 3]
 
     def show_wall(self, wall, name="wall", size=None):
         """Draw a :class:`tsidedu.sim.SpringWall` (a line for the 2R, a plane for the 6R) as a thin slab."""
@@ -323,7 +329,7 @@ class Viewer:
 
     def frame(self, qs, points=None, preset=None, fill=0.85):
         """Fit the camera to the swept volume of configurations ``qs`` (N x nq; every joint
-        origin and tip) and extra ``points`` (robot coordinates): the box of all of them is
+        origin and tip), the target frames shown and extra ``points`` (robot coordinates): the box of all of them is
         centred and the eye moved along the ``preset`` direction until the farthest point
         reaches ``fill`` of the half-frame (the taller of width and height, a 4:3 viewport).
         A recording (:meth:`html`) also carries the distances for narrower viewports, down to a
@@ -332,7 +338,7 @@ class Viewer:
         qs = np.atleast_2d(as_array(qs, "qs"))
         if qs.shape[1] != self.robot.nq:
             raise ValueError(f"qs must hold configurations of {self.robot.nq} joints, got shape {qs.shape}")
-        pts = np.vstack([chain(self.robot, q) for q in qs]
+        pts = np.vstack([chain(self.robot, q) for q in qs] + list(self.marks.values())
                         + ([] if points is None else [pad3(np.atleast_2d(_coordinates(points, "points")))]))
         centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         self.set_camera(preset, target=centre, distance=1.0)
@@ -377,6 +383,7 @@ class Viewer:
     def clear(self):
         """Remove everything this viewer drew."""
         self.vis[ROOT].delete()
+        self.marks = {}
 
 
 def _camera_coordinates(eye):

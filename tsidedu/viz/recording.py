@@ -33,6 +33,7 @@ html, body { margin: 0; overflow: hidden; }
 #tsidedu-play { position: absolute; left: 12px; bottom: 12px; z-index: 10; min-width: 48px; height: 48px;
   padding: 0 16px; font: bold 20px sans-serif; border: 0; border-radius: 24px; color: #fff;
   background: rgba(0,0,0,0.7); cursor: pointer; }
+@media (max-width: 700px) { #tsidedu-header { top: 36px; } }
 .dg.main .close-button { height: 32px !important; line-height: 32px !important; font-size: 16px !important; }
 """
 
@@ -93,7 +94,7 @@ def replay_order(commands):
 def page(static_html, title=None, caption=None, legend=(), reference_color=None, camera=None):
     """The recording: meshcat's page with its commands replayed in order (:func:`replay_order`),
     ``title`` (also the page's <title>), ``caption``, one ``legend`` swatch per ``(label, colour,
-    ghost)`` and one for the reference tip path (``reference_color``), a play/pause button, and
+    what is drawn in it)`` and one for the reference tip path (``reference_color``), a play/pause button, and
     ``camera`` = ``[(aspect, eye), ...]`` (meshcat's y-up camera coordinates) from the widest
     aspect down: the page takes the eye of the narrowest aspect that is still >= its own.
     """
@@ -119,8 +120,7 @@ def _header(name, caption, legend, reference_color):
     rows = [f"<div class='title'>{name}</div>"]
     if caption:
         rows.append(f"<div style='max-width:46em'>{escape(caption)}</div>")
-    for label, color, ghost in legend:
-        kind = "ghost arm and tip path" if ghost else "arm and tip path"
+    for label, color, kind in legend:
         rows.append(f"<div class='tsidedu-legend'><span class='swatch' style='background:#{color:06x}'></span>"
                     f"{escape(label)} <span style='color:#555'>({kind})</span></div>")
     if legend and reference_color is not None:

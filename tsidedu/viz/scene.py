@@ -20,9 +20,10 @@ from .server import meshcat_package
 __all__ = ["RecordingWindow", "ROOT", "COLORS", "CONTROLLER_COLORS"]
 
 ROOT = "tsidedu"
-COLORS = {"link": 0x4C72B0, "joint": 0x333333, "tip": 0xD62728, "skeleton_fallback": 0xFF8C00,
+COLORS = {"link": 0x1F77B4, "joint": 0x333333, "tip": 0xD62728, "skeleton_fallback": 0xFF8C00,
           "reference": 0x555555, "actual": 0x1F77B4, "target": 0x9467BD, "wall": 0x8C8C8C}
-#: one colour per controller of a comparison, matplotlib's C0, C1, ... (the plots use the same)
+#: one colour per controller of a comparison, matplotlib's C0, C1, ... (the plots use the same);
+#: the first drives the arm, whose links are C0 too
 CONTROLLER_COLORS = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0x9467BD, 0x8C564B, 0xE377C2)
 
 
@@ -91,6 +92,34 @@ def frame_from_axis(axis, column):
     return np.column_stack(cols)
 
 
+def tube(points, radius, sides=8):
+    """A tube of ``radius`` along the polyline ``points`` (N x 3): (vertices 8N x 3, triangles 16(N-1) x 3).
+
+    Browsers draw WebGL lines 1 px wide whatever their width, too thin for a lecture hall: a
+    path is drawn as this mesh instead. Each point gets a ring of ``sides`` vertices in the plane
+    normal to the path there (the frame carried along the path, so the tube does not twist).
+    """
+    pts = np.asarray(points, dtype=float)
+    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-12]
+    pts = pts[keep] if keep.sum() >= 2 else pts[[0, -1]]
+    tangents = np.gradient(pts, axis=0)
+    tangents /= np.maximum(np.linalg.norm(tangents, axis=1, keepdims=True), 1e-12)
+    normal = frame_from_axis(tangents[0], 0)[:, 1]
+    angles = 2 * np.pi * np.arange(sides) / sides
+    rings = []
+    for t in tangents:
+        normal = normal - (normal @ t) * t
+        normal = normal / np.linalg.norm(normal) if np.linalg.norm(normal) > 1e-9 else frame_from_axis(t, 0)[:, 1]
+        binormal = np.cross(t, normal)
+        rings.append(np.outer(np.cos(angles), normal) + np.outer(np.sin(angles), binormal))
+    vertices = (pts[:, None, :] + radius * np.array(rings)).reshape(-1, 3)
+    k = np.arange(len(pts) - 1)[:, None] * sides
+    j = np.arange(sides)[None, :]
+    a, b = k + j, k + (j + 1) % sides
+    faces = np.concatenate([np.stack([a, b, a + sides], -1), np.stack([b, b + sides, a + sides], -1)], axis=1)
+    return vertices, faces.reshape(-1, 3)
+
+
 def up_rotation(robot):
     """Rotation from robot coordinates to meshcat's world, taking -gravity to +z.
 
@@ -117,10 +146,12 @@ def chain(robot, q):
 
 class Skeleton:
     """Links as cylinders between consecutive points of ``robot.joint_positions``, joints as
-    spheres (any robot); ``node`` is where it hangs in the scene, ``opacity`` < 1 for a ghost arm."""
+    spheres (any robot); ``node`` is where it hangs in the scene, ``opacity`` < 1 and
+    ``thickness`` < 1 for a ghost arm (thinner, so it never shares a surface with the arm)."""
 
-    def __init__(self, robot, q, color, node=f"{ROOT}/robot", opacity=1.0):
+    def __init__(self, robot, q, color, node=f"{ROOT}/robot", opacity=1.0, thickness=1.0):
         self.robot, self.color, self.node, self.opacity = robot, color, node, opacity
+        self.thickness = thickness
         points = chain(robot, q)
         self.segments = [(i - 1, i) for i in range(1, len(points))
                          if np.linalg.norm(points[i] - points[i - 1]) > 1e-9]
@@ -131,7 +162,7 @@ class Skeleton:
     def load(self, vis):
         import meshcat.geometry as mg
 
-        radius = 0.025 * self.reach
+        radius = 0.025 * self.thickness * self.reach
         ghost = {"opacity": self.opacity, "transparent": True} if self.opacity < 1 else {}
         link = mg.MeshPhongMaterial(color=self.color, **ghost)
         joint = mg.MeshPhongMaterial(color=COLORS["joint"] if not ghost else self.color, **ghost)
