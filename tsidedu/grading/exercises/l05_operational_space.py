@@ -165,3 +165,18 @@ def check_avoidance(repulsive_force, centre, radius, start, goal, rho0, eta, T=4
                           f"with centre={centre}, radius={radius}, rho0={rho0}, eta={eta}: is the force pushing away?")
     check_value(np.linalg.norm(tip[-1] - goal), 0.0, atol=5e-3, units="m",
                 label=f"distance from the goal {goal} after {T:g} s")
+
+
+def reference_orientation_error(R, R_ref):
+    """The rotation vector of R_ref R^T (scipy's Rotation): e_o with R_ref R^T = exp([e_o]x)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(R_ref, dtype=float) @ np.asarray(R, dtype=float).T).as_rotvec()
+
+
+def turned(R, angle, axis):
+    """R turned by ``angle`` (rad) about the world ``axis``: the reference of an orientation task."""
+    from scipy.spatial.transform import Rotation
+
+    axis = np.asarray(axis, dtype=float)
+    return Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix() @ R
