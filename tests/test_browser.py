@@ -258,6 +258,19 @@ def _arms(result):
         [f"/meshcat/tsidedu/ghosts/{k}"] for k in range(1, len(result.logs))]
 
 
+def _open_recording(context, html, empty_html, size, empty_name):
+    """A file:// page (network blocked) at ``size`` on the recording ``html``, and a screenshot of
+    ``empty_html`` (the same scene without arms and paths) taken in it first."""
+    page = _page(context, ("file://",))
+    page.set_viewport_size({"width": size[0], "height": size[1]})
+    page.goto(empty_html.as_uri())
+    page.wait_for_selector("canvas", state="attached")
+    empty = _shoot(page, empty_name, lambda p: True)
+    page.goto(html.as_uri())
+    page.wait_for_selector("canvas", state="attached")
+    return page, empty
+
+
 @pytest.mark.parametrize("name", sorted(demos.DEMOS))
 def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, monkeypatch, name):
     """Offline from file://, the arms (with their tip paths) fill >= 1/3 of a 1280 x 720 frame in
@@ -267,13 +280,8 @@ def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, mon
     blank = result.viewer.replay()                              # the demo's scene and camera,
     blank.clear()                                                # without the arm
     empty_html = blank.save_html(tmp_path / "empty.html")
-    page = _page(context, ("file://",))
-    page.set_viewport_size({"width": REC_WIDTH, "height": REC_HEIGHT})
-    page.goto(empty_html.as_uri())
-    page.wait_for_selector("canvas", state="attached")
-    empty = _shoot(page, f"empty-{name}", lambda p: True)
-    page.goto(result.files["html"].as_uri())
-    page.wait_for_selector("canvas", state="attached")
+    page, empty = _open_recording(context, result.files["html"], empty_html, (REC_WIDTH, REC_HEIGHT),
+                                  f"empty-{name}")
     assert page.title() == f"tsidedu demo {name}"
     legend = page.locator(".tsidedu-legend")
     assert legend.count() == len(result.logs) + 1
@@ -336,13 +344,7 @@ def test_a_recording_fits_each_screen(context, recording_2r, viewport):
 
     result, empty_html = recording_2r
     width, height = VIEWPORTS[viewport]
-    page = _page(context, ("file://",))
-    page.set_viewport_size({"width": width, "height": height})
-    page.goto(empty_html.as_uri())
-    page.wait_for_selector("canvas", state="attached")
-    empty = _shoot(page, f"empty-2r-{viewport}", lambda p: True)
-    page.goto(result.files["html"].as_uri())
-    page.wait_for_selector("canvas", state="attached")
+    page, empty = _open_recording(context, result.files["html"], empty_html, (width, height), f"empty-2r-{viewport}")
     assert page.evaluate("() => document.documentElement.scrollWidth") <= width
     box = page.locator("#tsidedu-play").bounding_box()
     assert box and min(box["width"], box["height"]) >= 32 and box["x"] >= 0 and box["y"] + box["height"] <= height
