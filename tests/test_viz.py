@@ -463,3 +463,17 @@ def test_every_subcommand_help_lists_its_choices_and_defaults(command, capsys):
     if command == "demo":                      # a demo summary holds "10 % mass": argparse must not format it
         assert all(name in text for name in demos.DEMOS) and "default: 2r-computed-torque" in text
         assert "10 % / 5 % model error" in " ".join(text.split())
+
+
+def test_a_slider_cell_shows_its_viewer_once(monkeypatch, arm2r):
+    """A panel embeds its viewer's live view; the viewer's own show() then says so instead of a
+    second iframe of the same scene (``display(panel, view.show())`` in a lecture's slider cell)."""
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    monkeypatch.delenv("TSIDEDU_HEADLESS", raising=False)
+    v = Viewer(arm2r, window=RecordingWindow())
+    v.view = "http://127.0.0.1:7000/tsidedu/view/1"                 # as a viewer on a server has
+    assert "<iframe" in v.show().data                                # alone: the view
+    panel = viz.gain_sliders(lambda wn: _log(arm2r, T=0.1), v, wn=(20.0, 1.0, 100.0))
+    frames = [c.value.count("<iframe") for c in panel.widget.children[0].children if hasattr(c, "value")
+              and isinstance(c.value, str)]
+    assert sum(frames) == 1 and "<iframe" not in v.show().data and "slider panel" in v.show().data

@@ -95,6 +95,7 @@ class Viewer:
         self._animation = None
         self.title, self.caption, self.legend = None, None, []
         self.marks = {}                 # target frames shown: origin and axis tips, framed with the motion
+        self.in_panel = False           # a slider panel shows the live view (widgets.GainSliders)
         self.q = q0
         self.failed_meshes = []
         self.view = self.server.claim(getattr(robot, "name", type(robot).__name__)) if self.live else None
@@ -370,10 +371,15 @@ class Viewer:
         return path
 
     def show(self, height=400):
-        """The live viewer as a notebook cell output (an iframe on the server's page)."""
+        """The live viewer as a notebook cell output (an iframe on the server's page); once a
+        slider panel (:func:`tsidedu.viz.gain_sliders`) shows it, a line saying so instead of a
+        second view of the same scene."""
         from IPython.display import HTML
 
-        return HTML(self._repr_html_(as_positive(height, "height")))
+        height = as_positive(height, "height")
+        if self.in_panel:
+            return HTML("<p><em>The 3-D view of this viewer is in its slider panel.</em></p>")
+        return HTML(self._repr_html_(height))
 
     def _repr_html_(self, height=400):
         return (f'<div style="height: {int(height)}px; width: 100%; resize: both; overflow: hidden">'

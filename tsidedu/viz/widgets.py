@@ -67,8 +67,9 @@ class GainSliders:
         self.status = w.HTML(layout=w.Layout(width=SLIDER_WIDTH))
         self.output = w.Output(layout=w.Layout(flex="1 1 auto", max_height=PANEL_HEIGHT, overflow="auto"))
         column = [*self.sliders.values(), self.status]
-        if getattr(viewer, "url", None):            # the live 3-D view under the sliders
+        if getattr(viewer, "url", None):            # the live 3-D view under the sliders, shown only there
             column.append(w.HTML(viewer._repr_html_(height=VIEW_HEIGHT)))
+            viewer.in_panel = True
         controls = w.VBox(column, layout=w.Layout(width=SLIDER_WIDTH, flex="0 0 auto"))
         self.widget = w.HBox([controls, self.output], layout=w.Layout(max_height=PANEL_HEIGHT,
                                                                         align_items="flex-start"))
