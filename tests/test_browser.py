@@ -399,9 +399,9 @@ NOTEBOOK_CELLS = [
 ]
 
 
-def _notebook(path):
+def _notebook(path, sources=NOTEBOOK_CELLS):
     cells = [{"cell_type": "code", "execution_count": None, "id": f"c{k}", "metadata": {}, "outputs": [],
-              "source": src} for k, src in enumerate(NOTEBOOK_CELLS)]
+              "source": src} for k, src in enumerate(sources)]
     nb = {"cells": cells, "nbformat": 4, "nbformat_minor": 5,
           "metadata": {"kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
                                       "name": "python3"}}}
@@ -415,14 +415,18 @@ def _free_port():
 
 
 @contextlib.contextmanager
-def _jupyterlab(tmp_path):
-    """JupyterLab on 127.0.0.1, a free port and a token, in a temporary root with the notebook;
-    on exit its sessions (kernels) are deleted and the server is stopped."""
+def _jupyterlab(tmp_path, sources=NOTEBOOK_CELLS, prefix=None):
+    """JupyterLab on 127.0.0.1, a free port and a token, in a temporary root with the notebook of
+    ``sources``; with ``prefix`` (``/user/NAME/``) it serves under that base URL and its kernels
+    see ``JUPYTERHUB_SERVICE_PREFIX``, as a JupyterHub user's server does. On exit its sessions
+    (kernels) are deleted and the server is stopped."""
     root = tmp_path / "course"
     root.mkdir()
-    _notebook(root / "lecture.ipynb")
+    _notebook(root / "lecture.ipynb", sources)
     port, token = _free_port(), secrets.token_hex(16)
     env = {k: v for k, v in os.environ.items() if k not in ("TSIDEDU_HEADLESS", "NBGRADER_EXECUTION")}
+    if prefix:
+        env["JUPYTERHUB_SERVICE_PREFIX"] = prefix
     for name in ("CONFIG", "DATA", "RUNTIME"):
         env[f"JUPYTER_{name}_DIR"] = str(tmp_path / name.lower())
     labconfig = tmp_path / "config" / "labconfig"                    # no "Jupyter news?" pop-up
@@ -435,9 +439,10 @@ def _jupyterlab(tmp_path):
          f"--port={port}", "--port-retries=0", f"--IdentityProvider.token={token}",
          f"--ServerApp.root_dir={root}", "--LabApp.expose_app_in_browser=True", "--LabApp.news_url=None",
          "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]
+        + ([f"--ServerApp.base_url={prefix}"] if prefix else [])
         + (["--allow-root"] if os.geteuid() == 0 else []),                # CI containers run as root
         env=env, stdout=log, stderr=subprocess.STDOUT)
-    base = f"http://127.0.0.1:{port}"
+    base = f"http://127.0.0.1:{port}{(prefix or '/').rstrip('/')}"
     try:
         deadline = time.monotonic() + 90
         while True:
@@ -512,6 +517,37 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
         assert page.blocked == []
         page.close()
     assert _gone(pid), f"the kernel's meshcat server (pid {pid}) outlived its kernel"
+
+
+def test_behind_a_hub_the_viewer_is_a_path_under_the_labs_own_address(context, tmp_path):
+    """A lab under ``/user/student/`` whose kernel sees ``JUPYTERHUB_SERVICE_PREFIX`` (a JupyterHub
+    user's server): the viewer's iframe is ``/user/student/proxy/PORT/...`` (jupyter-server-proxy), not
+    127.0.0.1:PORT, and the 2R renders through it (its red tip in the scene)."""
+    cells = ["from tsidedu import viz\nfrom tsidedu.robots import Planar2R\nv = viz.viewer(Planar2R())\n"
+             "v.display([0.9, -0.7])\nv", "print('notebook' + ' done')"]
+    with _jupyterlab(tmp_path, cells, prefix="/user/student/") as (base, token):
+        page = _page(context, ("http://127.0.0.1",))
+        page.set_viewport_size({"width": 1100, "height": 900})
+        page.goto(f"{base}/lab/tree/lecture.ipynb?token={token}")
+        page.wait_for_function(
+            "() => { const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;"
+            " const k = w && w.sessionContext && w.sessionContext.session && w.sessionContext.session.kernel;"
+            " return k && k.status === 'idle'; }", timeout=120_000)
+        page.evaluate("window.jupyterapp.commands.execute('notebook:run-all-cells')")
+        page.get_by_text("notebook done").wait_for(timeout=120_000)
+        iframe = page.locator("iframe.tsidedu-meshcat")
+        src = iframe.get_attribute("src")
+        assert re.fullmatch(r"/user/student/proxy/\d+/tsidedu/view/1", src), src
+        page.frame_locator("iframe.tsidedu-meshcat").frame_locator("iframe").locator("canvas").wait_for()
+        shot = SHOTS / "jupyterhub-prefix-meshcat-iframe.png"
+        for _ in range(8):                                               # WebGL's first frames
+            page.wait_for_timeout(1500)
+            iframe.screenshot(path=str(shot))
+            if _red_pixels(shot) >= 8:
+                break
+        assert _red_pixels(shot) >= 8, f"the 2R's red tip is not shown through the proxy (see {shot})"
+        assert page.blocked == []
+        page.close()
 
 
 def _notebook_arm_share(page, iframe, duration=1.0):

@@ -280,7 +280,7 @@ def test_each_viewer_has_its_own_page_which_knows_when_it_was_replaced(arm2r):
         assert requests.get(f"{base}/tsidedu/owner", timeout=10).json() == {"view": 2, "shows": "planar2r"}
         page = requests.get(first.url, timeout=10)
         assert page.status_code == 200 and "const view = 1, shows = \"Planar2R\";" in page.text
-        assert '<iframe src="../../static/"' in page.text            # the scene (a relative path, also behind a proxy)
+        assert '<iframe src="../scene"' in page.text                 # the scene (a relative path, also behind a proxy)
         assert requests.get(f"{base}/tsidedu/view/3", timeout=10).status_code == 404
         with pytest.raises(ValueError, match="label must be a non-empty name"):
             first.server.claim("")

@@ -134,7 +134,7 @@ class MeshcatServer:
         socket = self.visualizer.window.zmq_socket
         socket.send_multipart([b"claim", label.encode()])
         view = int(socket.recv())
-        return f"{self.url.rsplit('/static/', 1)[0]}/tsidedu/view/{view}"
+        return f"{page_root(self.url)}tsidedu/view/{view}"
 
     def close(self):
         """Stop the server process (idempotent)."""
@@ -150,6 +150,25 @@ class MeshcatServer:
 
     def __repr__(self):
         return f"MeshcatServer(url={self.url!r}, pid={self.pid}, alive={self.alive()})"
+
+
+def page_root(url, environ=None):
+    """Where the browser finds the server of ``url`` (``http://127.0.0.1:PORT/static/``): that
+    server, or, in a kernel of a JupyterHub user's server (``JUPYTERHUB_SERVICE_PREFIX`` set),
+    the path ``{prefix}proxy/PORT/`` under the lab's own address (jupyter-server-proxy), since
+    127.0.0.1 in the student's browser is the student's machine, not the hub's.
+
+    >>> page_root("http://127.0.0.1:7000/static/", {})
+    'http://127.0.0.1:7000/'
+    >>> page_root("http://127.0.0.1:7000/static/", {"JUPYTERHUB_SERVICE_PREFIX": "/user/ada/"})
+    '/user/ada/proxy/7000/'
+    """
+    environ = os.environ if environ is None else environ
+    server = url.rsplit("/static/", 1)[0]
+    prefix = environ.get("JUPYTERHUB_SERVICE_PREFIX", "")
+    if not prefix:
+        return server + "/"
+    return f"{prefix.rstrip('/')}/proxy/{server.rsplit(':', 1)[1]}/"
 
 
 def get_server(host="127.0.0.1"):
@@ -189,7 +208,7 @@ iframe { border: 0; width: 100%; height: 100%; }
 #tsidedu-play { position: absolute; left: 10px; bottom: 10px; min-width: 44px; height: 44px; padding: 0 14px;
   font: bold 18px sans-serif; border: 0; border-radius: 22px; color: #fff; background: rgba(0,0,0,0.7);
   cursor: pointer; display: none; }</style></head>
-<body><iframe src="../../static/" title="meshcat scene"></iframe><div class="tsidedu-replaced"></div>
+<body><iframe src="../scene" title="meshcat scene"></iframe><div class="tsidedu-replaced"></div>
 <button id="tsidedu-play" type="button" aria-label="play or pause the motion"></button>
 <script>
 const button = document.getElementById("tsidedu-play");
@@ -228,6 +247,22 @@ look();
 """
 
 
+#: meshcat's page, connected to the websocket under the page's own path (also behind a proxy such as
+#: jupyter-server-proxy's ``{base_url}proxy/PORT/``; meshcat's own page connects to the host's root)
+SCENE_PAGE = r"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1">
+<title>MeshCat</title><style>body { margin: 0; } #meshcat-pane { width: 100vw; height: 100vh; overflow: hidden; }
+</style></head>
+<body><div id="meshcat-pane"></div>
+<script src="../static/main.min.js"></script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+const root = location.pathname.replace(/tsidedu\/scene\/?$/, "");
+viewer.connect((location.protocol === "https:" ? "wss://" : "ws://") + location.host + root);
+</script></body></html>
+"""
+
+
 def paused(animation):
     """A packed meshcat ``set_animation`` command with ``play`` off (the motion waits at its first frame)."""
     import umsgpack
@@ -253,6 +288,7 @@ def main(argv=None):
             self.views = {}                       # view number -> what it shows
             app = super().make_app()
             app.add_handlers(r".*", [(r"/tsidedu/owner", OwnerHandler, {"bridge": self}),
+                                     (r"/tsidedu/scene", SceneHandler, {"bridge": self}),
                                      (r"/tsidedu/view/([0-9]+)", ViewHandler, {"bridge": self})])
             app.listen = functools.partial(app.listen, address=self.host)
             return app
@@ -287,6 +323,11 @@ def main(argv=None):
             views = self.bridge.views
             self.set_header("Cache-Control", "no-store")
             self.write({"view": len(views), "shows": views.get(len(views), "")})
+
+    class SceneHandler(OwnerHandler):
+        def get(self):
+            self.set_header("Cache-Control", "no-store")
+            self.write(SCENE_PAGE)
 
     class ViewHandler(OwnerHandler):
         def get(self, view):
