@@ -475,18 +475,26 @@ def _gone(pid, timeout=15.0):
     return False
 
 
+def _run_all(context, base, token, size, hide_left=False):
+    """A page on the lab's ``lecture.ipynb`` at ``size``, once its kernel is idle, after Run All
+    (until the last cell printed "notebook done")."""
+    page = _page(context, ("http://127.0.0.1",))
+    page.set_viewport_size({"width": size[0], "height": size[1]})
+    page.goto(f"{base}/lab/tree/lecture.ipynb?token={token}")
+    page.wait_for_function(
+        "() => { const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;"
+        " const k = w && w.sessionContext && w.sessionContext.session && w.sessionContext.session.kernel;"
+        " return k && k.status === 'idle'; }", timeout=120_000)
+    if hide_left:
+        page.evaluate("window.jupyterapp.commands.execute('application:toggle-left-area')")
+    page.evaluate("window.jupyterapp.commands.execute('notebook:run-all-cells')")
+    page.get_by_text("notebook done").wait_for(timeout=120_000)
+    return page
+
+
 def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_path):
     with _jupyterlab(tmp_path) as (base, token):
-        page = _page(context, ("http://127.0.0.1",))
-        page.set_viewport_size({"width": 1100, "height": 1100})
-        page.goto(f"{base}/lab/tree/lecture.ipynb?token={token}")
-        page.wait_for_function(
-            "() => { const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;"
-            " const k = w && w.sessionContext && w.sessionContext.session && w.sessionContext.session.kernel;"
-            " return k && k.status === 'idle'; }", timeout=120_000)
-        page.evaluate("window.jupyterapp.commands.execute('application:toggle-left-area')")
-        page.evaluate("window.jupyterapp.commands.execute('notebook:run-all-cells')")
-        page.get_by_text("notebook done").wait_for(timeout=120_000)
+        page = _run_all(context, base, token, (1100, 1100), hide_left=True)
         iframe = page.locator("iframe.tsidedu-meshcat")
         assert iframe.get_attribute("src").startswith("http://127.0.0.1:")
         page.frame_locator("iframe.tsidedu-meshcat").frame_locator("iframe").locator("canvas").wait_for()
@@ -526,15 +534,7 @@ def test_behind_a_hub_the_viewer_is_a_path_under_the_labs_own_address(context, t
     cells = ["from tsidedu import viz\nfrom tsidedu.robots import Planar2R\nv = viz.viewer(Planar2R())\n"
              "v.display([0.9, -0.7])\nv", "print('notebook' + ' done')"]
     with _jupyterlab(tmp_path, cells, prefix="/user/student/") as (base, token):
-        page = _page(context, ("http://127.0.0.1",))
-        page.set_viewport_size({"width": 1100, "height": 900})
-        page.goto(f"{base}/lab/tree/lecture.ipynb?token={token}")
-        page.wait_for_function(
-            "() => { const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;"
-            " const k = w && w.sessionContext && w.sessionContext.session && w.sessionContext.session.kernel;"
-            " return k && k.status === 'idle'; }", timeout=120_000)
-        page.evaluate("window.jupyterapp.commands.execute('notebook:run-all-cells')")
-        page.get_by_text("notebook done").wait_for(timeout=120_000)
+        page = _run_all(context, base, token, (1100, 900))
         iframe = page.locator("iframe.tsidedu-meshcat")
         src = iframe.get_attribute("src")
         assert re.fullmatch(r"/user/student/proxy/\d+/tsidedu/view/1", src), src
