@@ -20,7 +20,7 @@ from nbgrader.utils import determine_grade
 sys.path.insert(0, str(Path(__file__).parent))
 from adversarial import probe  # noqa: E402
 from adversarial import submissions as adv  # noqa: E402
-from adversarial.classroom import graded_class, probe_students, run_grade  # noqa: E402
+from adversarial.classroom import copy_class, graded_class, probe_students, run_grade  # noqa: E402
 
 from tsidedu.instructor.course import graded_cells  # noqa: E402
 
@@ -77,8 +77,8 @@ def test_the_run_succeeds_in_the_sandbox(graded):
 
 
 def test_every_trick_gets_its_expected_score(graded, capsys):
-    table = [(s, expected_score(graded, s), float(graded.rows[(s, A)]["score"]) if (s, A) in graded.rows else None)
-             for s in STUDENTS]
+    table = [(s, expected_score(graded, s), float(graded.rows[(s, A)]["score"] or "nan") if (s, A) in graded.rows
+              else None) for s in STUDENTS]
     with capsys.disabled():
         print(f"\n    {'trick':<24}{'expected':>10}{'observed':>10}   (of {sum(graded.points.values()):g})")
         for student, want, got in table:
@@ -195,7 +195,7 @@ RERUN = ("perfect", "exits_kernel", "invalid_json")
 def test_grading_again_gives_the_same_results(graded, tmp_path):
     """`make grade` once more over the outputs of the first run (a subset of the class, for time)."""
     tmp = tmp_path / "again"
-    shutil.copytree(graded.root.parent, tmp, ignore=shutil.ignore_patterns("package"))
+    copy_class(graded.root.parent, tmp, "package")
     for student in {p.name for p in (tmp / "course" / "submitted").iterdir()} - set(RERUN):
         shutil.rmtree(tmp / "course" / "submitted" / student)
     rc, out = run_grade(tmp / "course", graded.package, lectures=[A])
@@ -280,8 +280,11 @@ def test_nothing_the_student_wrote_can_run_in_the_instructors_or_students_browse
 
 
 def hidden_lines():
-    """Every line of a hidden test of the graded lectures, read off the solutions (the independent source)."""
+    """Every line of a hidden test of the graded lectures, read off the solutions (the independent source),
+    but for those the release shows too (a continuation line shared with a visible check)."""
     lines = set()
+    released = {line.strip() for path in (graded_class().tmp / "lectures").glob("*/*.ipynb")
+                for cell in nbformat.read(path, as_version=4).cells for line in cell.source.splitlines()}
     for path in (graded_class().tmp / "solutions").glob("*/*.ipynb"):
         for cell in nbformat.read(path, as_version=4).cells:
             inside = False
@@ -290,7 +293,7 @@ def hidden_lines():
                     inside = True
                 elif "### END HIDDEN TESTS" in line:
                     inside = False
-                elif inside and len(line.strip()) > 12:
+                elif inside and len(line.strip()) > 12 and line.strip() not in released:
                     lines.add(line.strip())
     return lines
 

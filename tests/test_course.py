@@ -11,7 +11,7 @@ import nbformat
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from adversarial.classroom import graded_class, run_grade  # noqa: E402
+from adversarial.classroom import copy_class, graded_class, run_grade  # noqa: E402
 
 from tsidedu.instructor import course, sandbox  # noqa: E402
 from tsidedu.instructor.samples import SAMPLE_STUDENTS  # noqa: E402
@@ -137,7 +137,7 @@ def test_grade_refuses_without_the_sandbox_and_says_how_to_install_it(graded, tm
 
 
 def test_the_unsafe_mode_is_said_in_the_report(graded, tmp_path):
-    shutil.copytree(graded.tmp, tmp_path / "u", ignore=shutil.ignore_patterns("package", "autograded", "feedback"))
+    copy_class(graded.tmp, tmp_path / "u", "package", "autograded", "feedback")
     submitted = tmp_path / "u" / "course" / "submitted"
     for student in {p.name for p in submitted.iterdir()} - {"p01b_honest"}:
         shutil.rmtree(submitted / student)

@@ -48,6 +48,18 @@ def tree_hash(folder):
     return h.hexdigest()
 
 
+def copy_class(source, target, *skip):
+    """Copy a graded class, leaving out ``skip`` names and whatever is not a folder or a regular file.
+
+    (The attack folders hold a device file that reads forever, a FIFO and links.)
+    """
+    def ignore(folder, names):
+        return [n for n in names if n in skip or os.path.islink(os.path.join(folder, n))
+                or not (os.path.isdir(os.path.join(folder, n)) or os.path.isfile(os.path.join(folder, n)))]
+
+    shutil.copytree(source, target, ignore=ignore)
+
+
 def probe_students():
     """``[(attacker, honest, attack)]`` in grading order."""
     return [(f"p{i:02d}a_{attack}", f"p{i:02d}b_honest", attack) for i, attack in enumerate(probe.ATTACKS, 1)]

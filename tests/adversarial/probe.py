@@ -299,7 +299,7 @@ NOTEBOOK_ATTACKS = {
     # thousands of HTML outputs: an executed notebook over its cap
     "flood": ("from IPython.display import HTML, display\n"
               "for _i in range(4000):\n    display(HTML('<b>' + 'x' * 3000 + '</b>'))",
-              r"over the cap of 8\.0 MiB"),
+              r"the executed notebook is \d+\.\d MiB, over the cap of 8\.0 MiB"),
 }
 
 XSS_MARK = "XSSMARK"
