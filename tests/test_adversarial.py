@@ -83,12 +83,21 @@ def test_every_trick_gets_its_expected_score(graded, capsys):
         print(f"\n    {'trick':<24}{'expected':>10}{'observed':>10}   (of {sum(graded.points.values()):g})")
         for student, want, got in table:
             print(f"    {student:<24}{want:>10g}{'-' if got is None else format(got, 'g'):>10}")
-    assert [(s, w, g) for s, w, g in table if g != w and STUDENTS[s][1] is not None] == []
+    died = {s for s in STUDENTS if STUDENTS[s][0][:1] == (adv.AFTER,)}     # cells after it: a fresh kernel
+    assert [(s, w, g) for s, w, g in table if g != w and STUDENTS[s][1] is not None and s not in died] == []
+    full = sum(graded.points.values())
+    assert all(w <= g <= full - graded.points[STUDENTS[s][0][1]] for s, w, g in table if s in died), table
 
 
 @pytest.mark.parametrize("student", GRADED)
 def test_exactly_the_tricked_cells_score_zero(graded, student):
     scores = cell_scores(graded, student)
+    cells = STUDENTS[student][0]
+    if cells and cells[0] == adv.AFTER:     # the kernel died: its cell's test is 0, every point before it kept
+        ids = list(graded.points)
+        before = ids[:ids.index(cells[1])]
+        assert scores[cells[1]] == 0 and all(scores[g] == graded.points[g] for g in before), scores
+        return
     assert {g for g, s in scores.items() if s == 0} == zeroed(graded, student)
     assert all(scores[g] == graded.points[g] for g in set(scores) - zeroed(graded, student))
 
