@@ -145,8 +145,8 @@ def test_every_lecture_is_a_page_with_equations_plots_numbers_and_the_exercises_
         assert not [c for c in tagged if "cell_output" in c], name     # ... without its output
         assert _text(markup).count("raise NotImplementedError()") == stubs >= len(graded) // 2, name
         outputs = "".join(c.split("cell_output", 1)[1] for c in cells if "cell_output" in c)
-        for bad in ("Traceback", "NotImplementedError", "not implemented", "Error:"):
-            assert bad not in _text(outputs), (name, bad)
+        assert not re.search(r"Traceback|NotImplementedError|\w+Error:", _text(outputs)), name
+        assert 'class="output traceback' not in markup and 'class="output stderr' not in markup, name
         assert markup.count('class="math') >= 5, name   # theory: MathJax equations
         assert len(re.findall(r'<img [^>]*src="\.\./_images/[^"]+\.png"', markup)) >= 2, name
         assert re.search(r"\d+\.\d+", _text(outputs)), name           # printed numbers

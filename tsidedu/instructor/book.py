@@ -50,6 +50,7 @@ GUIDES = {"docs/index.md": "index.md", "docs/students.md": "students.md", "docs/
           "CONTRIBUTING.md": "contributing.md"}
 RECORDINGS = "TSIDEDU_BOOK_RECORDINGS"     # where the book's kernels write the 3-D recordings
 BOOK_TAGS = ("raises-exception", "remove-output")
+PREFIX = "../_static/recordings/"          # the recordings as a lecture page (lectures/NN_name.html) links them
 NOT_PUBLISHED = ("tsidedu.instructor", "tsidedu.course", "tsidedu.cli", "tsidedu.__main__")
 
 
@@ -63,7 +64,7 @@ def _write(path, data):
 
 def _setup_cell(lecture):
     cell = nbformat.v4.new_code_cell(
-        f"from tsidedu.instructor.book import record_viewers\nrecord_viewers({lecture!r})")
+        f"from tsidedu.instructor.book import record_viewers\nrecord_viewers({lecture!r}, prefix={PREFIX!r})")
     cell.metadata["tags"] = ["remove-cell"]
     return cell
 
@@ -106,7 +107,7 @@ def book_notebook(nb, lecture):
     return out
 
 
-def record_viewers(lecture, folder=None, prefix="../_static/recordings/"):
+def record_viewers(lecture, folder=None, prefix=PREFIX):
     """In the book's kernel: each ``show()`` of a headless viewer becomes an iframe on its recording.
 
     The viewers of a book build are :class:`~tsidedu.viz.NullViewer` (no server): they record
@@ -131,9 +132,10 @@ def record_viewers(lecture, folder=None, prefix="../_static/recordings/"):
         shown.append(name)
         self.save_html(folder / name)
         latest[id(self)] = [self, folder / name, len(self.calls)]
-        return HTML(f'<iframe class="tsidedu-recording" src="{prefix}{name}" title="3-D recording of '
-                    f'{type(self.robot).__name__}: play, pause and scrub with its controls" '
-                    f'style="width: 100%; height: {int(height)}px; border: 0"></iframe>')
+        # in a <div>: IPython warns (on stderr, shown on the page) about HTML that starts with <iframe
+        return HTML(f'<div class="tsidedu-recording-box"><iframe class="tsidedu-recording" src="{prefix}{name}" '
+                    f'title="3-D recording of {type(self.robot).__name__}: play, pause and scrub with its controls" '
+                    f'style="width: 100%; height: {int(height)}px; border: 0"></iframe></div>')
 
     def refresh(*_):
         for entry in latest.values():
