@@ -8,6 +8,7 @@ worked example's controller, and the designs the text says must pass.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import nbformat
@@ -166,3 +167,31 @@ def test_the_shipped_judges_do_not_import_the_instructor_side(lecture):
     module = REPO / "tsidedu" / "grading" / "exercises" / f"l{lecture}.py"
     imports = [node for node in ast.walk(ast.parse(module.read_text())) if isinstance(node, ast.ImportFrom)]
     assert imports and not any(node.module.startswith("tsidedu.instructor") for node in imports)
+
+
+# one vocabulary, one error sign (docs/conventions.md): the deck's names and signs appear only in the notes
+# that map them to ours -- "the deck's $K_v$ is our $K_d$" and a parenthesis that says what Del Prete writes
+DECK_NOTES = re.compile(r"the deck's \$K_v\$ is our \$K_d\$|\([^()]*Del Prete's slides? writes?[^()]*\)")
+KV = re.compile(r"\bKv\b|K_v\b|K_\{v")
+OTHER_SIGN = [re.compile(p) for p in (
+    r"\be\s*=\s*q\s*-\s*q(_ref|\^r|\^\{r\}|_d)\b", r"\be\s*=\s*x\s*-\s*x(_ref|\^r|_d)\b",
+    r"K_?p\w*\s*(@|\*)?\s*\(\s*[qx]\s*-\s*[qx](_ref|\^r|_r)\s*\)", r"-\s*K_pe\b", r"-\s*K_d\\dot e\b")]
+
+
+@pytest.mark.parametrize("lecture", LECTURES)
+def test_one_error_sign_and_kd_in_text_and_code(lecture):
+    nb = nbformat.read(REPO / "solutions" / lecture / f"{lecture}.ipynb", as_version=4)
+    found = []
+    for i, cell in enumerate(nb.cells):
+        text = DECK_NOTES.sub("", cell.source)
+        found += [(i, m.group()) for pattern in (KV, *OTHER_SIGN) for m in pattern.finditer(text)]
+    assert found == [], found
+
+
+def test_the_sign_scan_finds_what_it_looks_for():
+    samples = ["Kp, Kv = gains", r"$K_v = 2\xi\omega$", "e = q - q_ref", r"$\tau = -K_d\dot e - K_pe$",
+               "a_des = a_r - Kd6 * (v - v_r) - Kp6 * (q - q_r)",
+               r"a_x = xddot_ref - Kd @ (xdot - xdot_ref) - Kp @ (x - x_ref)"]
+    assert all(any(p.search(s) for p in (KV, *OTHER_SIGN)) for s in samples)
+    assert not any(p.search(DECK_NOTES.sub("", r"(Del Prete's slides write $e = q - q^r$, the same law)"))
+                   for p in OTHER_SIGN)
