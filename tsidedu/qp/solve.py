@@ -12,11 +12,11 @@ the argument.
 """
 from __future__ import annotations
 
-import math
 import weakref
+from math import isfinite
 
 import numpy as np
-import quadprog
+from quadprog import solve_qp as _quadprog_solve
 
 from .._checks import as_inertia, as_matrix, as_positive, as_vector
 from .._quadprog import RELAX, Inconsistent, NotPositiveDefinite, QPInfeasible, solve_qp
@@ -60,6 +60,9 @@ class Solver:
         self._last = _nobody              # weak reference to the latest result
         self._test_in = 0                 # steps until a_des is tested against the limits (ID)
         self.G = np.eye(n)
+        prog = self.program
+        self._qp_args = (prog.qp_C, prog.qp_b, prog.meq, self.factorized)    # quadprog's arguments after G, g
+        self._b_finite = prog.b if prog.needs_v else None                   # b holds v, q: checked finite too
 
     def _release(self, v, q):
         """Check v, q shapes; the previous result gets its own copies before G, g, C, b are overwritten."""
@@ -71,54 +74,54 @@ class Solver:
             prev._freeze()
 
     def _solution(self, M, h, v, q, G, g, shortcut):
-        """C, b for the state, then (x, f, iterations, lambda, iact); None if infeasible.
+        """C, b for the state, then (tau, x, f, iterations, lambda, iact); None if infeasible.
 
         ``shortcut`` (ID): g itself when it meets every limit (it is then the solution,
         :mod:`tsidedu.qp`).  Tested every step while it passes; after a failure again
         ``SHORTCUT_EVERY`` steps later, so that a phase of active limits does not pay for a
-        test that fails.
+        test that fails.  tau = M x + h; raises :class:`NotFinite` if a NaN in M, h, g (or v,
+        q) reached it (the checked path then names the argument).
         """
         prog = self.program
         prog.update(M, h, v, q)
+        x = None
         if shortcut:
             if self._test_in:
                 self._test_in -= 1
             elif prog.admits(g):
-                return g, None, None, prog.lam0, None
+                x, f, iters, lam, iact = g, None, None, prog.lam0, None
             else:
                 self._test_in = SHORTCUT_EVERY - 1
-        try:
-            x, f, _, iters, lam, iact = quadprog.solve_qp(G, g, prog.qp_C, prog.qp_b, prog.meq, self.factorized)
-        except ValueError:
-            return self._relaxed(G, g)
-        return x, f, iters, lam, iact
+        if x is None:
+            try:
+                x, f, _, iters, lam, iact = _quadprog_solve(G, g, *self._qp_args)
+            except ValueError:
+                sol = self._relaxed(G, g)
+                if sol is None:
+                    return None
+                x, f, iters, lam, iact = sol
+        tau = M.dot(x)
+        tau += h
+        b = self._b_finite
+        if not (isfinite(tau.dot(tau)) and (f is None or isfinite(f)) and (b is None or isfinite(b.dot(b)))):
+            raise NotFinite
+        return tau, x, f, iters, lam, iact
 
     def _relaxed(self, G, g):
         """quadprog raised: checked again, relaxed (:func:`tsidedu._quadprog.solve_qp`), or the error named."""
-        prog = self.program
         try:
-            x, f, _, iters, lam, iact = solve_qp(G, g, prog.qp_C, prog.qp_b, prog.meq, self.factorized)
+            x, f, _, iters, lam, iact = solve_qp(G, g, *self._qp_args)
         except (Inconsistent, NotPositiveDefinite) as exc:
             return self._failure(exc, G, g)
         return x, f, iters, lam, iact
 
-    def _finite(self, tau, f):
-        """False if a NaN in M, h, g (or v, q) reached the torque (the checked path then names it)."""
-        prog = self.program
-        return (math.isfinite(tau.dot(tau)) and (f is None or math.isfinite(f))
-                and (not prog.needs_v or math.isfinite(prog.b.dot(prog.b))))
-
     def _result(self, M, h, v, q, G, g, offset=None, shortcut=False):
         """The :class:`IDQPResult` of the program at this state; cost = 2 f + offset."""
         sol = self._solution(M, h, v, q, G, g, shortcut)
-        if sol is None:
-            return IDQPResult("infeasible", self.program)
-        x, f, iters, lam, iact = sol
-        tau = M.dot(x)
-        tau += h
-        if not self._finite(tau, f):
-            raise NotFinite
         prog = self.program
+        if sol is None:
+            return IDQPResult("infeasible", prog)
+        tau, x, f, iters, lam, iact = sol
         res = IDQPResult("optimal", prog, tau, x, iters, iact, (G, g, prog.CT, prog.b, lam if prog.m else lam[:0]),
                          f, offset)
         if self._keep:
@@ -186,13 +189,7 @@ class IDSolver(Solver):
     def torque(self, M, h, a_des, v=None, q=None):
         """tau of the program (None if infeasible) without a result: the policy's step (unchecked)."""
         sol = self._solution(M, h, v, q, self.G, a_des, True)
-        if sol is None:
-            return None
-        tau = M.dot(sol[0])
-        tau += h
-        if not self._finite(tau, sol[1]):
-            raise NotFinite
-        return tau
+        return None if sol is None else sol[0]
 
     def checked(self, M, h, a_des, v=None, q=None):
         M, h, v, q = self.state(M, h, v, q)
