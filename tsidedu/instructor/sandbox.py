@@ -41,6 +41,7 @@ keeps the limits but runs as the grader's user with the grader's files in reach.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import pwd
 import secrets
@@ -182,6 +183,7 @@ def cpu_group(name):
             if weight == "cpu.weight":
                 with open(os.path.join(root, "cgroup.subtree_control"), "w") as f:
                     f.write("+cpu")
+            _remove_stale(root)
             group = os.path.join(root, name)
             os.mkdir(group)
             with open(os.path.join(group, weight), "w") as f:
@@ -190,6 +192,16 @@ def cpu_group(name):
         except OSError:
             continue
     return None
+
+
+def _remove_stale(root):
+    """Remove the empty kernel groups of grading processes that are gone (killed before their clean-up)."""
+    for entry in os.listdir(root):
+        parts = entry.split("-")
+        if entry.startswith("tsidedu-kernel-") and len(parts) == 4 and parts[2].isdigit() \
+                and not os.path.exists(f"/proc/{parts[2]}"):
+            with contextlib.suppress(OSError):
+                os.rmdir(os.path.join(root, entry))
 
 
 def _read(path):
