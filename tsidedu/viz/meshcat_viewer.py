@@ -210,7 +210,7 @@ class Viewer:
                     at[node].set_transform(T)
         self._set_poses(self._frame_poses(frames, ghosts, 0))      # a page opened later starts here
         self._animation = anim
-        arm = "tip path (the arm in its own colours)" if isinstance(self.parts[0], Meshes) else "arm and tip path"
+        arm = "tip path; the arm in its own colours" if isinstance(self.parts[0], Meshes) else "arm and tip path"
         self.legend = [(label or "actual", CONTROLLER_COLORS[j % len(CONTROLLER_COLORS)],
                         "ghost arm and tip path" if j else arm) for j, label in enumerate(logs)]
         if path:
