@@ -169,4 +169,5 @@ def graded_class():
         with open(c.root / "grades.csv", newline="") as f:
             rows = {r["student_id"]: r for r in csv.DictReader(f)}
     return SimpleNamespace(tmp=tmp, c=c, rc=rc, out=out, rows=rows, results=results, before=before, after=after,
-                           left=attack_processes(), main_imported="tsidedu.__main__" in sys.modules)
+                           left=[p for p in attack_processes() if p[2].startswith(sys.prefix)],   # not another clone's
+                           main_imported="tsidedu.__main__" in sys.modules)
