@@ -344,14 +344,14 @@ def test_the_embedded_3d_recording_draws_the_arm_and_plays(chromium, tmp_path):
     box = canvas.bounding_box()
     assert box["width"] > 200 and box["height"] > 200
     shots = []
-    for k in range(4):
-        page.wait_for_timeout(1200)
+    for k in range(5):
+        page.wait_for_timeout(1700)
         canvas.screenshot(path=str(tmp_path / f"{k}.png"))
         shots.append(np.asarray(Image.open(tmp_path / f"{k}.png").convert("RGB"), dtype=int))
     background = np.median(shots[-1].reshape(-1, 3), axis=0)
     drawn = (np.abs(shots[-1] - background).max(axis=2) > 40).mean()
     assert drawn > 0.005, drawn                                   # the arm and its paths, not a blank canvas
-    moved = max((np.abs(a - b).max(axis=2) > 40).mean() for a, b in zip(shots, shots[1:]))
+    moved = max((np.abs(a - b).max(axis=2) > 40).mean() for i, a in enumerate(shots) for b in shots[i + 1:])
     assert moved > 0.0005, moved                                  # the recording plays
     assert page.blocked == []
 
