@@ -63,7 +63,8 @@ def lab(tmp_path_factory):
     # pytest's temporary folders and pyenv's Python (under /root here) are closed to other users; on an
     # instructor's machine they are not: open them (o+x) while the lab runs, as the JupyterHub test does
     python = Path(os.path.realpath(sys.executable)).parents[3]
-    reach = {a for top in (root, python) for a in (top, *top.parents)}
+    venv = Path(sys.prefix).resolve()            # a clean clone in a 0700 `mktemp -d` folder: its venv too
+    reach = {a for top in (root, python, venv) for a in (top, *top.parents)}
     modes = {p: p.stat().st_mode for p in reach if p != Path("/") and not p.stat().st_mode & stat.S_IXOTH}
     port, token = _free_port(), secrets.token_hex(16)
     try:

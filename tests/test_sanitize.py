@@ -165,7 +165,24 @@ def test_the_preprocessor_hides_tests_drops_instructor_cells_and_names_exercises
     assert len(nb.cells) == 2 and nb.cells[1].metadata.nbgrader["title"] == "Exercise 1 (2 points) — double"
     assert "double(-2) == -4" not in nb.cells[1].source
     assert "# hidden test: failed — AssertionError: double(-2) is 0" in nb.cells[1].source
-    assert nb.cells[1].outputs[0].traceback == ["AssertionError: double(-2) is 0\nmore"]
+    assert nb.cells[1].outputs[0].traceback == ["AssertionError: double(-2) is 0"]
+
+
+def test_no_output_keeps_a_line_of_a_hidden_test():
+    """nbclient's timeout message previews the cell's source, a dying kernel's traceback quotes it."""
+    hidden_line = "check_function(f, g, random_inputs(rng, 5, x=(0, 1)), label='y')"
+    test = new_code_cell(f"check(f)\n### BEGIN HIDDEN TESTS\n{hidden_line}\n### END HIDDEN TESTS",
+                         metadata={"nbgrader": {"grade": True, "solution": False, "grade_id": "t", "points": 1,
+                                                "score": 0}},
+                         outputs=[new_output("error", ename="CellTimeoutError",
+                                             evalue=f"A cell timed out.\n-------\ncheck(f)\n{hidden_line}\n-------",
+                                             traceback=["Traceback", hidden_line])])
+    later = new_code_cell("print(1)", outputs=[new_output("stream", name="stderr", text=f"  {hidden_line}\nok\n")])
+    nb, _ = feedback.FeedbackCells(titles={}).preprocess(new_notebook(cells=[test, later]), {})
+    text = nbformat.writes(nb)
+    assert "random_inputs(rng" not in text
+    assert nb.cells[0].outputs[0].traceback == ["CellTimeoutError: A cell timed out."]
+    assert nb.cells[1].outputs[0].text == "ok"
 
 
 def test_math_in_feedback_is_mathml_and_nothing_runs():

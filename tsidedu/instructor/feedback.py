@@ -5,8 +5,9 @@ every ``### BEGIN HIDDEN TESTS`` block to the student (nbgrader issue #917) and 
 cell "Test cell". :class:`FeedbackCells`, run by ``generate_feedback`` after ``GetGrades``:
 
 - in each test cell, every hidden block is replaced by one comment line with its outcome,
-  ``# hidden test: passed`` or ``# hidden test: failed — <first line of the error>``, and the
-  error keeps its ``Name: message`` line only (a traceback quotes the failing source line);
+  ``# hidden test: passed`` or ``# hidden test: failed — <first line of the error>``; every error
+  keeps its ``Name: message`` first line only (a traceback, nbclient's timeout and dead-kernel
+  messages quote the cell's source), and no output of any cell keeps a line of a hidden block;
 - cells tagged ``instructor`` are left out;
 - each graded cell gets its exercise's title (:func:`exercise_titles`: the last heading before
   it in the lecture's own notebook), shown with its points by the page's table of contents.
@@ -20,7 +21,7 @@ import nbformat
 from nbgrader.preprocessors import NbGraderPreprocessor
 from traitlets import Dict
 
-__all__ = ["FeedbackCells", "exercise_titles", "hide_tests", "BEGIN_HIDDEN", "END_HIDDEN"]
+__all__ = ["FeedbackCells", "exercise_titles", "hide_tests", "hidden_lines", "BEGIN_HIDDEN", "END_HIDDEN"]
 
 BEGIN_HIDDEN, END_HIDDEN = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
 
@@ -69,7 +70,10 @@ class FeedbackCells(NbGraderPreprocessor):
         from .execute import is_test
 
         nb.cells = [cell for cell in nb.cells if "instructor" not in cell.metadata.get("tags", [])]
+        hidden = hidden_lines(cell.source for cell in nb.cells if is_test(cell))
         for cell in nb.cells:
+            for output in cell.get("outputs", []):
+                _scrub(output, hidden)
             meta = cell.metadata.get("nbgrader", {})
             if meta.get("grade"):
                 meta["title"] = self.titles.get(meta.get("grade_id"), meta.get("grade_id", ""))
@@ -79,10 +83,39 @@ class FeedbackCells(NbGraderPreprocessor):
             why = (why_zero(cell) or first_error(cell)).splitlines()
             cell.source = hide_tests(cell.source, "passed" if passed else
                                      f"failed — {why[0] if why else 'no points'}")
-            for output in cell.get("outputs", []):
-                if output.get("output_type") == "error":
-                    output["traceback"] = [f"{output.get('ename', '')}: {output.get('evalue', '')}"]
         return nb, resources
+
+
+def hidden_lines(sources):
+    """The non-blank lines (stripped) of every hidden block of these test-cell sources."""
+    lines, hidden = set(), False
+    for source in sources:
+        for line in source.splitlines():
+            if line.strip().startswith(BEGIN_HIDDEN):
+                hidden = True
+            elif line.strip().startswith(END_HIDDEN):
+                hidden = False
+            elif hidden and line.strip():
+                lines.add(line.strip())
+    return lines
+
+
+def _scrub(output, hidden):
+    """An output without a line of a hidden test: an error keeps its ``Name: first line`` only (a traceback,
+    or nbclient's timeout and dead-kernel messages, quote the cell's source); other text loses those lines."""
+    def keep(text):
+        return "\n".join(line for line in text.splitlines() if line.strip() not in hidden)
+
+    if output.get("output_type") == "error":
+        first = keep(str(output.get("evalue", ""))).strip().splitlines()
+        output["evalue"] = first[0] if first else ""
+        output["traceback"] = [f"{output.get('ename', '')}: {output['evalue']}"]
+    elif output.get("output_type") == "stream":
+        output["text"] = keep(output.get("text", ""))
+    else:
+        for kind, value in output.get("data", {}).items():
+            if isinstance(value, str) and kind.startswith("text/"):
+                output["data"][kind] = keep(value)
 
 
 # --- the page: nbgrader's feedback template, named exercises, math as MathML, no script ----------
