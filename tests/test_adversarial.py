@@ -290,10 +290,11 @@ def test_nothing_the_student_wrote_can_run_in_the_instructors_or_students_browse
 
 def hidden_lines():
     """Every line of a hidden test of the graded lectures, read off the solutions (the independent source),
-    but for those the release shows too (a continuation line shared with a visible check)."""
+    but for those the release shows too, whole or within a line (a continuation line such as
+    ``rtol=1e-6, atol=1e-8, label="J")`` that ends a visible check as well)."""
     lines = set()
-    released = {line.strip() for path in (graded_class().tmp / "lectures").glob("*/*.ipynb")
-                for cell in nbformat.read(path, as_version=4).cells for line in cell.source.splitlines()}
+    released = "\n".join(cell.source for path in (graded_class().tmp / "lectures").glob("*/*.ipynb")
+                          for cell in nbformat.read(path, as_version=4).cells)
     for path in (graded_class().tmp / "solutions").glob("*/*.ipynb"):
         for cell in nbformat.read(path, as_version=4).cells:
             inside = False
