@@ -236,6 +236,17 @@ _SEEK = ("t => { const a = viewer.animator; a.pause(); a.seek(t); a.mixer.update
 _VISIBLE = "([path, on]) => viewer.handle_command({type: 'set_property', path, property: 'visible', value: on})"
 
 
+
+def _sweep(page, result, empty, shape, name, min_pixels):
+    """The pixels the recording changes from the empty scene at its start, middle and end (and the last shot)."""
+    duration = float(next(iter(result.logs.values())).t[-1])
+    swept = np.zeros(shape, dtype=bool)
+    for k, t in enumerate((0.0, 0.5 * duration, duration)):
+        page.evaluate(_SEEK, t)
+        shot = _shoot(page, f"{name}-{k}", lambda p: _changed(p, empty).sum() > min_pixels)
+        swept |= _changed(shot, empty)
+    return swept, shot
+
 def _changed(a_png, b_png, threshold=40):
     a = np.asarray(Image.open(a_png).convert("RGB"), dtype=int)
     b = np.asarray(Image.open(b_png).convert("RGB"), dtype=int)
@@ -285,12 +296,7 @@ def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, mon
     assert page.title() == f"tsidedu demo {name}"
     legend = page.locator(".tsidedu-legend")
     assert legend.count() == len(result.logs) + 1
-    duration = float(next(iter(result.logs.values())).t[-1])
-    swept = np.zeros((REC_HEIGHT, REC_WIDTH), dtype=bool)
-    for k, t in enumerate((0.0, 0.5 * duration, duration)):
-        page.evaluate(_SEEK, t)
-        shot = _shoot(page, f"demo-{name}-{k}", lambda p: _changed(p, empty).sum() > 1500)
-        swept |= _changed(shot, empty)
+    swept, shot = _sweep(page, result, empty, (REC_HEIGHT, REC_WIDTH), f"demo-{name}", 1500)
     share = _bbox_share(swept)
     print(f"{name}: arms and paths fill {share[0]:.2f} x {share[1]:.2f} of the frame")
     assert min(share) >= 1 / 3, f"{name}: the arms fill only {share} of the frame (see {shot})"
@@ -302,7 +308,7 @@ def test_demo_recording_frames_and_moves_every_controller(context, tmp_path, mon
                 page.evaluate(_VISIBLE, [path, j == k])
         page.evaluate(_VISIBLE, ["/meshcat/tsidedu/paths", False])
         shots = []
-        for t in (0.0, 0.5 * duration):
+        for t in (0.0, 0.5 * float(next(iter(result.logs.values())).t[-1])):
             page.evaluate(_SEEK, t)
             page.wait_for_timeout(700)
             shots.append(SHOTS / f"demo-{name}-arm{k}-{len(shots)}.png")
@@ -348,12 +354,7 @@ def test_a_recording_fits_each_screen(context, recording_2r, viewport):
     assert page.evaluate("() => document.documentElement.scrollWidth") <= width
     box = page.locator("#tsidedu-play").bounding_box()
     assert box and min(box["width"], box["height"]) >= 32 and box["x"] >= 0 and box["y"] + box["height"] <= height
-    duration = float(next(iter(result.logs.values())).t[-1])
-    swept = np.zeros((height, width), dtype=bool)
-    for k, t in enumerate((0.0, 0.5 * duration, duration)):
-        page.evaluate(_SEEK, t)
-        shot = _shoot(page, f"recording-2r-{viewport}-{k}", lambda p: _changed(p, empty).sum() > 500)
-        swept |= _changed(shot, empty)
+    swept, shot = _sweep(page, result, empty, (height, width), f"recording-2r-{viewport}", 500)
     ys, xs = np.nonzero(swept)
     inside = (xs.min(), ys.min(), width - 1 - xs.max(), height - 1 - ys.max())
     print(f"{viewport}: the motion spans x {xs.min()}-{xs.max()} of {width}, y {ys.min()}-{ys.max()} of {height}")
