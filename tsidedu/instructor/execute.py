@@ -14,7 +14,9 @@ can run in this process, a worker process or on a Dask worker:
   outputs capped), ``scores`` (``((grade_id, score, points), ...)``, nbgrader's
   ``determine_grade``), ``seconds``, ``why`` (why it was not executed, "" when it was) and
   ``flags`` (plain strings: answer cells to review, e.g. one that uses package code computing
-  its exercise's answer, :func:`tsidedu.instructor.review.review_flags`; the score stands).
+  its exercise's answer, :func:`tsidedu.instructor.review.review_flags`; the score stands) and
+  ``feedback`` (bytes a preprocessor at the end of the chain left in ``resources["feedback"]``,
+  e.g. the rendered feedback page; ``b""`` when none did).
 
 :func:`run_jobs` is the one place where the list of jobs of a grading run is executed (serially
 here; ``workers``/``scheduler`` are handed to ``tsidedu.instructor.jobs.run_jobs``). The gradebook
@@ -97,6 +99,7 @@ class Result:
     seconds: float = 0.0
     why: str = ""
     flags: tuple = ()
+    feedback: bytes = b""
 
 
 def execute_submission(job):
@@ -137,6 +140,7 @@ def execute_submission(job):
         return result
     result.notebook, result.scores = text, cell_scores(nb)
     result.flags = tuple(str(flag) for flag in resources.get("review_flags", ()))
+    result.feedback = bytes(resources.get("feedback", b""))
     return result
 
 
