@@ -167,7 +167,8 @@ def private_imports(name, tree, known=MODULES, packages=PACKAGES):
 
 
 #: modules of other owners: what they still break is listed (the test xfails) until they are changed
-OTHER_OWNERS = ("tsidedu.viz", "tsidedu.demos", "tsidedu.instructor", "tsidedu.grading", "tsidedu.cli")
+OTHER_OWNERS = ("tsidedu.viz", "tsidedu.demos", "tsidedu.instructor", "tsidedu.grading.channel",
+                "tsidedu.grading.exercises", "tsidedu.cli")
 
 
 def test_the_private_name_check_finds_both_forms():

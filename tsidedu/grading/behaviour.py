@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from tsidedu.grading.messages import _entry_label, _finite, _fmt, _teacher_array, _tolerance
+from tsidedu.grading.messages import as_finite, as_teacher_array, as_tolerance, entry_label, fmt
 
 _asarray = np.asarray
 _float = float
@@ -27,8 +27,8 @@ def check_tracking(log, reference, bound, *, after=0.0, units="rad", label="trac
     ...
     AssertionError: tracking error on joint 2 reaches 0.1 rad at t=1 s, allowed 0.05 rad
     """
-    bound = _teacher_array(bound, "bound", low=0.0)
-    after = _finite(after, "after")
+    bound = as_teacher_array(bound, "bound", low=0.0)
+    after = as_finite(after, "after")
     t, q = _student_log(log, "q")
     try:
         q_ref = _reference_positions(reference, t, q.shape)
@@ -38,9 +38,9 @@ def check_tracking(log, reference, bound, *, after=0.0, units="rad", label="trac
     error = abs(q - q_ref)
     for j, b, k in _worst(error, bound, t >= after):
         if not error[k, j] <= b:
-            raise AssertionError(f"{_entry_label(label, (j,), q.shape[1:])} reaches "
-                                 f"{_fmt(error[k, j], units)} at t={t[k]:.4g} s, "
-                                 f"allowed {_fmt(b, units)}")
+            raise AssertionError(f"{entry_label(label, (j,), q.shape[1:])} reaches "
+                                 f"{fmt(error[k, j], units)} at t={t[k]:.4g} s, "
+                                 f"allowed {fmt(b, units)}")
 
 
 def check_limits(log, low, high, *, field="tau", tol=1e-9, units="N·m", label="torque on joint {}"):
@@ -58,12 +58,12 @@ def check_limits(log, low, high, *, field="tau", tol=1e-9, units="N·m", label="
     """
     if not isinstance(field, str) or field not in ("q", "v", "tau", "f_ext"):
         raise ValueError(f"field must name a log array: 'q', 'v', 'tau' or 'f_ext', got {field!r}")
-    tol = _tolerance(tol, "tol")
+    tol = as_tolerance(tol, "tol")
     t, x = _student_log(log, field)
-    low, high = (None if b is None else _teacher_array(b, name, size=x.shape[1])
+    low, high = (None if b is None else as_teacher_array(b, name, size=x.shape[1])
                  for b, name in ((low, "low"), (high, "high")))
     if low is not None and high is not None and not bool((low <= high).all()):
-        raise ValueError(f"low must be <= high on every joint, got low={_fmt(low)}, high={_fmt(high)}")
+        raise ValueError(f"low must be <= high on every joint, got low={fmt(low)}, high={fmt(high)}")
     everywhere = t == t
     for bound, sign, word in ((high, 1.0, "above"), (low, -1.0, "below")):
         if bound is None:
@@ -71,9 +71,9 @@ def check_limits(log, low, high, *, field="tau", tol=1e-9, units="N·m", label="
         excess = sign * x
         for j, b, k in _worst(excess, sign * _asarray(bound, dtype=_float), everywhere):
             if not excess[k, j] <= b + tol:
-                raise AssertionError(f"{_entry_label(label, (j,), x.shape[1:])} is "
-                                     f"{_fmt(x[k, j], units)} at t={t[k]:.4g} s, "
-                                     f"{word} the limit {_fmt(sign * b, units)}")
+                raise AssertionError(f"{entry_label(label, (j,), x.shape[1:])} is "
+                                     f"{fmt(x[k, j], units)} at t={t[k]:.4g} s, "
+                                     f"{word} the limit {fmt(sign * b, units)}")
 
 
 def _student_log(log, field):

@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 import warnings
 
 import numpy as np
 
-from tsidedu.grading.messages import _compare, _fmt, _isfinite, _teacher_array, _tolerance
+from tsidedu.grading.messages import as_teacher_array, as_tolerance, compare, fmt
 
 _asarray = np.asarray
 _float = float
@@ -51,21 +52,21 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
         raise TypeError(f"reference_fn must be callable, got {type(reference_fn).__name__}")
     if not isinstance(inputs, (list, tuple)):
         raise TypeError(f"inputs must be a list of argument sets (tuples or dicts), got {type(inputs).__name__}")
-    rtol, atol = _tolerance(rtol, "rtol"), _tolerance(atol, "atol")
+    rtol, atol = as_tolerance(rtol, "rtol"), as_tolerance(atol, "atol")
     if student_fn is reference_fn:
         raise AssertionError("the answer is the reference function itself: implement it")
     substitute = _substitutions(substitute)
     calls = {name: [] for name in substitute}
     for args in inputs:
         arg_names, values = _named_arguments(args, names)
-        where = "at " + ", ".join(f"{k}={_fmt(v)}" for k, v in zip(arg_names, values))
+        where = "at " + ", ".join(f"{k}={fmt(v)}" for k, v in zip(arg_names, values))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             expected = reference_fn(*_copied(values))
             with _substituted(student_fn, substitute, calls):
                 got = _call_student(student_fn, _copied(values), where)
         try:
-            _compare(got, expected, rtol, atol, units, label, where)
+            compare(got, expected, rtol, atol, units, label, where)
         except AssertionError as exc:
             if not substitute:
                 raise
@@ -169,11 +170,11 @@ def _helper_verdicts(student_fn, substitute, calls, rtol, atol):
     for name, reference in substitute.items():
         own = lookup(name)
         for args, kwargs, named in calls[name]:
-            where = "at " + ", ".join(f"{k}={_fmt(v)}" for k, v in named.items())
+            where = "at " + ", ".join(f"{k}={fmt(v)}" for k, v in named.items())
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    _compare(_call_student(own, _copied(args), where, _copied([kwargs])[0]),
+                    compare(_call_student(own, _copied(args), where, _copied([kwargs])[0]),
                              reference(*_copied(args), **_copied([kwargs])[0]), rtol, atol, "", name, where)
             except AssertionError as exc:
                 out.append(f"; your {name} is wrong: {exc}")
@@ -192,8 +193,8 @@ def check_value(value, expected, *, rtol=1e-6, atol=1e-8, units="", label="value
     ...
     AssertionError: settling time is 1.9 s, expected 2 s (tolerance 0.002 s)
     """
-    _teacher_array(expected, "expected")
-    _compare(value, expected, _tolerance(rtol, "rtol"), _tolerance(atol, "atol"), units, label, "")
+    as_teacher_array(expected, "expected")
+    compare(value, expected, as_tolerance(rtol, "rtol"), as_tolerance(atol, "atol"), units, label, "")
 
 
 def check_threshold(value, holds, *, margin=0.02, label="threshold", units="", below="holds",
@@ -211,21 +212,21 @@ def check_threshold(value, holds, *, margin=0.02, label="threshold", units="", b
     ...
     AssertionError: critical gain 3 is too large: at 0.98 x 3 = 2.94 it is not stable
     """
-    margin = _tolerance(margin, "margin")
+    margin = as_tolerance(margin, "margin")
     if not callable(holds):
         raise TypeError(f"holds must be a callable x -> bool, got {type(holds).__name__}")
     try:
         x = _float(value)
     except (TypeError, ValueError):
         raise AssertionError(f"{label} must be one number, got {value!r} {where}".rstrip()) from None
-    if not (_isfinite(x) and x > 0):
-        raise AssertionError(f"{label} must be a positive finite number, got {_fmt(x, units)} {where}".rstrip())
+    if not (math.isfinite(x) and x > 0):
+        raise AssertionError(f"{label} must be a positive finite number, got {fmt(x, units)} {where}".rstrip())
     for factor, want, word, size in ((1.0 - margin, True, below, "large"), (1.0 + margin, False, above, "small")):
         out = holds(factor * x)
         ok, detail = out if isinstance(out, tuple) else (out, "")
         if bool(ok) != want:
-            raise AssertionError(f"{label} {_fmt(x, units)} is too {size}: at {factor:g} x {_fmt(x)} = "
-                                 f"{_fmt(factor * x, units)} it is not {word}{f' ({detail})' if detail else ''}"
+            raise AssertionError(f"{label} {fmt(x, units)} is too {size}: at {factor:g} x {fmt(x)} = "
+                                 f"{fmt(factor * x, units)} it is not {word}{f' ({detail})' if detail else ''}"
                                  f"{f' {where}' if where else ''}")
 
 
@@ -265,7 +266,7 @@ def check_constraint_rows(C, b, points, inside, *, label="constraints C^T x >= b
         truth = bool(inside(x))
         if accepted != truth:
             verb, side = ("accept", "outside") if accepted else ("reject", "inside")
-            raise AssertionError(f"{label} {verb} x = {_fmt(x, units)}, which is {side} the feasible set{tail}")
+            raise AssertionError(f"{label} {verb} x = {fmt(x, units)}, which is {side} the feasible set{tail}")
 
 
 def _named_arguments(args, names):

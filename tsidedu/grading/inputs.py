@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tsidedu.grading.messages import _finite
+from tsidedu.grading.messages import as_finite
 
 _float = float
 
@@ -66,7 +66,7 @@ def random_spd(rng, n, *, eig_range=(0.5, 5.0)):
         raise ValueError(f"n must be a positive integer, got {n!r}")
     if not isinstance(eig_range, tuple) or len(eig_range) != 2:
         raise ValueError(f"eig_range must be a pair (low, high) with 0 < low <= high, got {eig_range!r}")
-    low, high = (_finite(v, "eig_range") for v in eig_range)
+    low, high = (as_finite(v, "eig_range") for v in eig_range)
     if not 0.0 < low <= high:
         raise ValueError(f"eig_range must be a pair (low, high) with 0 < low <= high, got {eig_range!r}")
     Q, R = np.linalg.qr(rng.normal(size=(n, n)))
@@ -81,6 +81,6 @@ def _check_range(name, spec):
         return
     if not isinstance(spec, tuple) or len(spec) not in (2, 3):
         raise ValueError(f"{name} must be (low, high), (low, high, shape) or a callable rng -> value, got {spec!r}")
-    low, high = (_finite(v, name) for v in spec[:2])
+    low, high = (as_finite(v, name) for v in spec[:2])
     if low > high:
         raise ValueError(f"{name} must have low <= high, got ({low:g}, {high:g})")

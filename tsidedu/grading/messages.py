@@ -10,12 +10,14 @@ import math
 
 import numpy as np
 
+__all__ = ["compare", "entry_label", "fmt", "as_tolerance", "as_finite", "as_teacher_array"]
+
 _asarray = np.asarray
 _float = float
 _isfinite = math.isfinite
 
 
-def _tolerance(x, name):
+def as_tolerance(x, name):
     """A teacher-side tolerance: a finite float >= 0."""
     if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)) \
             or not _isfinite(x) or x < 0:
@@ -23,32 +25,33 @@ def _tolerance(x, name):
     return _float(x)
 
 
-def _finite(x, name):
+def as_finite(x, name):
+    """A teacher-side number (a time, a range end): a finite float."""
     if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)) or not _isfinite(x):
         raise ValueError(f"{name} must be a finite number, got {x!r}")
     return _float(x)
 
 
-def _teacher_array(x, name, low=None, size=None):
+def as_teacher_array(x, name, low=None, size=None):
     """A teacher-side value (expected result, bound): finite numbers, >= ``low``, ``size`` entries."""
     try:
         a = _asarray(x, dtype=_float)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number or an array of numbers, got {x!r}") from None
     if not np.isfinite(a).all() or (low is not None and (a < low).any()):
-        raise ValueError(f"{name} must be finite{'' if low is None else f' and >= {low:g}'}, got {_fmt(a)}")
+        raise ValueError(f"{name} must be finite{'' if low is None else f' and >= {low:g}'}, got {fmt(a)}")
     if size is not None and a.ndim > 0 and a.size != size:
         raise ValueError(f"{name} must be a scalar or have one entry per joint ({size}), got {a.size}")
     return a
 
 
-def _compare(got, expected, rtol, atol, units, label, where):
+def compare(got, expected, rtol, atol, units, label, where):
     """Raise AssertionError on the first entry of ``got`` outside the tolerance of ``expected``."""
     if isinstance(expected, tuple):
         if not isinstance(got, (tuple, list, np.ndarray)) or len(got) != len(expected):
-            raise AssertionError(f"expected a tuple of {len(expected)} results, got {_fmt(got)} {where}")
+            raise AssertionError(f"expected a tuple of {len(expected)} results, got {fmt(got)} {where}")
         for i, (g, e) in enumerate(zip(got, expected)):
-            _compare(g, e, rtol, atol, _nth(units, i), _nth(label, i), where)
+            compare(g, e, rtol, atol, _nth(units, i), _nth(label, i), where)
         return
     e = _asarray(expected, dtype=_float)
     try:
@@ -57,21 +60,21 @@ def _compare(got, expected, rtol, atol, units, label, where):
         raise AssertionError(f"{label} must be a number or an array of numbers, "
                              f"got {type(got).__name__} {where}") from exc
     if g.shape != e.shape:
-        raise AssertionError(f"{_entry_label(label, None, ())} has shape {g.shape}, "
+        raise AssertionError(f"{entry_label(label, None, ())} has shape {g.shape}, "
                              f"expected shape {e.shape} {where}".rstrip())
     for index, gv, ev in zip(np.ndindex(e.shape), g.ravel().tolist(), e.ravel().tolist()):
         tolerance = atol + rtol * abs(ev)
         if not (_isfinite(gv) and abs(gv - ev) <= tolerance):
-            tail = where or f"(tolerance {_fmt(tolerance, units)})"
-            raise AssertionError(f"{_entry_label(label, index, e.shape)} is {_fmt(gv, units)}, "
-                                 f"expected {_fmt(ev, units)} {tail}")
+            tail = where or f"(tolerance {fmt(tolerance, units)})"
+            raise AssertionError(f"{entry_label(label, index, e.shape)} is {fmt(gv, units)}, "
+                                 f"expected {fmt(ev, units)} {tail}")
 
 
 def _nth(x, i):
     return x[i] if isinstance(x, tuple) else x
 
 
-def _entry_label(label, index, shape):
+def entry_label(label, index, shape):
     """``label`` for entry ``index`` of an array of ``shape`` (1-based in ``{}``, else ``[i]``)."""
     if not shape or index is None:
         return label.replace("{}", "").replace("[,]", "").strip() if "{}" in label else label
@@ -80,7 +83,7 @@ def _entry_label(label, index, shape):
     return f"{label}[{', '.join(str(i) for i in index)}]"
 
 
-def _fmt(x, units=""):
+def fmt(x, units=""):
     """A short human form of a number or an array (4 significant digits), with its unit."""
     if isinstance(x, (int, float)) and not isinstance(x, bool):
         text = f"{x:.4g}"
