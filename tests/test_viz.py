@@ -309,11 +309,12 @@ def test_tracking_error_plots_are_the_errors(arm2r):
     q_ref = np.zeros_like(log.q)
     fig = viz.plot_tracking_error(log, q_ref)
     assert len(fig.axes) == 2
-    assert np.allclose(fig.axes[1].get_lines()[0].get_ydata(), log.q[:, 1])
+    assert np.allclose(fig.axes[1].get_lines()[0].get_ydata(), -log.q[:, 1])   # e = q_ref - q
     p_ref = lambda t: (np.tile([2.0, 0.0], (len(t), 1)), None, None)    # noqa: E731
     fig = viz.plot_cartesian_error({"hold": log}, p_ref, arm2r)
     x_err = fig.axes[0].get_lines()[0].get_ydata()
-    assert x_err[0] == pytest.approx(arm2r.fk(log.q[0])[0] - 2.0)
+    assert x_err[0] == pytest.approx(2.0 - arm2r.fk(log.q[0])[0])              # reference - actual
+    assert [ax.get_ylabel() for ax in fig.axes] == ["ex [m]", "ey [m]"]
     with pytest.raises(ValueError, match="q_ref"):
         viz.plot_tracking_error(log, np.zeros((3, 2)))
 

@@ -151,8 +151,9 @@ def _shared_legend(fig, into=None):
                         ncol=min(len(handles), 2), frameon=False)
 
 
-def plot_tracking_error(logs, q_ref, fig=None, title="Joint tracking error"):
-    """Joint errors e = q - q_ref per joint (Module 7, the 2R simulation study: "Error in theta_1, theta_2").
+def plot_tracking_error(logs, q_ref, fig=None, title="Joint tracking error e = q_ref − q"):
+    """Joint errors e = q_ref - q per joint, reference minus actual as in the control laws
+    (Module 7, the 2R simulation study: "Error in theta_1, theta_2").
 
     >>> from types import SimpleNamespace
     >>> log = SimpleNamespace(t=np.linspace(0, 1, 11), q=np.zeros((11, 2)))
@@ -163,27 +164,28 @@ def plot_tracking_error(logs, q_ref, fig=None, title="Joint tracking error"):
     series = {}
     for label, log in _as_logs(logs, "q").items():
         q = np.asarray(log.q, dtype=float)
-        series[label] = (log.t, q - _reference(q_ref, log.t, "q_ref", q.shape[1]))
+        series[label] = (log.t, _reference(q_ref, log.t, "q_ref", q.shape[1]) - q)
     n = next(iter(series.values()))[1].shape[1]
     return _draw_series(fig, series, [f"e{j + 1}" for j in range(n)], "rad", title)
 
 
-def plot_cartesian_error(logs, p_ref, robot, fig=None, title="Tip tracking error"):
-    """Tip position error p - p_ref per coordinate, p = robot.fk(q) (Module 7: "Error in x, y").
+def plot_cartesian_error(logs, p_ref, robot, fig=None, title="Tip tracking error e = p_ref − p"):
+    """Tip position error e_x = p_ref - p per coordinate, p = robot.fk(q), reference minus actual
+    (Module 7: "Error in x, y").
 
     >>> from types import SimpleNamespace
     >>> from tsidedu.robots import Planar2R
     >>> log = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.zeros((2, 2)))
     >>> fig = plot_cartesian_error(log, np.array([[2.0, 0.0], [1.99, 0.0]]), Planar2R())
     >>> [ax.get_ylabel() for ax in fig.axes]
-    ['x [m]', 'y [m]']
+    ['ex [m]', 'ey [m]']
     """
     as_robot(robot, needs=("fk",))
     series = {}
     for label, log in _as_logs(logs, "q").items():
         p = np.array([robot.fk(q) for q in np.asarray(log.q, dtype=float)])
-        series[label] = (log.t, p - _reference(p_ref, log.t, "p_ref", p.shape[1]))
-    return _draw_series(fig, series, "xyz", "m", title)
+        series[label] = (log.t, _reference(p_ref, log.t, "p_ref", p.shape[1]) - p)
+    return _draw_series(fig, series, ["ex", "ey", "ez"], "m", title)
 
 
 def _limits(tau_max, n):
@@ -242,7 +244,7 @@ def plot_tracking(logs, q_ref, p_ref, robot, tau_max=None, title=None):
     >>> log = SimpleNamespace(t=np.array([0.0, 1.0]), q=np.zeros((2, 2)), tau=np.ones((2, 2)))
     >>> fig = plot_tracking(log, np.zeros((2, 2)), np.array([[2.0, 0.0], [2.0, 0.0]]), Planar2R())
     >>> [sub.get_suptitle() for sub in fig.subfigs[1].subfigs], len(fig.get_axes())
-    (['Joint error', 'Tip error', 'Joint torques'], 6)
+    (['Joint error q_ref − q', 'Tip error p_ref − p', 'Joint torques'], 6)
     """
     n = as_robot(robot, needs=("nv", "fk")).nv
     entries = (len(logs) if isinstance(logs, dict) else 0) + int(tau_max is not None)
@@ -256,8 +258,8 @@ def plot_tracking(logs, q_ref, p_ref, robot, tau_max=None, title=None):
         banner.text(0.5, 0.5, _wrap(title), ha="center", va="center", fontweight="bold",
                     fontsize=STYLE["figure.titlesize"], transform=banner.transSubfigure)
     left, middle, right = body.subfigures(1, 3)
-    plot_tracking_error(logs, q_ref, fig=left, title="Joint error")
-    plot_cartesian_error(logs, p_ref, robot, fig=middle, title="Tip error")
+    plot_tracking_error(logs, q_ref, fig=left, title="Joint error q_ref − q")
+    plot_cartesian_error(logs, p_ref, robot, fig=middle, title="Tip error p_ref − p")
     plot_torques(logs, tau_max, fig=right, title="Joint torques")
     _shared_legend(fig, into=footer)
     return fig
