@@ -10,6 +10,11 @@ graded test cell of every solution notebook this reads, from the part after
   ``rng.uniform(low, high)`` / ``rng.integers(low, high)``, named by the keyword or the
   variable they are assigned to;
 
+The judges a test cell calls from ``tsidedu.grading.exercises`` and ``tsidedu.instructor.hidden``
+are read too, following their calls into those modules: a judge reached only from the hidden
+part is hidden, one the visible part reaches states what it uses (it ships with the edition).
+A call that passes ``rtol`` / ``atol`` / ``margin`` to a judge counts as that tolerance.
+
 and asserts that each one is stated: by the exercise's markdown (the cells since the previous
 test cell), written as ``rtol=1e-8`` and ``name in [low, high]`` (several names may share one
 range: "`v0`, `vf` in [-60, 60]"; LaTeX as the student reads it, ``$\\theta$ in $[-2\\pi, 2\\pi]$``,
@@ -166,7 +171,8 @@ def in_code(tree):
         if not isinstance(node, ast.Call):
             continue
         called, keywords = _called(node), {k.arg: k.value for k in node.keywords if k.arg}
-        for kind, default in DEFAULTS.get(called, {}).items():
+        for kind in ("rtol", "atol", "margin"):
+            default = DEFAULTS.get(called, {}).get(kind)
             value = _number(keywords[kind]) if kind in keywords else default
             if value is not None:
                 out.add_tolerance(kind, value)
@@ -181,6 +187,74 @@ def in_code(tree):
             if low is not None and high is not None:
                 out.add_range(_name_of_draw(node, parents), low, high - 1 if called == "integers" else high)
     return out
+
+
+# ---------------------------------------------------------------- following the judges
+JUDGE_PACKAGES = ("tsidedu.grading.exercises", "tsidedu.instructor.hidden")
+
+
+def _is_judge_module(name):
+    return any(name == p or name.startswith(p + ".") for p in JUDGE_PACKAGES)
+
+
+def _bindings(tree):
+    """``{local name: ("function", module, name) | ("module", module)}`` for the judge imports of a tree."""
+    out = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for alias in node.names:
+                local = alias.asname or alias.name
+                if _is_judge_module(f"{node.module}.{alias.name}") and node.module in JUDGE_PACKAGES:
+                    out[local] = ("module", f"{node.module}.{alias.name}")
+                elif _is_judge_module(node.module):
+                    out[local] = ("function", node.module, alias.name)
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if _is_judge_module(alias.name) and alias.asname:
+                    out[alias.asname] = ("module", alias.name)
+    return out
+
+
+class Judges:
+    """The functions of the judge modules, read from their source (``sources`` plants other text)."""
+
+    def __init__(self, sources=None):
+        self.sources, self._modules = dict(sources or {}), {}
+
+    def module(self, name):
+        """(top-level functions by name, judge imports) of the module ``name``."""
+        if name not in self._modules:
+            path = REPO / (name.replace(".", "/") + ".py")
+            source = self.sources[name] if name in self.sources else path.read_text() if path.exists() else ""
+            tree = ast.parse(source)
+            defs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
+            self._modules[name] = (defs, _bindings(tree))
+        return self._modules[name]
+
+    def reached(self, tree, bindings, module=None):
+        """``{(module, function): its FunctionDef}`` that ``tree`` reaches, calls followed through the modules."""
+        found, todo = {}, [(tree, bindings, module)]
+        while todo:
+            node, names, here = todo.pop()
+            for sub in ast.walk(node):
+                target = None
+                if isinstance(sub, ast.Name):
+                    bound = names.get(sub.id)
+                    if bound and bound[0] == "function":
+                        target = bound[1:]
+                    elif here is not None and sub.id in self.module(here)[0]:
+                        target = (here, sub.id)
+                elif isinstance(sub, ast.Attribute) and isinstance(sub.value, ast.Name):
+                    bound = names.get(sub.value.id)
+                    if bound and bound[0] == "module":
+                        target = (bound[1], sub.attr)
+                if target is None or target in found:
+                    continue
+                defs, module_names = self.module(target[0])
+                if target[1] in defs:
+                    found[target] = defs[target[1]]
+                    todo.append((defs[target[1]], module_names, target[0]))
+        return found
 
 
 def _parse(code):
@@ -212,10 +286,14 @@ def _visible_tree(visible):
         return ast.parse(re.sub(r"^(\s*)(finally:|except.*:)", r"\1    pass\n\1\2", visible, count=1, flags=re.M))
 
 
-def cell_promises(markdown, source):
+def cell_promises(markdown, source, judges=None):
     """(hidden: what the hidden part uses, stated: what the markdown and the visible part state)."""
+    judges = judges or Judges()
     visible, hidden = split_test_cell(source)
     visible_tree, hidden_tree = _visible_tree(visible), _parse(hidden)
+    bindings = {**_bindings(visible_tree), **_bindings(hidden_tree)}
+    from_visible = judges.reached(visible_tree, bindings)
+    from_hidden = judges.reached(hidden_tree, bindings)
     used_hidden = {n.id for n in ast.walk(hidden_tree) if isinstance(n, ast.Name)}
     used_visible = {n.id for n in ast.walk(visible_tree) if isinstance(n, ast.Name)}
     hidden_out = in_code(hidden_tree)
@@ -227,6 +305,11 @@ def cell_promises(markdown, source):
     visible_only.body = [node for node in visible_only.body
                          if not (isinstance(node, ast.FunctionDef) and node.name in used_hidden - used_visible)]
     stated.merge(in_code(visible_only))
+    for key, function in from_hidden.items():
+        if key not in from_visible:
+            hidden_out.merge(in_code(function))
+    for function in from_visible.values():
+        stated.merge(in_code(function))
     return hidden_out, stated
 
 
@@ -257,16 +340,16 @@ def broken_promises(hidden, stated):
     return out
 
 
-def notebook_report(nb):
+def notebook_report(nb, judges=None):
     """``{grade_id: [broken promises]}`` over the graded test cells of a notebook."""
-    report, markdown = {}, []
+    report, markdown, judges = {}, [], judges or Judges()
     for cell in nb.cells:
         meta = cell.metadata.get("nbgrader", {})
         if cell.cell_type == "markdown":
             markdown.append(cell.source)
         elif meta.get("grade") and not meta.get("solution"):
             if BEGIN in cell.source:
-                broken = broken_promises(*cell_promises("\n".join(markdown), cell.source))
+                broken = broken_promises(*cell_promises("\n".join(markdown), cell.source, judges))
                 if broken:
                     report[meta.get("grade_id", "?")] = broken
             markdown = []
@@ -321,3 +404,83 @@ def test_a_real_notebook_doctored_fails():
     cell.source = cell.source.replace("n=(0.002, 0.3))", "n=(0.002, 0.5))")
     assert notebook_report(nb) == {"dc_reflected_inertia_test": [
         "hidden range n in [0.002, 0.5] is not within a stated range of n [(0.002, 0.3)]"]}
+
+
+# ---------------------------------------------------------------- the judges are read too
+JUDGE_EXERCISE = """### Exercise 2 — a design
+
+*Tested:* `K_e` in [1e3, 5e4] N/m; within `rtol=1e-6`."""
+JUDGE_TEST = """from tsidedu.grading.exercises import lxx_planted as judge
+judge.check_design(f, 1e4)
+### BEGIN HIDDEN TESTS
+from tsidedu.instructor.hidden.lxx_planted import hidden_case
+judge.check_design(f, hidden_case(random_state()))
+### END HIDDEN TESTS"""
+PLANTED = {
+    "tsidedu.grading.exercises.lxx_planted": """
+from tsidedu.grading.checks import check_value
+
+def check_design(f, K_e):
+    check_value(f(K_e), reference(K_e), rtol=1e-6)
+
+def reference(K_e):
+    return 2.0 * K_e
+""",
+    "tsidedu.instructor.hidden.lxx_planted": """
+from tsidedu.grading.checks import check_value
+from tsidedu.instructor.hidden.lxx_other import stiffness
+
+def hidden_case(rng):
+    return stiffness(rng)
+""",
+    "tsidedu.instructor.hidden.lxx_other": """
+def stiffness(rng):
+    K_e = rng.uniform(1e3, 5e4)
+    return K_e
+""",
+}
+
+
+def judged(planted):
+    nb = doctored(JUDGE_TEST)
+    nb.cells[0].source = JUDGE_EXERCISE
+    return notebook_report(nb, Judges(planted))
+
+
+def test_judges_that_keep_the_promises_pass():
+    assert judged(PLANTED) == {}
+
+
+@pytest.mark.parametrize("module, change, why", [
+    ("tsidedu.instructor.hidden.lxx_other", ("1e3, 5e4", "1e3, 9e4"), "hidden range K_e in [1000, 90000]"),
+    ("tsidedu.instructor.hidden.lxx_other", ("K_e = rng.uniform(1e3", "return rng.uniform(2e3"),
+     "hidden draw in [2000, 50000]: [2000.0] stated nowhere"),
+    ("tsidedu.instructor.hidden.lxx_planted", ("return stiffness(rng)",
+                                               "check_value(1.0, 1.0, rtol=1e-9)\n    return stiffness(rng)"),
+     "hidden rtol=1e-09 is stricter"),
+], ids=["range-in-a-module-two-calls-deep", "unnamed-draw-in-a-module", "tolerance-in-a-hidden-module"])
+def test_a_planted_broken_promise_in_a_judge_fails(module, change, why):
+    planted = dict(PLANTED)
+    planted[module] = planted[module].replace(*change)
+    report = judged(planted)
+    assert list(report) == ["ex1_test"] and any(why in item for item in report["ex1_test"]), report
+
+
+def test_a_judge_the_visible_test_reaches_states_its_tolerance():
+    """rtol=1e-9 in the shipped judge the visible test calls is shown to the student: not a broken promise."""
+    planted = dict(PLANTED)
+    name = "tsidedu.grading.exercises.lxx_planted"
+    planted[name] = planted[name].replace("rtol=1e-6", "rtol=1e-9")
+    assert judged(planted) == {}
+
+
+def test_a_real_hidden_module_doctored_fails():
+    """06 with the hidden impedance stiffnesses of tsidedu/instructor/hidden drawn beyond what the text states."""
+    name = "tsidedu.instructor.hidden.l06_hybrid_force_position"
+    source = (REPO / (name.replace(".", "/") + ".py")).read_text()
+    assert "rng.uniform(200.0, 5000.0, m)" in source
+    nb = nbformat.read(REPO / "solutions" / "06_hybrid_force_position" / "06_hybrid_force_position.ipynb",
+                       as_version=4)
+    assert notebook_report(nb) == {}
+    report = notebook_report(nb, Judges({name: source.replace("uniform(200.0, 5000.0", "uniform(200.0, 9000.0")}))
+    assert report == {"hf_impedance_contact_test": ["hidden draw in [200, 9000]: [9000.0] stated nowhere"]}, report
