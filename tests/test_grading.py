@@ -1,6 +1,7 @@
 """tsidedu.grading: the helpers behind the notebooks' test cells."""
 from types import SimpleNamespace
 
+import nbformat
 import numpy as np
 import pytest
 
@@ -14,6 +15,7 @@ from tsidedu.grading import (
     random_inputs,
     random_state,
 )
+from tsidedu.grading.display import error_lines
 from tsidedu.robots import Planar2R
 from tsidedu.sim import simulate
 
@@ -90,7 +92,7 @@ def test_check_function_student_errors_become_readable_failures():
     def stub(q):
         raise NotImplementedError()
 
-    with pytest.raises(AssertionError, match="stub is not implemented yet"):
+    with pytest.raises(NotImplementedError, match="^`stub` is not implemented yet$"):
         check_function(stub, gravity_2r, [(np.zeros(2),)])
 
     def forgot_return(q):
@@ -221,12 +223,46 @@ def test_grading_exports_the_documented_api():
 
 def test_an_unimplemented_exercise_is_one_line_without_a_chained_traceback():
     def stub(q):
-        raise NotImplementedError("write it")
+        raise NotImplementedError()
 
-    with pytest.raises(AssertionError) as info:
+    with pytest.raises(NotImplementedError) as info:
         check_function(stub, gravity_2r, [(np.zeros(2),)])
-    assert str(info.value) == "stub is not implemented yet"
+    assert str(info.value) == "`stub` is not implemented yet"
     assert info.value.__cause__ is None and info.value.__suppress_context__
+
+    def withheld(q):                          # a NotImplementedError with a message keeps it, and says where
+        raise NotImplementedError("gravity_2r is not available while grading: write it yourself")
+
+    with pytest.raises(NotImplementedError, match=r"^withheld raised NotImplementedError: gravity_2r is not "
+                                                  r"available while grading: write it yourself at x1=\[0, 0\]$"):
+        check_function(withheld, gravity_2r, [(np.zeros(2),)])
+
+
+STUB_CELL = "def speed_gain(Kp):\n    # YOUR CODE HERE\n    raise NotImplementedError()\n"
+
+
+def _lab_error(source, namespace, number):
+    """display.error_lines of ``source`` run as cell ``number`` of an ipykernel (one folder per kernel)."""
+    try:
+        exec(compile(source, f"/tmp/ipykernel_1/{number}.py", "exec"), namespace)   # noqa: S102
+    except Exception as exc:                                                     # noqa: BLE001
+        return error_lines(type(exc), exc, exc.__traceback__.tb_next)          # from the cell down, as in IPython
+    raise AssertionError(f"cell {number} passed")
+
+
+def test_an_unfinished_exercise_fails_the_same_way_called_directly_or_by_a_check(tmp_path, monkeypatch):
+    """The stub's own error (a test cell that calls it) and a check's report of it: one type, one line,
+    with the exercise's number from the notebook's heading above the stub."""
+    cells = [nbformat.v4.new_markdown_cell("### Exercise 3 (1 point) — the speed gain"),
+             nbformat.v4.new_code_cell(STUB_CELL)]
+    nbformat.write(nbformat.v4.new_notebook(cells=cells), tmp_path / "01_dc_motor.ipynb")
+    monkeypatch.chdir(tmp_path)
+    namespace = {"check_function": check_function}
+    exec(compile(STUB_CELL, "/tmp/ipykernel_1/1.py", "exec"), namespace)          # noqa: S102
+    direct = _lab_error("gain = speed_gain(2.0)\nassert gain > 0\n", namespace, 2)
+    checked = _lab_error("check_function(speed_gain, lambda Kp: 2 * Kp, [(2.0,)])\n", namespace, 3)
+    assert direct == checked == ["NotImplementedError: `speed_gain` is not implemented yet (exercise 3)",
+                                 "(in the test cell, line 1)"]
 
 
 # --- random_spd, threshold and constraint-row checks, no-cascade substitution ---------------

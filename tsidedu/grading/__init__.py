@@ -3,7 +3,8 @@
 A test cell compares the student's answer with the reference package, on the visible
 inputs first and then, after ``### BEGIN HIDDEN TESTS``, on fresh random inputs, and fails
 with an :class:`AssertionError` whose first line says, in physical terms, what is wrong
-and where::
+and where (an exercise still a stub: a :class:`NotImplementedError` that names it, the same
+whether a check or the cell calls it)::
 
     from tsidedu import motor as reference
     from tsidedu.grading import check_function, random_inputs, random_state

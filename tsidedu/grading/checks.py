@@ -8,6 +8,7 @@ import warnings
 
 import numpy as np
 
+from tsidedu.grading.display import not_implemented
 from tsidedu.grading.messages import as_teacher_array, as_tolerance, compare, fmt
 
 _asarray = np.asarray
@@ -289,14 +290,19 @@ def _copied(values):
 
 
 def _call_student(student_fn, values, where, keywords=None):
-    """The student's result, or an AssertionError that says what went wrong and where."""
+    """The student's result, or an AssertionError that says what went wrong and where.
+
+    An untouched stub (a bare ``raise NotImplementedError()``) fails as it does when a cell calls
+    it: a :class:`NotImplementedError`, with the one message of :func:`.display.not_implemented`.
+    """
     name = getattr(student_fn, "__name__", "the function")
     if not callable(student_fn):
         raise AssertionError(f"{name} must be a function, got {type(student_fn).__name__} {student_fn!r}")
     try:
         got = student_fn(*values, **(keywords or {}))
-    except NotImplementedError:
-        raise AssertionError(f"{name} is not implemented yet") from None
+    except NotImplementedError as exc:
+        message = f"{name} raised NotImplementedError: {exc} {where}".rstrip() if str(exc) else not_implemented(name)
+        raise NotImplementedError(message) from None
     except Exception as exc:
         raise AssertionError(f"{name} raised {type(exc).__name__}: {exc} {where}") from None
     if got is None:

@@ -24,8 +24,6 @@ import traceback
 
 BRIEF_ERRORS = (AssertionError, NotImplementedError)
 GRADING_DIR = os.path.dirname(os.path.abspath(__file__))
-#: a check's message for a stub that raised NotImplementedError (tsidedu.grading.checks)
-UNFINISHED = re.compile(r"`?([A-Za-z_]\w*)`? is not implemented yet")
 #: an exercise heading of a lecture: "### Exercise 3 (2 points) — ..."
 EXERCISE = re.compile(r"^#+\s*Exercise\s+(\d+)\b", re.M)
 
@@ -77,12 +75,10 @@ def error_lines(etype, value, tb):
     stub = issubclass(etype, NotImplementedError) and os.path.dirname(frames[-1].filename) == os.path.dirname(cell)
     if not (checked or own or stub):
         return None
-    unfinished = _unfinished(str(value))      # a check's report of a stub: shown as the stub's own error
-    message = unfinished or str(value) or _not_implemented(etype, frames[-1])
-    name = "NotImplementedError" if unfinished else etype.__name__
+    message = str(value) or _not_implemented(etype, frames[-1])
     line = [f for f in frames if f.filename == cell][-1].lineno
     where = "this cell" if own and not checked else "the test cell"
-    return [f"{name}: {message}", f"(in {where}, line {line})"]
+    return [f"{etype.__name__}: {message}", f"(in {where}, line {line})"]
 
 
 def _not_implemented(etype, frame):
@@ -92,12 +88,6 @@ def _not_implemented(etype, frame):
     if frame.name.isidentifier():
         return not_implemented(frame.name)
     return "the answer is not written yet: replace `raise NotImplementedError()` with it"
-
-
-def _unfinished(message):
-    """A check's "NAME is not implemented yet" in the one form of :func:`not_implemented`."""
-    found = UNFINISHED.fullmatch(message)
-    return not_implemented(found.group(1)) if found else ""
 
 
 def not_implemented(name):

@@ -6,7 +6,7 @@ one line per graded test cell -- pass or FAIL, the exercise's title and points, 
 line of its error::
 
     0 of 13 exercises pass (0 of 28 points):
-    FAIL  Exercise 1 (1 point) — reflected inertia: AssertionError: `reflected_inertia` is not
+    FAIL  Exercise 1 (1 point) — reflected inertia: NotImplementedError: `reflected_inertia` is not
     implemented yet (exercise 1)
     pass  Exercise 2 (2 points) — design: the gear ratio that moves the link fastest
 
