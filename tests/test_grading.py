@@ -329,6 +329,17 @@ def test_substitute_grades_an_answer_without_the_cascade_of_a_wrong_helper(capsy
     assert namespace["jacobian"] is not reference_J and namespace["jacobian"].__name__ == "jacobian"  # restored
 
 
+def test_substitute_grades_an_answer_whose_helper_is_still_a_stub(capsys):
+    namespace = {"np": np}
+    exec("def jacobian(q):\n    raise NotImplementedError()\n\n"
+         "def tip_velocity(q, v):\n    return jacobian(q) @ v\n", namespace)
+    cases = [(np.array([0.3, 1.2]), np.array([1.0, -0.5]))]
+    check_function(namespace["tip_velocity"], lambda q, v: jacobian_2r(q) @ v, cases, names=("q", "v"),
+                   substitute={"jacobian": jacobian_2r})
+    assert capsys.readouterr().out == ("note: tip_velocity is right with the reference jacobian; "
+                                       "`jacobian` is not implemented yet\n")
+
+
 def test_substitute_says_the_error_is_in_the_answer_itself():
     namespace = {"np": np}
     exec("def jacobian(q):\n    return np.eye(2)\n\n"

@@ -180,6 +180,9 @@ def _helper_verdicts(student_fn, substitute, calls, rtol, atol):
             except AssertionError as exc:
                 out.append(f"; your {name} is wrong: {exc}")
                 break
+            except NotImplementedError as exc:    # the earlier exercise is still a stub
+                out.append(f"; {exc}")
+                break
     return "".join(out)
 
 
