@@ -1,11 +1,14 @@
 """tsidedu.viz and tsidedu.demos without a browser: null viewer, scene content, plots, sliders, demos."""
 import re
 import time
+from unittest import mock
 
+import matplotlib.legend
 import numpy as np
 import psutil
 import pytest
 import umsgpack
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from PIL import Image
 
 import tsidedu.viz.server as server_mod
@@ -314,7 +317,7 @@ def test_tracking_error_plots_are_the_errors(arm2r):
     fig = viz.plot_cartesian_error({"hold": log}, p_ref, arm2r)
     x_err = fig.axes[0].get_lines()[0].get_ydata()
     assert x_err[0] == pytest.approx(2.0 - arm2r.fk(log.q[0])[0])              # reference - actual
-    assert [ax.get_ylabel() for ax in fig.axes] == ["ex [m]", "ey [m]"]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["ex", "ey"] and fig.get_suptitle().endswith("[m]")
     with pytest.raises(ValueError, match="q_ref"):
         viz.plot_tracking_error(log, np.zeros((3, 2)))
 
@@ -400,12 +403,71 @@ def test_gain_sliders_resimulate_and_replay(monkeypatch, arm2r):
     assert calls[-1] == (30.0, 1.0, 300.0) and graded.log is not None
 
 
+# ---------------------------------------------------------------- the projector style
+SCREEN = (1920, 1080)                   # a 1080p projector; the figure is shown whole on it
+
+
+def projector_shortfalls(fig, png):
+    """What keeps the saved figure ``png`` of ``fig`` from a lecture hall, shown whole on a 1080p
+    screen: < 1600 px wide there, text < 24 px or lines < 2 px there (pt x dpi / 72 x the
+    screen's scale), a text outside the canvas or over another text (their window extents), ink on
+    the PNG's border. Empty when the figure is fit for a projector."""
+    from matplotlib.text import Text
+
+    image = np.asarray(Image.open(png).convert("L"))
+    height, width = image.shape
+    if (width, height) != tuple(np.round(fig.get_size_inches() * fig.dpi).astype(int)):
+        return [f"the PNG ({width} x {height}) is not the figure's canvas: extents cannot be checked"]
+    scale = min(1.0, SCREEN[0] / width, SCREEN[1] / height)
+    px = fig.dpi / 72 * scale                                   # screen px per point
+    found = [] if width * scale >= 1600 else [f"{width * scale:.0f} px wide on the screen"]
+    renderer = FigureCanvasAgg(fig).get_renderer()              # also for a closed figure
+    texts, draw = [], Text.draw
+    with mock.patch.object(Text, "draw", lambda text, r: texts.append(text) or draw(text, r)):
+        fig.draw(renderer)                                      # the texts drawn (not ticks out of view)
+    texts = [t for t in texts if t.get_visible() and t.get_text().strip()]
+    found += [f"text {t.get_text()!r} of {t.get_fontsize() * px:.1f} px" for t in texts
+              if t.get_fontsize() * px < 24]
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in texts]
+    found += [f"text {text!r} outside the canvas" for text, box in boxes
+              if box.x0 < 1 or box.y0 < 1 or box.x1 > width - 1 or box.y1 > height - 1]
+    found += [f"texts {a!r} and {b!r} overlap" for i, (a, box) in enumerate(boxes)
+              for b, other in boxes[i + 1:] if box.overlaps(other)]
+    lines = [line for ax in fig.get_axes() for line in ax.get_lines()]
+    lines += [line for legend in fig.findobj(matplotlib.legend.Legend) for line in legend.get_lines()]
+    found += [f"line {line.get_label()!r} of {line.get_linewidth() * px:.1f} px" for line in lines
+              if line.get_linewidth() * px < 2]
+    border = np.concatenate([image[:2].ravel(), image[-2:].ravel(), image[:, :2].ravel(), image[:, -2:].ravel()])
+    return found + ([] if border.min() > 200 else ["ink on the PNG's border (something cut off)"])
+
+
+def test_the_projector_check_fails_for_the_notebook_style_and_a_cut_label(arm2r, tmp_path):
+    log = _log(arm2r, T=0.5, q0=[0.3, 0.2])
+    p_ref = np.array([arm2r.fk(q) for q in log.q])
+    fig = viz.plot_tracking({"a": log}, log.q, p_ref, arm2r, tau_max=300.0, title="notebook")
+    fig.savefig(tmp_path / "notebook.png", bbox_inches=None)
+    found = projector_shortfalls(fig, tmp_path / "notebook.png")
+    assert "750 px wide on the screen" in found and any("of 13.9 px" in f for f in found)    # 10 pt at 100 dpi
+    assert any(f.startswith("line 'torque limit' of 1.2 px") for f in found)               # 0.84 pt
+    with viz.use_style("projector") as style:
+        fig = viz.plot_tracking({"a": log}, log.q, p_ref, arm2r, tau_max=300.0, title="projector")
+    assert style is viz.plots.STYLES["projector"] and viz.plots.STYLES["notebook"].rc["font.size"] == 10
+    fig.savefig(tmp_path / "projector.png")
+    assert projector_shortfalls(fig, tmp_path / "projector.png") == []
+    fig.text(0.995, 0.5, "cut off", fontsize=12)
+    fig.savefig(tmp_path / "cut.png")
+    found = projector_shortfalls(fig, tmp_path / "cut.png")
+    assert "text 'cut off' outside the canvas" in found and found[-1].startswith("ink on the PNG's border")
+    with pytest.raises(ValueError, match="projector"):
+        viz.use_style("beamer")
+
+
 # ---------------------------------------------------------------- demos
 def _run_demo(monkeypatch, tmp_path, name):
     monkeypatch.setenv("TSIDEDU_HEADLESS", "1")
     result = demos.demo(name, out=tmp_path)
     assert result.url is None
-    assert 700 <= Image.open(result.files["png"]).size[0] <= 800      # a notebook column, shown unscaled
+    assert projector_shortfalls(result.figure, result.files["png"]) == []    # a lecture hall's PNG
     page = result.files["html"].read_text()
     assert_self_contained(page)
     assert f"<title>tsidedu demo {name}</title>" in page                # not "MeshCat"

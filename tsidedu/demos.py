@@ -4,7 +4,8 @@ A demo simulates its controllers, shows the arm in meshcat (prints the URL when 
 server runs, opens a browser when there is a display), plays the motion at real
 speed, prints the key numbers (peak joint and tip errors, peak torques), writes the
 meshcat recording as a self-contained HTML page and the plots as a PNG under
-``out/`` and exits. It completes the same way on a machine with no display, or when
+``out/`` in the projector style (1920 x 1080 px, text >= 24 px: :func:`tsidedu.viz.use_style`)
+and exits. It completes the same way on a machine with no display, or when
 viewers are off (``TSIDEDU_HEADLESS=1``): then nothing starts and only the files are written.
 
 Demos (``DEMOS``, names in ``NAMES``, the default ``DEFAULT``):
@@ -55,13 +56,15 @@ class Scenario:
 
 @dataclass
 class DemoResult:
-    """The outcome of :func:`demo`: logs, key numbers per controller, files written, the viewer."""
+    """The outcome of :func:`demo`: logs, key numbers per controller, files written, the viewer
+    and the (closed) figure of the plots."""
 
     name: str
     logs: dict
     numbers: dict
     files: dict
     viewer: object
+    figure: object
 
     @property
     def url(self):
@@ -258,13 +261,14 @@ def demo(name=DEFAULT, out="build"):
     numbers = {label: _numbers(scenario.robot, log, scenario.q_ref, scenario.p_ref)
                for label, log in scenario.logs.items()}
     _report(name, entry.summary, numbers, scenario.tau_max)
-    fig = viz.plot_tracking(scenario.logs, scenario.q_ref, scenario.p_ref, scenario.robot,
-                            scenario.tau_max, title=entry.summary)
+    with viz.use_style("projector"):
+        fig = viz.plot_tracking(scenario.logs, scenario.q_ref, scenario.p_ref, scenario.robot,
+                                scenario.tau_max, title=entry.summary)
     png = out / f"{name}.png"
     fig.savefig(png)
     plt.close(fig)
     print(f"  wrote {html} (open it in a browser: the 3-D replay, offline)\n  wrote {png} (the plots)")
-    return DemoResult(name, scenario.logs, numbers, {"html": html, "png": png}, viewer)
+    return DemoResult(name, scenario.logs, numbers, {"html": html, "png": png}, viewer, fig)
 
 
 def run(name=DEFAULT, out="build"):
