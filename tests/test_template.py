@@ -3,7 +3,8 @@
 The template is copied as lecture ``99_template`` into a copy of the course, released with
 nbgrader, and both notebooks are executed the way grading executes them: the solution
 gets every point, the release none, and the release holds nothing of the solution or
-of the instructor's notes.
+of the instructor's notes. The template lives outside nbgrader's source folder, so
+Formgrader does not list it as an assignment.
 """
 
 import shutil
@@ -12,12 +13,12 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from tsidedu import course
+from tsidedu.instructor import course
 
 pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parents[1]
-TEMPLATE = REPO / "solutions" / "_template" / "_template.ipynb"
+TEMPLATE = REPO / "lecture_template" / "NN_name.ipynb"
 NAME = "99_template"
 
 
@@ -57,3 +58,16 @@ def test_the_template_release_holds_no_solution_and_no_instructor_notes(new_lect
     assert "Instructor answers" not in text
     assert "Kd_design = 2.0 * zeta" not in text
 
+
+
+def test_nbgrader_lists_the_lectures_and_not_the_template():
+    """nbgrader's own listing of the source folder (what Formgrader's "Manage assignments" shows)."""
+    from nbgrader.apps import NbGraderAPI
+    from nbgrader.coursedir import CourseDirectory
+    from traitlets.config.loader import PyFileConfigLoader
+
+    config = PyFileConfigLoader("nbgrader_config.py", path=str(REPO / "course")).load_config()
+    listed = NbGraderAPI(CourseDirectory(config=config), config=config).get_source_assignments()
+    lectures = {p.parent.name for p in REPO.glob("solutions/[0-9][0-9]_*/*.ipynb") if p.stem == p.parent.name}
+    assert listed == lectures and len(lectures) >= 8, listed
+    assert TEMPLATE.is_file() and not TEMPLATE.is_relative_to(REPO / "solutions")
