@@ -127,14 +127,24 @@ def upright_level(m, l, g, Kp):
     return 2.0 * m * g * l                     # section 2's level without the spring
 
 
+def load_only_rho(M, v, f_max, d_max):
+    return float(np.sqrt(len(v)) * d_max / np.linalg.eigvalsh(M)[0])        # the friction forgotten
+
+
+def identity_p_layer(Kp, Kd, rho, dt):
+    return rho * (1.0 / Kp + 1.0) / (2.0 * Kd) / (2.0 / dt - Kd)            # section 8's P = I, not diag(Kp, 1)
+
+
 WRONG = [
     ("02_second_order", "so_pd_load_error_test", {"pd_load_error": friction_in_the_denominator}, range(100)),
     ("01_dc_motor", "dc_kp_for_robustness_test", {"kp_for_robustness": first_order_robustness}, range(100)),
     ("03_lyapunov", "ly_attraction_level_test", {"attraction_level": upright_level}, range(100)),
+    ("03_lyapunov", "ly_thinnest_layer_test", {"thinnest_layer": identity_p_layer}, range(100)),
 ]
 WRONG_SLOW = [
     ("03_lyapunov", "ly_pd_vdot_test", {"pd_vdot": set_point_vdot}, range(3)),
     ("03_lyapunov", "ly_pd_vdot_test", {"pd_vdot": spring_only_vdot}, range(3)),
+    ("03_lyapunov", "ly_robust_rho_test", {"robust_rho": load_only_rho}, range(3)),
 ]
 
 
@@ -157,6 +167,7 @@ FAIR = [
     ("02_second_order", "so_pd_load_error_test", range(100)),
     ("01_dc_motor", "dc_kp_for_robustness_test", range(100)),
     ("03_lyapunov", "ly_attraction_level_test", range(100)),
+    ("03_lyapunov", "ly_thinnest_layer_test", range(100)),
     ("00_trajectories", "tr_quintic_duration_test", range(50)),
     ("01_dc_motor", "dc_best_gear_ratio_test", range(30)),
     ("01_dc_motor", "dc_kp_for_damping_test", range(30)),
@@ -168,6 +179,7 @@ FAIR_SLOW = [
     ("03_lyapunov", "ly_critical_kp_test", range(3)),
     ("03_lyapunov", "ly_pd_vdot_test", range(4)),
     ("03_lyapunov", "ly_kp_for_rest_error_test", range(4)),
+    ("03_lyapunov", "ly_robust_rho_test", range(3)),
     ("02_second_order", "so_pd_design_test", range(10)),
 ]
 
@@ -191,7 +203,8 @@ DESIGNS = {
     "01_dc_motor": ("dc_best_gear_ratio", "dc_kp_for_robustness", "dc_speed_error", "dc_pd_position_gains",
                     "dc_euler_step_limit", "dc_kp_for_damping"),
     "02_second_order": ("so_pd_design", "so_pd_load_error", "so_critical_ki", "so_modified_set_point"),
-    "03_lyapunov": ("ly_kp_for_rest_error", "ly_critical_kp", "ly_pd_vdot", "ly_attraction_level"),
+    "03_lyapunov": ("ly_kp_for_rest_error", "ly_critical_kp", "ly_pd_vdot", "ly_attraction_level", "ly_robust_rho",
+                    "ly_thinnest_layer"),
 }
 ANSWER_NAME = re.compile(r"^def (\w+)\(", re.M)
 

@@ -3,10 +3,11 @@ V(t) along simulations of the 2R and the pendulum's energy levels, each taking t
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import brentq
 
 from tsidedu.control import pd_gravity
-from tsidedu.grading.checks import check_value
+from tsidedu.grading.checks import check_threshold, check_value
 from tsidedu.lyapunov import pd_lyapunov, pendulum_energy
 from tsidedu.sim import simulate
 from tsidedu.trajectory import quintic
@@ -57,3 +58,89 @@ def saddle_level(m, l, g, Kp):
     else:
         theta = brentq(lambda th: Kp * th + m * g * l * np.sin(th), np.pi, 1.5 * np.pi, xtol=1e-14)
     return pendulum_energy(theta, 0.0, m, l, g, Kp=Kp)
+
+
+# ---------------------------------------------------------------- robust control (Mathiassen, section 8.5.3)
+def worst_eta(M, v, f_max, d_max):
+    """The largest |eta| = |M^-1 (F v + d)| (eq. (8.66) with the exact inertia) over friction F = diag(f),
+    0 <= f_i <= f_max, and load |d_i| <= d_max: the norm of an affine function of (f, d) is convex, so its
+    maximum over the box is at one of the box's corners (all enumerated)."""
+    M, v = np.asarray(M, dtype=float), np.asarray(v, dtype=float)
+    n = len(v)
+    corners = np.array(np.meshgrid(*[[0.0, 1.0]] * (2 * n), indexing="ij")).reshape(2 * n, -1).T
+    f, d = f_max * corners[:, :n], d_max * (2.0 * corners[:, n:] - 1.0)
+    return float(np.linalg.norm(np.linalg.solve(M, (f * v + d).T), axis=0).max())
+
+
+def check_rho_bound(robust_rho, M, v, f_max, d_max, factor=10.0, rtol=1e-6):
+    """The answer's rho at (M, v) bounds |eta| for every friction and load within the bounds, and is at most
+    ``factor`` times the largest |eta| they can produce."""
+    rho = robust_rho(np.array(M, dtype=float), np.array(v, dtype=float), f_max, d_max)
+    where = f"(v={np.round(v, 3)} rad/s, M eigenvalues {np.round(np.linalg.eigvalsh(M), 3)} kg·m², f_max={f_max:.4g} " \
+            f"N·m·s/rad, d_max={d_max:.4g} N·m)"
+    assert np.ndim(rho) == 0 and np.isfinite(rho), f"robust_rho must return one finite number, got {rho!r} {where}"
+    worst = worst_eta(M, v, f_max, d_max)
+    assert rho >= worst * (1 - rtol), (f"rho = {float(rho):.4g} rad/s² is below |eta| = {worst:.4g} rad/s², which a "
+                                       f"friction and load within the bounds produce {where}")
+    assert rho <= factor * worst, (f"rho = {float(rho):.4g} rad/s² is more than {factor:g} x the largest |eta| "
+                                   f"{worst:.4g} rad/s² the bounds allow {where}: a bound that loose only adds chatter")
+
+
+def robust_run(rho, robot, qa, qb, T, f, d, Kp=100.0, Kd=20.0, eps=0.0, T_sim=1.0, dt=1e-3):
+    """The 2R along the quintic qa -> qb in T s under u = M y + h, y = qdd_d + Kd de + Kp e + w,
+    w = rho(M, v) z / max(|z|, eps), z = D^T Q xi (H^T Q + Q H = -diag(Kp I, I)), e = q_d - q, with the
+    friction f (N·m·s/rad per joint) and the load d (N·m) it does not model; ``simulate`` at ``dt``
+    (semi-implicit Euler, the torque held). Returns the log and the largest joint error at each sample."""
+    n = robot.nv
+    Q = solve_continuous_lyapunov(np.array([[0.0, 1.0], [-Kp, -Kd]]).T, -np.diag([Kp, 1.0]))   # joint by joint
+    move = quintic(qa, qb, T)
+
+    def desired(t):
+        q, v, a = move(min(t, T))
+        return (q, v, a) if t < T else (q, 0.0 * v, 0.0 * a)
+
+    def policy(t, q, v):
+        q_d, v_d, a_d = desired(t)
+        e, de = q_d - q, v_d - v
+        z = Q[0, 1] * e + Q[1, 1] * de
+        M = robot.M(q)
+        size = rho(M, v.copy())
+        w = size * z / max(float(np.linalg.norm(z)), eps) if np.any(z) else np.zeros(n)
+        return M @ (a_d + Kd * de + Kp * e + w) + robot.h(q, v)
+
+    log = simulate(robot, policy, np.asarray(qa, dtype=float), np.zeros(n), T=T_sim, dt=dt,
+                   disturbance=lambda t, q, v: -(f * v + d))
+    return log, np.array([np.abs(desired(t)[0] - q).max() for t, q in zip(log.t, log.q)])
+
+
+def check_robust_tracking(robust_rho, robot, qa, qb, T, f, d, f_max, d_max, rtol=0.05, last=0.2):
+    """With the answer's rho (and w = rho z/|z|) the largest joint error over the ``last`` seconds of 1 s is at
+    most ``rtol`` times the one the same run leaves with w = 0."""
+    samples = int(round(last / 1e-3)) + 1
+    _, plain = robust_run(lambda M, v: 0.0, robot, qa, qb, T, f, d)
+    _, robust = robust_run(lambda M, v: float(robust_rho(M, v, f_max, d_max)), robot, qa, qb, T, f, d)
+    check_value(robust[-samples:].max(), 0.0, rtol=0.0, atol=rtol * plain[-samples:].max(), units="rad",
+                label=f"largest joint error over the last {last:g} s with your rho (w = 0 leaves "
+                      f"{plain[-samples:].max():.3g} rad; friction {np.round(f, 2)} N·m·s/rad, load {np.round(d, 2)} "
+                      f"N·m, f_max={f_max:.3g}, d_max={d_max:.3g})")
+
+
+def sampled_layer_radius(Kp, Kd, rho, eps, dt):
+    """Spectral radius of one joint's error loop inside the boundary layer, sampled every dt with y held:
+    e'' = -(Kp e + Kd e' + (rho/eps) z_k) between samples, z = q12 e + q22 e' (Q of P = diag(Kp, 1))."""
+    Q = solve_continuous_lyapunov(np.array([[0.0, 1.0], [-Kp, -Kd]]).T, -np.diag([Kp, 1.0]))
+    gains = np.array([Kp, Kd]) + rho / eps * Q[1]
+    step = np.array([[1.0, dt], [0.0, 1.0]]) - np.outer([dt**2 / 2.0, dt], gains)   # double integrator, input held
+    return float(np.abs(np.linalg.eigvals(step)).max())
+
+
+def check_layer(thinnest_layer, Kp, Kd, rho, dt, margin=0.02):
+    """Below the answer's eps* the sampled loop inside the layer is unstable (w chatters), above it it is stable."""
+    eps = thinnest_layer(Kp, Kd, rho, dt)
+
+    def chatters(x):
+        radius = sampled_layer_radius(Kp, Kd, rho, x, dt)
+        return radius > 1.0, f"spectral radius of the sampled loop {radius:.5f}"
+
+    check_threshold(eps, chatters, margin=margin, label="thinnest layer eps*", below="chattering", above="smooth",
+                    where=f"for Kp={Kp:.4g}, Kd={Kd:.4g}, rho={rho:.4g} rad/s², dt={dt:.3g} s")
