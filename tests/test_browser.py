@@ -28,6 +28,7 @@ import numpy as np
 import psutil
 import pytest
 import requests
+from _browser import CHROMIUM, MISSING, SHOTS, blocking_page, chromium, notebook, red_pixels, run_all, shoot_until
 from PIL import Image
 
 from tsidedu import demos, viz
@@ -37,44 +38,15 @@ from tsidedu.viz.scene import chain
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = Path("/usr/bin/chromium")
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader"]
-SHOTS = Path(__file__).resolve().parents[1] / "build" / "screenshots"
 WIDTH, HEIGHT = 800, 600
 if not CHROMIUM.exists():
-    pytest.skip("headless browser tests need /usr/bin/chromium (apt-get install chromium; "
-                ".ci/run installs it)", allow_module_level=True)
+    pytest.skip(MISSING, allow_module_level=True)
 
 
 @pytest.fixture(scope="module")
 def context(tmp_path_factory):
-    from playwright.sync_api import sync_playwright
-
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(
-            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=str(CHROMIUM), args=ARGS,
-            headless=True, viewport={"width": WIDTH, "height": HEIGHT})
-        ctx.set_default_timeout(60_000)
+    with chromium(tmp_path_factory.mktemp("chromium-profile"), {"width": WIDTH, "height": HEIGHT}) as ctx:
         yield ctx
-        ctx.close()
-
-
-def _page(context, allowed):
-    """A page whose requests outside ``allowed`` (URL prefixes) are blocked and listed in ``page.blocked``."""
-    page = context.new_page()
-    page.blocked = []
-
-    def route(r):
-        if r.request.url.startswith(allowed):
-            r.continue_()
-        else:
-            page.blocked.append(r.request.url)
-            r.abort()
-
-    page.route("**/*", route)
-    return page
 
 
 def _project(v, points, width=WIDTH, height=HEIGHT):
@@ -110,14 +82,8 @@ def _region(v, robot, qs, margin=40):
 
 
 def _shoot(page, name, check, tries=5):
-    """Screenshot until ``check(path)`` holds (WebGL's first frames may be blank)."""
-    path = SHOTS / f"{name}.png"
-    for _ in range(tries):
-        page.wait_for_timeout(1500)
-        page.screenshot(path=str(path))
-        if check(path):
-            break
-    return path
+    """Screenshot to ``SHOTS/name.png`` until ``check(path)`` holds (WebGL's first frames may be blank)."""
+    return shoot_until(page, SHOTS / f"{name}.png", check, tries)
 
 
 def _assert_arm_shown(page, name, empty, v, robot, qs, min_pixels):
@@ -136,7 +102,7 @@ def test_live_meshcat_page_shows_the_arm(context, robot_name, q, min_pixels):
     try:
         v = Viewer(robot)
         v.clear()                                                # same page, camera and grid, no arm
-        page = _page(context, ("http://127.0.0.1",))
+        page = blocking_page(context, ("http://127.0.0.1",))
         page.goto(v.url)
         page.frame_locator("iframe").locator("canvas").wait_for()
         assert v.wait_for_browser(timeout=30) and v.server.clients() == 1
@@ -177,7 +143,7 @@ def test_a_page_opened_after_a_play_shows_the_assembled_arm_at_the_first_frame(
     try:
         v = Viewer(robot)
         v.play(_motion(robot, q_start, q_end), wait=False)
-        page = _page(context, ("http://127.0.0.1",))
+        page = blocking_page(context, ("http://127.0.0.1",))
         page.goto(v.url)
         scene = _scene(page)
         scene.wait_for_function("() => window.viewer && viewer.animator.actions.length > 0", timeout=90_000)
@@ -206,7 +172,7 @@ def test_a_page_opened_after_a_play_shows_the_assembled_arm_at_the_first_frame(
 def test_a_replaced_view_says_so_instead_of_showing_the_other_robot(context):
     try:
         first = Viewer(Planar2R())
-        page = _page(context, ("http://127.0.0.1",))
+        page = blocking_page(context, ("http://127.0.0.1",))
         page.goto(first.url)
         page.frame_locator("iframe").locator("canvas").wait_for()
         assert page.locator(".tsidedu-replaced").is_hidden()
@@ -217,7 +183,7 @@ def test_a_replaced_view_says_so_instead_of_showing_the_other_robot(context):
         page.screenshot(path=str(SHOTS / "meshcat-replaced-view.png"))
         assert "replaced" in text and "Planar2R" in text and "planar2r" in text, text
         assert page.locator("iframe").count() == 0                # the other robot is not drawn here
-        fresh = _page(context, ("http://127.0.0.1",))
+        fresh = blocking_page(context, ("http://127.0.0.1",))
         fresh.goto(later.url)
         fresh.frame_locator("iframe").locator("canvas").wait_for()
         fresh.wait_for_timeout(2500)                              # two looks at the owner
@@ -272,7 +238,7 @@ def _arms(result):
 def _open_recording(context, html, empty_html, size, empty_name):
     """A file:// page (network blocked) at ``size`` on the recording ``html``, and a screenshot of
     ``empty_html`` (the same scene without arms and paths) taken in it first."""
-    page = _page(context, ("file://",))
+    page = blocking_page(context, ("file://",))
     page.set_viewport_size({"width": size[0], "height": size[1]})
     page.goto(empty_html.as_uri())
     page.wait_for_selector("canvas", state="attached")
@@ -400,15 +366,6 @@ NOTEBOOK_CELLS = [
 ]
 
 
-def _notebook(path, sources=NOTEBOOK_CELLS):
-    cells = [{"cell_type": "code", "execution_count": None, "id": f"c{k}", "metadata": {}, "outputs": [],
-              "source": src} for k, src in enumerate(sources)]
-    nb = {"cells": cells, "nbformat": 4, "nbformat_minor": 5,
-          "metadata": {"kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
-                                      "name": "python3"}}}
-    path.write_text(json.dumps(nb))
-
-
 def _free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -423,7 +380,7 @@ def _jupyterlab(tmp_path, sources=NOTEBOOK_CELLS, prefix=None):
     (kernels) are deleted and the server is stopped."""
     root = tmp_path / "course"
     root.mkdir()
-    _notebook(root / "lecture.ipynb", sources)
+    (root / "lecture.ipynb").write_text(json.dumps(notebook(sources)))
     port, token = _free_port(), secrets.token_hex(16)
     env = {k: v for k, v in os.environ.items() if k not in ("TSIDEDU_HEADLESS", "NBGRADER_EXECUTION")}
     if prefix:
@@ -477,20 +434,10 @@ def _gone(pid, timeout=15.0):
 
 
 def _run_all(context, base, token, size, hide_left=False):
-    """A page on the lab's ``lecture.ipynb`` at ``size``, once its kernel is idle, after Run All
-    (until the last cell printed "notebook done")."""
-    page = _page(context, ("http://127.0.0.1",))
+    """A page on the lab's ``lecture.ipynb`` at ``size`` after Run All (:func:`_browser.run_all`)."""
+    page = blocking_page(context, ("http://127.0.0.1",))
     page.set_viewport_size({"width": size[0], "height": size[1]})
-    page.goto(f"{base}/lab/tree/lecture.ipynb?token={token}")
-    page.wait_for_function(
-        "() => { const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;"
-        " const k = w && w.sessionContext && w.sessionContext.session && w.sessionContext.session.kernel;"
-        " return k && k.status === 'idle'; }", timeout=120_000)
-    if hide_left:
-        page.evaluate("window.jupyterapp.commands.execute('application:toggle-left-area')")
-    page.evaluate("window.jupyterapp.commands.execute('notebook:run-all-cells')")
-    page.get_by_text("notebook done").wait_for(timeout=120_000)
-    return page
+    return run_all(page, f"{base}/lab/tree/lecture.ipynb?token={token}", hide_left)
 
 
 def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_path):
@@ -506,14 +453,9 @@ def test_jupyterlab_runs_a_lecture_notebook_with_meshcat_and_plots(context, tmp_
         shown = _shown_pt(image, legend_pt)
         print(f"legend text: {legend_pt:g} pt in the figure, {shown:.1f} pt as the notebook shows it")
         assert shown >= 10, f"the plot's legend is {shown:.1f} pt at the size shown"
-        shot = SHOTS / "jupyterlab-meshcat-iframe.png"
-        for _ in range(5):                                               # WebGL's first frames
-            page.wait_for_timeout(1500)
-            iframe.screenshot(path=str(shot))
-            if _red_pixels(shot) >= 8:
-                break
+        shot = shoot_until(iframe, SHOTS / "jupyterlab-meshcat-iframe.png", lambda p: red_pixels(p) >= 8)
         page.screenshot(path=str(SHOTS / "jupyterlab-notebook.png"))
-        assert _red_pixels(shot) >= 8, f"the 2R's red tip is not visible in the meshcat iframe (see {shot})"
+        assert red_pixels(shot) >= 8, f"the 2R's red tip is not visible in the meshcat iframe (see {shot})"
         share = _notebook_arm_share(page, iframe)
         print(f"notebook view: the 2R's motion fills {share[0]:.2f} x {share[1]:.2f} of its iframe")
         assert min(share) >= 1 / 3, f"the 2R's motion fills only {share} of the notebook view"
@@ -540,13 +482,9 @@ def test_behind_a_hub_the_viewer_is_a_path_under_the_labs_own_address(context, t
         src = iframe.get_attribute("src")
         assert re.fullmatch(r"/user/student/proxy/\d+/tsidedu/view/1", src), src
         page.frame_locator("iframe.tsidedu-meshcat").frame_locator("iframe").locator("canvas").wait_for()
-        shot = SHOTS / "jupyterhub-prefix-meshcat-iframe.png"
-        for _ in range(8):                                               # WebGL's first frames
-            page.wait_for_timeout(1500)
-            iframe.screenshot(path=str(shot))
-            if _red_pixels(shot) >= 8:
-                break
-        assert _red_pixels(shot) >= 8, f"the 2R's red tip is not shown through the proxy (see {shot})"
+        shot = shoot_until(iframe, SHOTS / "jupyterhub-prefix-meshcat-iframe.png", lambda p: red_pixels(p) >= 8,
+                           tries=8)
+        assert red_pixels(shot) >= 8, f"the 2R's red tip is not shown through the proxy (see {shot})"
         assert page.blocked == []
         page.close()
 
@@ -582,8 +520,3 @@ def _shown_pt(image, size_pt):
     natural, shown = image.evaluate("img => [img.naturalWidth, img.getBoundingClientRect().width]")
     return size_pt * dpi / 72 * shown / natural * 0.75                   # CSS: 1 pt = 4/3 px
 
-
-def _red_pixels(path):
-    """Pixels of the 2R's red tip sphere (0xd62728) in a screenshot."""
-    rgb = np.asarray(Image.open(path).convert("RGB"), dtype=int)
-    return int(((rgb[..., 0] > 150) & (rgb[..., 1] < 90) & (rgb[..., 2] < 90)).sum())

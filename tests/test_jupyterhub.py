@@ -7,13 +7,16 @@ nbgrader exchange folder. The instructor releases a lecture; each student's sing
 server is started through the hub's REST API, and the student fetches the lecture,
 fills it in and submits it through the nbgrader extension of that server (the calls
 the Assignments tab makes); the instructor collects the submissions and grades them
-with the same ``tsidedu grade`` as for a local class. Users, servers and folders are
-removed afterwards and no process of theirs is left.
+with the same ``tsidedu grade`` as for a local class. A student's server, opened in headless
+Chromium through the hub's login, runs a notebook whose 3-D view of the 2R is drawn through
+jupyter-server-proxy (docs/jupyterhub.md). Users, servers and folders are removed afterwards
+and no process of theirs is left.
 """
 
 import json
 import os
 import pwd
+import re
 import secrets
 import shutil
 import socket
@@ -27,6 +30,7 @@ from pathlib import Path
 import nbformat
 import pytest
 import requests
+from _browser import CHROMIUM, MISSING, SHOTS, blocking_page, chromium, notebook, red_pixels, run_all, shoot_until
 from _servers import serving
 
 pytestmark = pytest.mark.slow
@@ -129,6 +133,8 @@ c.JupyterHub.services = [{{"name": "course-test", "api_token": {token!r}}}]
 c.JupyterHub.load_roles = [{{"name": "course-test", "services": ["course-test"],
                              "scopes": ["admin:users", "admin:servers", "access:servers"]}}]
 c.Spawner.cmd = ["{VENV_BIN / 'jupyterhub-singleuser'}"]
+c.Spawner.args = ["--LabApp.expose_app_in_browser=True", "--LabApp.news_url=None",
+                  "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate"]   # for the browser test
 c.Spawner.environment = {env!r}
 c.Spawner.start_timeout = 180
 c.Spawner.http_timeout = 180
@@ -227,6 +233,43 @@ def test_feedback_for_every_student(round_trip):
     _, course, _ = round_trip
     for user in STUDENTS:
         assert list((course / "feedback" / user / LECTURE).glob("*.html")), user
+
+
+@pytest.mark.browser
+def test_a_students_hub_server_draws_the_2r_through_the_proxy(hub, tmp_path):
+    """A student logs in to the hub in Chromium and runs a notebook on their own server: the
+    viewer's iframe is a path under ``/user/NAME/proxy/PORT/`` of the hub's address (no other
+    host), and the 2R is drawn in it (its red tip in the scene); the server is stopped after."""
+    if not CHROMIUM.exists():
+        pytest.skip(MISSING)
+    base, api, log = hub
+    user = "tsid-ada"
+    url = _start_server(base, api, user, log)
+    cells = ["from tsidedu import viz\nfrom tsidedu.robots import Planar2R\nv = viz.viewer(Planar2R())\n"
+             "v.display([0.9, -0.7])\nv", "print('notebook' + ' done')"]
+    r = api.put(f"{url}/api/contents/view.ipynb", json={"type": "notebook", "format": "json",
+                                                         "content": notebook(cells)})
+    assert r.ok, r.text
+    try:
+        with chromium(tmp_path / "profile", {"width": 1100, "height": 900}) as context:
+            page = blocking_page(context, (base,))
+            page.goto(f"{base}/hub/login")
+            page.fill("input[name=username]", user)
+            page.fill("input[name=password]", "any")                    # the dummy authenticator
+            page.click("#login_submit")
+            page.wait_for_url(lambda u: "/hub/login" not in u)
+            run_all(page, f"{url}/lab/tree/view.ipynb")
+            iframe = page.locator("iframe.tsidedu-meshcat")
+            src = iframe.get_attribute("src")
+            assert re.fullmatch(rf"/user/{user}/proxy/\d+/tsidedu/view/1", src), src
+            page.frame_locator("iframe.tsidedu-meshcat").frame_locator("iframe").locator("canvas").wait_for()
+            shot = shoot_until(iframe, SHOTS / "jupyterhub-student-2r.png", lambda p: red_pixels(p) >= 8, tries=8)
+            assert red_pixels(shot) >= 8, f"the 2R's red tip is not drawn on the student's hub server (see {shot})"
+            assert page.blocked == [], page.blocked[:3]
+    finally:
+        for session in api.get(f"{url}/api/sessions").json():
+            api.delete(f"{url}/api/sessions/{session['id']}")
+        api.delete(f"{base}/hub/api/users/{user}/server")
 
 
 def test_no_process_of_the_course_users_is_left(round_trip, hub):
