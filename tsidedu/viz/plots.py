@@ -27,7 +27,7 @@ from .._checks import as_array, as_robot, as_vector
 from .server import headless
 
 __all__ = ["plot_tracking_error", "plot_cartesian_error", "plot_torques", "plot_tracking",
-           "plot_step_response", "PlotStyle", "STYLES", "use_style"]
+           "plot_step_response", "STYLES", "use_style"]
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ class use_style:
     """
 
     def __init__(self, name):
-        if name not in STYLES:
+        if not isinstance(name, str) or name not in STYLES:
             raise ValueError(f"style must be one of {sorted(STYLES)}, got {name!r}")
         self.previous = _current[0]
         _current[0] = name
