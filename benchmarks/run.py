@@ -10,17 +10,16 @@
 (3) the ID-QP-controlled simulation loop vs the computed-torque loop    target <= 2.3x
     (quadprog's own floor: computed torque plus the bare quadprog calls, about 1.93x)
 
-(2) and (3) are also measured for the controller before tsidedu/qp.py became the package
-tsidedu/qp/ (the file as git has it at the parent of the commit that removed it, loaded
-as a module of this run): an in-process A/B, old and new controller taking turns in one
-process, so that machine load hits both alike.
+(2) and (3) are also measured for the qp package as it was at commit BEFORE (loaded from
+git as a package of this run): an in-process A/B, old and new controller taking turns in
+one process, so that machine load hits both alike.
 
 Each timing is the median of several repeats of this process's CPU time
 (time.process_time: the time other processes hold the cores does not count, their
 pressure on the caches still does); the two sides of a ratio are measured alternately so
 that machine load hits both alike.  The reference (a
-1 s quintic of all six joints) is sampled once on the time grid and looked up by both
-loops, so neither pays for evaluating polynomials.  In (3) each joint's torque limit is
+1 s quintic of all six joints) is sampled once on the time grid (trajectory.sampled) and
+looked up by both loops, so neither pays for evaluating polynomials.  In (3) each joint's torque limit is
 its gravity torque along the motion plus half the rest of its computed-torque peak: the
 arm can still hold itself, and some limit binds in most steps (the share is printed,
 with the share of steps that needed quadprog at all: the controller returns computed
@@ -36,6 +35,7 @@ import os
 import platform
 import statistics
 import subprocess
+import sys
 import time
 from importlib.metadata import version
 from pathlib import Path
@@ -49,27 +49,39 @@ from tsidedu.control import ComputedTorqueController
 from tsidedu.qp import IDQPController
 from tsidedu.robots import PinRobot
 from tsidedu.sim import simulate
-from tsidedu.trajectory import quintic
+from tsidedu.trajectory import quintic, sampled
 
 DT, KP, KD, TF = 1e-3, 400.0, 40.0, 1.0
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def before_qp():
-    """tsidedu/qp.py as it was before the qp package (a module of this run), or None without git."""
-    git = ["git", "-C", str(ROOT)]
+#: the qp package before the per-step overhead cut (flat policy step, sampled a_des, fewer numpy calls)
+BEFORE = "0f16413"
+#: its modules in import order (each imports only those before it)
+BEFORE_MODULES = ("limits", "result", "program", "solve", "controllers")
+
+
+def before_qp(rev=BEFORE):
+    """The tsidedu.qp package as git has it at ``rev``, loaded as the package ``tsidedu.qp_before``
+    of this run (its relative imports find its own modules, the rest of tsidedu is today's), or
+    None without git."""
+    package = "tsidedu.qp_before"
+    sources = {}
     try:
-        removed = subprocess.run([*git, "rev-list", "-n", "1", "HEAD", "--", "tsidedu/qp.py"], capture_output=True,
-                                 text=True, check=True).stdout.strip()
-        source = subprocess.run([*git, "show", f"{removed}^:tsidedu/qp.py"], capture_output=True, text=True,
-                                check=True).stdout
+        for name in BEFORE_MODULES:
+            sources[name] = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:tsidedu/qp/{name}.py"],
+                                           capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
-    module = importlib.util.module_from_spec(importlib.util.spec_from_loader("tsidedu.qp_before", loader=None))
-    module.__package__ = "tsidedu"
-    exec(compile(source, f"{removed[:7]}^:tsidedu/qp.py", "exec"), module.__dict__)
-    module.as_robot = lambda robot, name="robot", needs=None: robot     # its check predates as_robot(needs=)
-    return module
+    root = importlib.util.module_from_spec(importlib.util.spec_from_loader(package, loader=None, is_package=True))
+    sys.modules[package] = root
+    for name, source in sources.items():
+        module = importlib.util.module_from_spec(importlib.util.spec_from_loader(f"{package}.{name}", loader=None))
+        module.__package__ = package
+        sys.modules[module.__name__] = module
+        exec(compile(source, f"{rev}:tsidedu/qp/{name}.py", "exec"), module.__dict__)
+        setattr(root, name, module)
+    return root.controllers
 
 
 def cpu_model():
@@ -108,23 +120,11 @@ def timed(fn, units):
     return run
 
 
-class Lookup:
-    """The reference sampled on the simulation grid t_k = k dt: t -> (q, v, a) by index."""
-
-    def __init__(self, traj):
-        self.t = np.arange(int(round(TF / DT)) + 1) * DT
-        self.Q, self.V, self.A = (np.ascontiguousarray(x) for x in traj(self.t))
-
-    def __call__(self, t):
-        k = int(t / DT + 0.5)
-        return self.Q[k], self.V[k], self.A[k]
-
-
 def setup():
     robot = PinRobot.ur5()
     q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
     qf = q0 + np.array([1.0, -0.6, 0.8, 1.0, 1.2, -1.0])
-    return robot, q0, Lookup(quintic(q0, qf, TF))
+    return robot, q0, sampled(quintic(q0, qf, TF), TF, DT)
 
 
 def bench_ct_sim(robot, q0, ref, T, repeats):
@@ -135,8 +135,8 @@ def bench_ct_sim(robot, q0, ref, T, repeats):
 
     def bare():
         for k in range(steps):
-            tau = pin.rnea(model, data, ref.Q[k], ref.V[k], ref.A[k])
-            pin.aba(model, data, ref.Q[k], ref.V[k], tau)
+            tau = pin.rnea(model, data, ref.q[k], ref.qd[k], ref.qdd[k])
+            pin.aba(model, data, ref.q[k], ref.qd[k], tau)
     sim = timed(lambda: simulate(robot, policy, q0, np.zeros(6), T, DT), steps)
     return (*alternate(sim, timed(bare, steps), repeats=repeats), policy)
 
@@ -182,7 +182,7 @@ def bench_qp(robot, repeats, count, rng, before):
 def qp_limits(robot, ref, ct_policy, q0):
     """Torque limits of (3): gravity along the motion plus half the rest of the computed-torque peak."""
     peak = np.abs(simulate(robot, ct_policy, q0, np.zeros(6), TF, DT).tau).max(axis=0)
-    hold = np.abs([robot.g(q) for q in ref.Q]).max(axis=0)
+    hold = np.abs([robot.g(q) for q in ref.q]).max(axis=0)
     return hold + 0.5 * (peak - hold)
 
 
@@ -216,9 +216,9 @@ def breakdown(robot, q0, ref, T, repeats, ct_policy):
     tau0 = np.zeros(6)
     rows = []
     hold = timed(lambda: simulate(robot, lambda t, q, v: tau0, q0, np.zeros(6), T, DT), steps)
-    policy = timed(lambda: [ct_policy(ref.t[k], ref.Q[k], ref.V[k]) for k in range(steps)], steps)
-    aba = timed(lambda: [pin.aba(model, data, ref.Q[k], ref.V[k], tau0) for k in range(steps)], steps)
-    rnea = timed(lambda: [pin.rnea(model, data, ref.Q[k], ref.V[k], ref.A[k]) for k in range(steps)], steps)
+    policy = timed(lambda: [ct_policy(ref.t[k], ref.q[k], ref.qd[k]) for k in range(steps)], steps)
+    aba = timed(lambda: [pin.aba(model, data, ref.q[k], ref.qd[k], tau0) for k in range(steps)], steps)
+    rnea = timed(lambda: [pin.rnea(model, data, ref.q[k], ref.qd[k], ref.qdd[k]) for k in range(steps)], steps)
     t_hold, t_policy = alternate(hold, policy, repeats=repeats)
     t_aba, t_rnea = alternate(aba, rnea, repeats=repeats)
     rows.append(("simulate, constant-torque policy (integration, logging, aba)", t_hold))
@@ -262,10 +262,9 @@ def main(argv=None):
          f"limits active in {share:.0%} of the steps, quadprog needed in {needed3:.0%}"),
     ]
     if before is not None:
-        rows.insert(2, ("    before the qp package (in-process A/B)", t_ctrl_before, "quadprog.solve_qp, same arrays",
-                        t_qp, 1.3, "tsidedu/qp.py from git"))
-        rows.append(("    before the qp package (in-process A/B)", t_before_sim, "computed torque + simulate",
-                     t_ctsim, 2.3, "tsidedu/qp.py from git"))
+        label = f"    the qp package at {BEFORE} (in-process A/B)"
+        rows.insert(2, (label, t_ctrl_before, "quadprog.solve_qp, same arrays", t_qp, 1.3, "loaded from git"))
+        rows.append((label, t_before_sim, "computed torque + simulate", t_ctsim, 2.3, "loaded from git"))
     if t_daqpsim is not None:
         rows.append(("    the same loop, daqp instead of quadprog", t_daqpsim, "computed torque + simulate",
                      t_ctsim, 2.3, "benchmark only: benchmarks/qp_peers.py"))

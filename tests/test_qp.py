@@ -218,6 +218,31 @@ def test_qp_policy_respects_torque_limits_and_records(arm2r):
     assert np.abs(log.q[-1] - [1.5, -1.0]).max() < 1e-3          # it still gets there
 
 
+@pytest.mark.parametrize("make", [quintic, line])
+def test_qp_policy_step_is_id_qp_on_the_sampled_reference(arm2r, rng, make):
+    """A policy step (its a_des from the reference sampled once) gives id_qp's torque for
+    a_des = a_ref + Kd (v_ref - v) + Kp (q_ref - q) at the nearest sample (a half step: the later
+    one), before the first and after the last sample the trajectory's own hold; a full Kp
+    matrix, a diagonal Kd."""
+    dt, T = 1e-3, 0.4
+    traj = make([0.2, -0.4], [1.0, 0.6], T)
+    Kp, Kd = np.array([[400.0, 30.0], [30.0, 300.0]]), np.array([40.0, 35.0])
+    tau_max = np.array([300.0, 90.0])
+    policy = IDQPController(arm2r, -tau_max, tau_max).policy(traj, Kp, Kd, dt=dt)
+    active = 0
+    times = [(0.0, 0.0), (0.1, 0.1), (0.1234, 0.123), (0.2005, 0.201), (T, T), (-0.3, -0.3), (T + 0.2, T + 0.2),
+             (-0.0004, -0.0004), (T + 0.0004, T)]
+    for t, t_ref in times:
+        for _ in range(5):
+            q, v = random_state(arm2r, rng)
+            q_r, v_r, a_r = traj(t_ref)
+            a_des = a_r + Kd * (v_r - v) + Kp @ (q_r - q)
+            res = id_qp(arm2r.M(q), arm2r.h(q, v), a_des, -tau_max, tau_max)
+            np.testing.assert_allclose(policy(t, q, v), res.tau, rtol=1e-9, atol=1e-7)
+            active += res.active["tau_max"].any() or res.active["tau_min"].any()
+    assert active >= 10
+
+
 def test_tsid_on_square_jacobian_is_task_space_inverse_dynamics(arm2r, rng):
     for _ in range(10):
         q = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(0.3, 2.8)])   # away from q2 = 0

@@ -38,10 +38,32 @@ def _reference(reference, n, dt, name="reference"):
     return sampled(reference, math.ceil(duration / dt - 1e-9) * dt, dt)
 
 
-def _feedback(K, name, n):
-    """K e as ``K * e`` (a diagonal gain kept as its diagonal) or ``K @ e``."""
-    K = diagonal_gain(K, name, n)
-    return K.__mul__ if K.ndim == 1 else K.dot
+def _desired_acceleration(ref, Kp, Kd):
+    """(t, q, v) -> a_des = a_ref + Kd (v_ref - v) + Kp (q_ref - q) (Del Prete, Joint-Space Control, eq. (2)).
+
+    ``Kp``, ``Kd``: gains of :func:`~tsidedu.control._feedback.diagonal_gain` (a diagonal kept as its
+    vector).  On a :class:`~tsidedu.trajectory.Sampled` reference the part that depends on t alone,
+    w = a_ref + Kd v_ref + Kp q_ref, is computed once per sample, so that a step on the grid is
+    w_k - Kd v - Kp q (four numpy operations instead of six); a time off the grid (before or after
+    the samples) asks the reference itself.
+    """
+    kp, kd = (K.__mul__ if K.ndim == 1 else K.dot for K in (Kp, Kd))
+
+    def from_reference(t, q, v):
+        q_r, v_r, a_r = ref(t)
+        return a_r + kd(v_r - v) + kp(q_r - q)
+    if not isinstance(ref, Sampled):
+        return from_reference
+    Q, V, A = ref
+    W = list(A + (V * Kd if Kd.ndim == 1 else V @ Kd.T) + (Q * Kp if Kp.ndim == 1 else Q @ Kp.T))
+    dt, end = ref.dt, len(W) + 0.0
+
+    def a_des(t, q, v):
+        x = t / dt + 0.5
+        if 0.5 <= x < end:                     # Sampled's nearest sample (a half step: the later one)
+            return W[int(x)] - kd(v) - kp(q)
+        return from_reference(t, q, v)
+    return a_des
 
 
 class _Controller:
@@ -139,18 +161,14 @@ class IDQPController(_Controller):
         checked here); a state the fast path cannot take goes through :meth:`__call__`.
         """
         n = self.robot.nv
-        ref = _reference(reference, n, dt)
-        kp, kd = _feedback(Kp, "Kp", n), _feedback(Kd, "Kd", n)
+        desired = _desired_acceleration(_reference(reference, n, dt), diagonal_gain(Kp, "Kp", n),
+                                        diagonal_gain(Kd, "Kd", n))
         if record:
-            def step(t, q, v):
-                q_r, v_r, a_r = ref(t)
-                return self(q, v, a_r + kd(v_r - v) + kp(q_r - q))
-            return self._recording(step)
-        terms, torque = self._terms, self._solver.torque
+            return self._recording(lambda t, q, v: self(q, v, desired(t, q, v)))
+        terms, torque = self._terms, self._solver.stepper()
 
         def policy(t, q, v):
-            q_r, v_r, a_r = ref(t)
-            a_des = a_r + kd(v_r - v) + kp(q_r - q)
+            a_des = desired(t, q, v)
             try:
                 M, h = terms(q, v)
                 tau = torque(M, h, a_des, v, q)

@@ -21,6 +21,7 @@ from .limits import position_rows, torque_rows, velocity_rows
 __all__ = ["Program"]
 
 _smallest = np.minimum.reduce          # the ufunc method: ndarray.min adds a Python-level wrapper
+_dot, _negative, _subtract = np.dot, np.negative, np.subtract
 
 
 class Program:
@@ -66,15 +67,15 @@ class Program:
 
     def update(self, M, h, v, q):
         """Fill C^T = [P M; S] and b = c - Z (h, v, q) in place (unchecked: numpy raises on bad shapes)."""
-        if self._mirror:
+        if self._mirror:                      # slice assignment and positional ``out``: numpy's fastest calls
             top, bottom, b_lo, b_hi, lo, hi = self._halves
-            np.copyto(top, M)
-            np.negative(M, out=bottom)
-            np.subtract(lo, h, out=b_lo)
-            np.subtract(h, hi, out=b_hi)
+            top[...] = M
+            _negative(M, bottom)
+            _subtract(lo, h, b_lo)
+            _subtract(h, hi, b_hi)
             return
         if self.k:
-            np.dot(self.P, M, out=self._CT_tau)
+            _dot(self.P, M, self._CT_tau)
         if self.m:
             z, n = self._z, self.n
             if z is None:
@@ -83,15 +84,15 @@ class Program:
                 z[:n], z[n: 2 * n] = h, v
                 if self.needs_q:
                     z[2 * n:] = q
-            np.dot(self.Z, z, out=self.b)
-            np.subtract(self.c, self.b, out=self.b)
+            _dot(self.Z, z, self.b)
+            _subtract(self.c, self.b, self.b)
 
     def admits(self, a):
         """True if ``a`` meets every limit as filled by :meth:`update` (exactly on the equalities)."""
         s = self._slack
         if s.size:
-            np.dot(self.CT, a, out=s)
-            np.subtract(s, self.b, out=s)
+            _dot(self.CT, a, s)
+            _subtract(s, self.b, s)
             return _smallest(s) >= 0.0 and not (self.meq and s[: self.meq].any())
         return True
 

@@ -186,10 +186,33 @@ class IDSolver(Solver):
         self._release(v, q)
         return self._result(M, h, v, q, self.G, a_des.copy(), shortcut=True)
 
-    def torque(self, M, h, a_des, v=None, q=None):
-        """tau of the program (None if infeasible) without a result: the policy's step (unchecked)."""
-        sol = self._solution(M, h, v, q, self.G, a_des, True)
-        return None if sol is None else sol[0]
+    def stepper(self):
+        """``step(M, h, a_des, v, q) -> tau``: the program without a result, a policy's step, unchecked.
+
+        The steps of :meth:`_solution` written out flat over this solver's arrays (a closure: no
+        attribute look-ups per step) and sharing its shortcut counter.  quadprog's ValueError (a
+        reported inconsistency, a bad dtype) and :class:`NotFinite` go to the caller, whose checked
+        path re-solves the step through :meth:`solve` (the relaxed re-check, or the argument named).
+        """
+        prog, G, (C, b, meq, factorized), b_finite = self.program, self.G, self._qp_args, self._b_finite
+        update, admits = prog.update, prog.admits
+
+        def step(M, h, a_des, v=None, q=None):
+            update(M, h, v, q)
+            if self._test_in:
+                self._test_in -= 1
+                x = _quadprog_solve(G, a_des, C, b, meq, factorized)[0]
+            elif admits(a_des):
+                x = a_des
+            else:
+                self._test_in = SHORTCUT_EVERY - 1
+                x = _quadprog_solve(G, a_des, C, b, meq, factorized)[0]
+            tau = M.dot(x)
+            tau += h
+            if not (isfinite(tau.dot(tau)) and (b_finite is None or isfinite(b_finite.dot(b_finite)))):
+                raise NotFinite
+            return tau
+        return step
 
     def checked(self, M, h, a_des, v=None, q=None):
         M, h, v, q = self.state(M, h, v, q)
