@@ -73,8 +73,8 @@ class Solver:
         if prev is not None:
             prev._freeze()
 
-    def _solution(self, M, h, v, q, G, g, shortcut):
-        """C, b for the state, then (tau, x, f, iterations, lambda, iact); None if infeasible.
+    def _result(self, M, h, v, q, G, g, offset=None, shortcut=False):
+        """C, b for the state, then the :class:`IDQPResult` of the program; cost = 2 f + offset.
 
         ``shortcut`` (ID): g itself when it meets every limit (it is then the solution,
         :mod:`tsidedu.qp`).  Tested every step while it passes; after a failure again
@@ -98,14 +98,18 @@ class Solver:
             except ValueError:
                 sol = self._relaxed(G, g)
                 if sol is None:
-                    return None
+                    return IDQPResult("infeasible", prog)
                 x, f, iters, lam, iact = sol
         tau = M.dot(x)
         tau += h
         b = self._b_finite
         if not (isfinite(tau.dot(tau)) and (f is None or isfinite(f)) and (b is None or isfinite(b.dot(b)))):
             raise NotFinite
-        return tau, x, f, iters, lam, iact
+        res = IDQPResult("optimal", prog, tau, x, iters, iact, (G, g, prog.CT, prog.b, lam if prog.m else lam[:0]),
+                         f, offset)
+        if self._keep:
+            self._last = weakref.ref(res)
+        return res
 
     def _relaxed(self, G, g):
         """quadprog raised: checked again, relaxed (:func:`tsidedu._quadprog.solve_qp`), or the error named."""
@@ -114,19 +118,6 @@ class Solver:
         except (Inconsistent, NotPositiveDefinite) as exc:
             return self._failure(exc, G, g)
         return x, f, iters, lam, iact
-
-    def _result(self, M, h, v, q, G, g, offset=None, shortcut=False):
-        """The :class:`IDQPResult` of the program at this state; cost = 2 f + offset."""
-        sol = self._solution(M, h, v, q, G, g, shortcut)
-        prog = self.program
-        if sol is None:
-            return IDQPResult("infeasible", prog)
-        tau, x, f, iters, lam, iact = sol
-        res = IDQPResult("optimal", prog, tau, x, iters, iact, (G, g, prog.CT, prog.b, lam if prog.m else lam[:0]),
-                         f, offset)
-        if self._keep:
-            self._last = weakref.ref(res)
-        return res
 
     def _failure(self, exc, G, g):
         if not (self.program.finite() and np.isfinite(G).all() and np.isfinite(g).all()):
@@ -189,7 +180,7 @@ class IDSolver(Solver):
     def stepper(self):
         """``step(M, h, a_des, v, q) -> tau``: the program without a result, a policy's step, unchecked.
 
-        The steps of :meth:`_solution` written out flat over this solver's arrays (a closure: no
+        The steps of :meth:`_result` written out flat over this solver's arrays (a closure: no
         attribute look-ups per step) and sharing its shortcut counter.  quadprog's ValueError (a
         reported inconsistency, a bad dtype) and :class:`NotFinite` go to the caller, whose checked
         path re-solves the step through :meth:`solve` (the relaxed re-check, or the argument named).
