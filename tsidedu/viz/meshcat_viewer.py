@@ -15,20 +15,32 @@ Scene layout (meshcat paths below ``/meshcat``)::
 
 A recording (``play``) is a meshcat animation, played by the browser at real speed
 and embedded by :meth:`Viewer.save_html` in a self-contained HTML file.
+
+A :class:`Viewer` holds the scene's state (pose, motion, title, targets) and composes three
+modules: :mod:`.drawing` (tip, paths, targets, walls, ghost arms), :mod:`.camera` (where the
+scene and the eye go) and :mod:`.recording` (the HTML page).
 """
 from __future__ import annotations
 
-import os
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 
 from .._checks import as_array, as_positive, as_vector
 from ..robots import PinRobot, Planar2R
 from . import recording
-from .camera import ASPECT, ASPECTS, CAMERA_PRESETS, FOV, eye_position, fit_distance, scene_shift
+from .camera import (
+    ASPECT,
+    CAMERA_PRESETS,
+    eye_position,
+    fit_distances,
+    home,
+    is_planar,
+    meshcat_coordinates,
+    place,
+)
+from .drawing import draw_frame, draw_ghosts, draw_path, draw_tip, draw_wall
 from .scene import (
     COLORS,
     CONTROLLER_COLORS,
@@ -37,20 +49,13 @@ from .scene import (
     RecordingWindow,
     Skeleton,
     chain,
-    frame_from_axis,
     has_meshes,
     pad3,
     transform,
-    tube,
-    up_rotation,
 )
 from .server import get_server, headless, meshcat_package
 
 __all__ = ["viewer", "Viewer", "NullViewer", "CAMERA_PRESETS"]
-
-#: radius of a drawn tip path, a share of the arm's reach (>= 3 px when the motion fills a 1080p screen)
-PATH_RADIUS = 0.004
-AXES_LENGTH = 0.5                       # meshcat's world axes helper (three.js AxesHelper(0.5))
 
 
 # ---------------------------------------------------------------- viewers
@@ -115,7 +120,7 @@ class Viewer:
         for part in self.parts:
             if isinstance(part, Skeleton):
                 part.load(self.vis)
-        self._load_tip()
+        draw_tip(self.vis, self._skeleton.reach)
         self.set_camera()
         self.display(self.q)
 
@@ -137,12 +142,6 @@ class Viewer:
         """Wait until a browser shows the live page (True) or ``timeout`` s passed (False; always
         False without a server)."""
         return self.live and self.server.wait_for_clients(timeout)
-
-    def _load_tip(self):
-        import meshcat.geometry as mg
-
-        self.vis[f"{ROOT}/tip"].set_object(mg.Sphere(0.02 * self._skeleton.reach),
-                                            mg.MeshPhongMaterial(color=COLORS["tip"]))
 
     def poses(self, q):
         """Transform (4 x 4, relative to the ``tsidedu`` node) of every moving node at ``q``."""
@@ -201,7 +200,7 @@ class Viewer:
             raise ValueError("log must be a simulation log or a non-empty dict {label: log}")
         frames = {label: self._frames(one, speed, fps) for label, one in logs.items()}
         fps = next(iter(frames.values()))[1]
-        ghosts = self._ghosts(len(logs) - 1)
+        ghosts = draw_ghosts(self.vis, self.robot, self.q, len(logs) - 1)
         n = max(len(q) for q, _ in frames.values())
         anim = ma.Animation(default_framerate=fps)
         for k in range(n):
@@ -234,17 +233,6 @@ class Viewer:
             out.update(self.poses(qk) if j == 0 else ghosts[j - 1].poses(qk, chain(self.robot, qk)))
         return out
 
-    def _ghosts(self, count):
-        """``count`` translucent skeleton arms below ``tsidedu/ghosts/k`` (k = 1, 2, ...)."""
-        self.vis[f"{ROOT}/ghosts"].delete()
-        ghosts = []
-        for k in range(1, count + 1):
-            ghost = Skeleton(self.robot, self.q, CONTROLLER_COLORS[k % len(CONTROLLER_COLORS)],
-                             node=f"{ROOT}/ghosts/{k}", opacity=0.55, thickness=0.7)   # inside the arm where they meet
-            ghost.load(self.vis)
-            ghosts.append(ghost)
-        return ghosts
-
     def set_title(self, title, caption=None):
         """A page title and a caption (what is compared) shown over the recording (:meth:`html`)."""
         if not isinstance(title, str) or (caption is not None and not isinstance(caption, str)):
@@ -253,80 +241,38 @@ class Viewer:
         self.title, self.caption = title, caption
 
     def show_path(self, points, name="reference", color=None):
-        """Draw a polyline through tip positions ``points`` (N x 2 or N x 3, robot coordinates)."""
-        import meshcat.geometry as mg
-
-        pts = as_array(points, "points")
-        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2:
-            raise ValueError(f"points must be a finite N x 2 or N x 3 array with N >= 2, got shape {pts.shape}")
+        """Draw a tube through tip positions ``points`` (N x 2 or N x 3, robot coordinates) in
+        ``color`` (default: the colour of ``name``, else the reference's grey)."""
         color = COLORS.get(name, COLORS["reference"]) if color is None else color
-        vertices, faces = tube(pad3(pts), PATH_RADIUS * self._skeleton.reach)
-        self.vis[f"{ROOT}/paths/{name}"].set_object(      # unlit: drawn in the legend's colour
-            mg.TriangularMeshGeometry(vertices, faces), mg.MeshBasicMaterial(color=color))
+        draw_path(self.vis, points, name, color, self._skeleton.reach)
 
     def show_frame(self, pose, name="target", scale=None):
-        """Draw a target frame: ``pose`` is a 4 x 4 transform or a 2/3-vector position."""
-        import meshcat.geometry as mg
-
-        pose = as_array(pose, "pose")
-        if pose.shape not in ((4, 4), (2,), (3,)):
-            raise ValueError(f"pose must be a finite 4 x 4 transform or a 2- or 3-vector, got shape {pose.shape}")
-        T = pose if pose.shape == (4, 4) else transform(p=pad3(pose))
+        """Draw a target frame: ``pose`` is a 4 x 4 transform or a 2/3-vector position;
+        :meth:`frame` keeps it in view."""
         scale = 0.1 * self._skeleton.reach if scale is None else as_positive(scale, "scale")
-        node = self.vis[f"{ROOT}/targets/{name}"]
-        node["axes"].set_object(mg.triad(scale))
-        node["ball"].set_object(mg.Sphere(0.15 * scale),
-                                mg.MeshPhongMaterial(color=COLORS["target"], opacity=0.6, transparent=True))
-        node.set_transform(T)
-        self.marks[name] = (T[:3, :3] @ (scale * np.vstack([np.zeros(3), np.eye(3)])).T).T + T[:3, 3]
+        self.marks[name] = draw_frame(self.vis, pose, name, scale)
 
     def show_wall(self, wall, name="wall", size=None):
         """Draw a :class:`tsidedu.sim.SpringWall` (a line for the 2R, a plane for the 6R) as a thin slab."""
-        import meshcat.geometry as mg
-
-        if not (hasattr(wall, "normal") and hasattr(wall, "point")):
-            raise ValueError(f"wall must be a tsidedu.sim.SpringWall (with normal and point), "
-                             f"got {type(wall).__name__}")
-        size = 1.5 * self._skeleton.reach if size is None else as_positive(size, "size")
-        n, p = pad3(wall.normal), pad3(wall.point)
-        thickness = 0.01 * self._skeleton.reach
-        self.vis[f"{ROOT}/env/{name}"].set_object(
-            mg.Box([thickness, size, size]),
-            mg.MeshPhongMaterial(color=COLORS["wall"], opacity=0.5, transparent=True))
-        self.vis[f"{ROOT}/env/{name}"].set_transform(transform(frame_from_axis(n, 0), p - 0.5 * thickness * n))
+        reach = self._skeleton.reach
+        draw_wall(self.vis, wall, name, 1.5 * reach if size is None else size, reach)
 
     def set_camera(self, preset=None, target=None, distance=None):
         """Point the camera at the arm: ``preset`` "front" (default for the 2R), "iso" (default
         for 3-D arms), "side" or "top"; ``target`` the framed point (robot coordinates);
         ``distance`` of the eye. meshcat's orbit controls turn about the world origin,
-        so the robot, grid and axes are shifted to put ``target`` there (:mod:`.camera`).
+        so the robot, grid and axes are shifted to put ``target`` there (:func:`.camera.place`).
         """
-        planar = self._planar()
+        planar = is_planar(self.robot, self.q)
         preset = ("front" if planar else "iso") if preset is None else preset
         if preset not in CAMERA_PRESETS:
             raise ValueError(f"preset must be one of {sorted(CAMERA_PRESETS)}, got {preset!r}")
-        R = up_rotation(self.robot)
-        reach = self._skeleton.reach        # a planar arm sweeps its whole disc, a 3-D arm stays nearer its base
-        height, spread = (0.4, 1.05) if planar else (0.3, 0.65)
-        centre = R.T @ [0.0, 0.0, height * reach] if target is None else pad3(_coordinates(target, "target"))
-        distance = spread * reach / np.tan(FOV / 2) if distance is None else as_positive(distance, "distance")
-        self.root = scene_shift(self.robot, centre)
-        self.vis[ROOT].set_transform(self.root)
-        self.vis["/Grid"].set_transform(transform(p=self.root[:3, 3]))
-        triad = min(1.0, 0.2 * min(self._skeleton.lengths) / AXES_LENGTH)   # never longer than a link
-        self.vis["/Axes"].set_transform(transform(triad * np.eye(3), self.root[:3, 3]))
-        self.preset = preset
-        self.camera_position = eye_position(preset, distance)
-        self.framing = None
-        self.vis["/Cameras/default"].set_transform(np.eye(4))
-        self.vis["/Cameras/default/rotated/<object>"].set_property("position", _camera_coordinates(
-            self.camera_position))
-
-    def _planar(self):
-        """True when the arm's points stay in the z = 0 plane (the 2R), asked of the robot."""
-        rng = np.random.default_rng(0)
-        qs = [self.q] + [rng.uniform(-np.pi, np.pi, self.robot.nq) for _ in range(3)]
-        return bool(all(np.abs(chain(self.robot, q)[:, 2]).max() < 1e-12 for q in qs))
+        centre, default = home(self.robot, self._skeleton.reach, planar)
+        centre = centre if target is None else pad3(_coordinates(target, "target"))
+        distance = default if distance is None else as_positive(distance, "distance")
+        self.root, self.camera_position = place(self.vis, self.robot, preset, centre, distance,
+                                                self._skeleton.lengths)
+        self.preset, self.framing = preset, None
 
     def frame(self, qs, points=None, preset=None, fill=0.85):
         """Fit the camera to the swept volume of configurations ``qs`` (N x nq; every joint
@@ -343,10 +289,9 @@ class Viewer:
                         + ([] if points is None else [pad3(np.atleast_2d(_coordinates(points, "points")))]))
         centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         self.set_camera(preset, target=centre, distance=1.0)
-        world = self.to_world(pts)
-        distances = {aspect: fit_distance(world, self.preset, fill, aspect) for aspect in ASPECTS}
+        distances = fit_distances(self.to_world(pts), self.preset, fill)
         self.set_camera(self.preset, target=centre, distance=distances[ASPECT])
-        self.framing = [(aspect, _camera_coordinates(eye_position(self.preset, d))) for aspect, d in distances.items()]
+        self.framing = [(aspect, meshcat_coordinates(eye_position(self.preset, d))) for aspect, d in distances.items()]
 
     def to_world(self, points):
         """meshcat world coordinates of robot-frame ``points`` (N x 2 or N x 3); the camera
@@ -363,12 +308,8 @@ class Viewer:
 
     def save_html(self, path, loop=True):
         """Write :meth:`html` to ``path`` (folders created); it opens offline from file://."""
-        if not isinstance(path, (str, os.PathLike)):
-            raise ValueError(f"path must be a file name (str or pathlib.Path), got {type(path).__name__}")
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.html(loop=loop), encoding="utf-8")
-        return path
+        recording.write("", path)                       # a bad path fails before the page is built
+        return recording.write(self.html(loop=loop), path)
 
     def show(self, height=400):
         """The live viewer as a notebook cell output (an iframe on the server's page); once a
@@ -390,11 +331,6 @@ class Viewer:
         """Remove everything this viewer drew."""
         self.vis[ROOT].delete()
         self.marks = {}
-
-
-def _camera_coordinates(eye):
-    """meshcat's camera node is y-up: the world eye (z up) in its coordinates."""
-    return [float(eye[0]), float(eye[2]), float(-eye[1])]
 
 
 def _checked_options(robot, geometry, q0):

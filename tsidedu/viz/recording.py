@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import re
 from html import escape
+from pathlib import Path
 
-__all__ = ["page", "page_commands", "scene_commands", "replay_order"]
+__all__ = ["page", "page_commands", "scene_commands", "replay_order", "write"]
 
 _FETCH = re.compile(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)\s*'
                     r'\.then\(res => res\.arrayBuffer\(\)\)\s*'
@@ -127,3 +129,13 @@ def _header(name, caption, legend, reference_color):
         rows.append(f"<div class='tsidedu-legend'><span class='swatch' style='background:#{reference_color:06x}'>"
                     "</span>reference tip path</div>")
     return "<div id='tsidedu-header'>" + "".join(rows) + "</div>"
+
+
+def write(html, path):
+    """Write the page ``html`` to ``path`` (folders created; it opens offline from file://)."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"path must be a file name (str or pathlib.Path), got {type(path).__name__}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(html, encoding="utf-8")
+    return path
