@@ -7,20 +7,38 @@
 - :func:`instructor_values` -- the values that the lecture's own cells assign to names its test
   cells use (01's ``motor = DCMotorLink(...)``, 04's ``WN``): the grader runs that assignment
   (with the imports of its cell) itself, so a test cell uses the lecture's motor whatever the
-  notebook rebound, and nothing of the kernel's is rebuilt in the grader.
+  notebook rebound, and nothing of the kernel's is rebuilt in the grader;
+- :func:`free_names` -- the global names a cell's source reads and does not bind (what a test
+  cell takes from the notebook, what an answer cell uses of the package).
 """
 from __future__ import annotations
 
 import ast
+import builtins
 import functools
 import hashlib
+import symtable
 from pathlib import Path
 
 import nbformat
 
 from .withhold import SOLUTIONS
 
-__all__ = ["worked_example_keys", "cell_key", "instructor_values"]
+__all__ = ["worked_example_keys", "cell_key", "instructor_values", "free_names"]
+
+
+def free_names(source):
+    """Global names ``source`` reads but never binds at module level (nor are builtins)."""
+    top = symtable.symtable(source, "<cell>", "exec")
+    bound = {s.get_name() for s in top.get_symbols() if s.is_assigned() or s.is_imported() or s.is_namespace()}
+    used = {s.get_name() for s in top.get_symbols() if s.is_referenced()}
+    scopes = list(top.get_children())
+    while scopes:                              # a function's globals: read, or bound by a global statement
+        scope = scopes.pop()
+        scopes += scope.get_children()
+        used |= {s.get_name() for s in scope.get_symbols() if s.is_global() and not s.is_declared_global()}
+        bound |= {s.get_name() for s in scope.get_symbols() if s.is_declared_global() and s.is_assigned()}
+    return sorted(n for n in used - bound if not hasattr(builtins, n))
 
 
 def cell_key(cell):

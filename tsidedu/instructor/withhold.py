@@ -13,8 +13,16 @@ What is withheld is derived from the test cells (:func:`references`): the ``tsid
 functions and methods a test cell's reference is built on -- passed as ``reference_fn`` to
 ``check_function`` or called inside a test-cell function passed so -- minus :data:`NEEDED`
 (what the lecture's own simulations and worked examples run on, e.g. the robot models'
-dynamics), plus :data:`THIRD_PARTY`. The test cells themselves run in the grader
+dynamics), plus the third-party calls of the lecture's answer table. The test cells themselves run in the grader
 (:mod:`tsidedu.instructor.verdict`) with the full package.
+
+Each exercise's answer, not only the function its test names: the lecture's table in
+:mod:`tsidedu.instructor.answers` lists the package calls that compute each exercise's
+answer; every one the worked examples do not need is withheld too (:func:`withheld`), the
+kept ones are flagged for review (:mod:`tsidedu.instructor.review`), and the grader never
+computes an exercise's own calls during its test (:func:`granted`). The judges of the
+visible tests (``tsidedu.grading.exercises.lNN_name``, which run in the grader) are
+stubbed in every grading kernel (:func:`judges`): a reference a judge builds is an answer.
 """
 from __future__ import annotations
 
@@ -27,30 +35,17 @@ from pathlib import Path
 
 import nbformat
 
-__all__ = ["prepare_package", "references", "withheld", "withheld_names", "lectures",
-           "NEEDED", "THIRD_PARTY", "INVITED", "DOORS"]
+from . import answers
+
+__all__ = ["prepare_package", "references", "withheld", "withheld_names", "judges", "granted", "lectures",
+           "NEEDED", "INVITED"]
 
 PACKAGE = Path(__file__).resolve().parents[1]
 SOLUTIONS = PACKAGE.parent / "solutions"
 
-#: third-party equivalents of a lecture's references, withheld in the kernel too
-THIRD_PARTY = {
-    "01_dc_motor": ("control.c2d", "control.sample_system", "control.dtime.c2d", "control.dtime.sample_system",
-                    "control.StateSpace.sample",
-                    "control.TransferFunction.sample", "scipy.signal.cont2discrete",
-                    "scipy.signal.StateSpace.to_discrete"),
-}
-
 #: references a test is built on that its exercise invites the answer to use (granted in that test cell only)
 INVITED = {
     "05_operational_space": {"os_null_space_test": ("tsidedu.control.task_inertia",)},
-}
-
-#: package classes the lecture's worked examples need (so not withheld) that compute an exercise's answer
-#: (``DCMotorLink(...).J`` is ``reflected_inertia``): an answer cell that uses one is flagged for review
-#: (:func:`tsidedu.instructor.review.review_flags`)
-DOORS = {
-    "01_dc_motor": ("tsidedu.motor.DCMotorLink",),
 }
 
 #: references the rest of the package or the lecture's own notebook runs on: not withheld
@@ -91,14 +86,59 @@ def _references(path, mtime_ns, size):
 
 
 def withheld(lecture, solutions=SOLUTIONS):
-    """:func:`references` minus :data:`NEEDED`: what the kernel's package lacks while grading ``lecture``."""
+    """What the kernel's package lacks while grading ``lecture``: :func:`references` minus :data:`NEEDED`,
+    plus the calls of the lecture's answer table that its worked examples do not need
+    (:func:`tsidedu.instructor.answers.withheld_calls`)."""
     out = {}
     for module, names in references(lecture, solutions).items():
         keep = NEEDED.get(module, ())
         names = {n for n in names if not any(_matches(n, pattern) for pattern in keep)}
         if names:
             out[module] = names
+    for dotted in answers.withheld_calls(lecture):
+        module, name = _split(dotted)
+        out.setdefault(module, set()).add(name)
     return out
+
+
+def _split(dotted):
+    """(module, qualified name) of a dotted package name: the longest prefix that is a module of the package."""
+    parts = dotted.split(".")
+    for cut in range(len(parts) - 1, 0, -1):
+        if _is_module(".".join(parts[:cut])):
+            return ".".join(parts[:cut]), ".".join(parts[cut:])
+    raise ValueError(f"{dotted!r} names nothing in a module of the package (expected tsidedu.<module>.<name>)")
+
+
+def judges(package=PACKAGE):
+    """``{module: {qualified name}}`` of every function of the visible tests' judges (``tsidedu.grading.exercises``).
+
+    They run in the grader (the test cells do); in the kernel a judge's reference would be an
+    answer (``l01_dc_motor.reference_J`` is ``reflected_inertia``), so every grading kernel lacks them.
+    """
+    out = {}
+    for path in sorted((Path(package) / "grading" / "exercises").glob("l[0-9][0-9]_*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        names = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
+        names |= {f"{c.name}.{m.name}" for c in tree.body if isinstance(c, ast.ClassDef)
+                  for m in c.body if isinstance(m, (ast.FunctionDef, ast.AsyncFunctionDef))}
+        if names:
+            out[f"tsidedu.grading.exercises.{path.stem}"] = names
+    return out
+
+
+def granted(lecture, source, grade_id="", solutions=SOLUTIONS):
+    """Dotted names of ``lecture``'s withheld references the grader may compute while the test ``source`` runs.
+
+    Not those the test is graded against (its references), nor the calls that compute its
+    own exercise's answer (:func:`tsidedu.instructor.answers.exercise_calls`), unless the
+    exercise invites them (:data:`INVITED`); a judge, never.
+    """
+    names = withheld_names(lecture, solutions)
+    own = set(answers.exercise_calls(lecture, grade_id)) if lecture in answers.LECTURES else set()
+    cut = {f"{m}.{n}" for m, n in _cell_references(source)} | own
+    invited = set(INVITED.get(lecture, {}).get(grade_id, ()))
+    return (names - cut) | (names & invited)
 
 
 def withheld_names(lecture, solutions=SOLUTIONS):
@@ -176,6 +216,8 @@ def prepare_package(lecture, dest, package=PACKAGE, solutions=SOLUTIONS):
     (a worked step an exercise invites, e.g. ``task_inertia`` inside the null-space projector).
     """
     names = withheld(lecture, solutions)
+    for module, qualnames in judges(package).items():
+        names.setdefault(module, set()).update(qualnames)
     out = Path(dest) / "tsidedu"
     if out.exists():
         shutil.rmtree(out)
@@ -192,7 +234,7 @@ def prepare_package(lecture, dest, package=PACKAGE, solutions=SOLUTIONS):
         if missing:
             raise ValueError(f"{lecture}: {source.name} has no {sorted(missing)[0]} to withhold (renamed?)")
         path.write_text(ast.unparse(ast.fix_missing_locations(tree)) + "\n", encoding="utf-8")
-    third = THIRD_PARTY.get(lecture, ())
+    third = answers.third_party(lecture)
     (out / "_withheld.py").write_text(_OVERLAY.format(lecture=lecture, names=third), encoding="utf-8")
     init = out / "__init__.py"
     init.write_text(init.read_text(encoding="utf-8") + "\nfrom tsidedu import _withheld  # noqa: E402,F401\n",
