@@ -14,8 +14,9 @@ The planted set (:func:`planted`, also used by tests/test_similarity.py), on ``0
 Recall: planted copies flagged (a pasted source against its reference, a classmate's copy
 against its original) / planted copies. False positives: honest pairs flagged / honest pairs
 (honest answer vs honest answer of the same exercise, and honest answer vs the references).
-Time: a class of ``--students`` (300) with one answer per exercise of ``01_dc_motor`` each
-(honest variants, disguised copies of them, stubs), compared in full, median of ``--repeat``.
+Time: ``tsidedu similarity 01_dc_motor`` on a class of ``--students`` (300) submitted notebooks,
+one answer per exercise each (honest variants with statements of the student's own, stubs):
+the notebooks read, every pair compared, the page written; median of ``--repeat``.
 
     .venv/bin/python benchmarks/similarity.py [--students 300] [--repeat 3]
 """
@@ -78,11 +79,11 @@ HONEST = {
         "import math\nomega = math.sqrt(K * Kp / J)\ndamping = (F / J) / (2.0 * omega)\nreturn omega, damping",
     ],
     ("01_dc_motor", "dc_pd_position_gains"): [
-        "Kp = J * wn**2 / K\nKv = (2.0 * zeta * wn * J - F) / K\nreturn Kp, Kv",
+        "Kp = J * wn**2 / K\nKd = (2.0 * zeta * wn * J - F) / K\nreturn Kp, Kd",
         "return wn * wn * J / K, (2 * zeta * wn * J - F) / K",
-        "a0 = J * wn**2\na1 = 2.0 * J * zeta * wn\nKp = a0 / K\nKv = (a1 - F) / K\nreturn Kp, Kv",
-        "target = np.array([2 * zeta * wn, wn**2])\nKv, Kp = (target * J - np.array([F, 0.0])) / K\n"
-        "return float(Kp), float(Kv)",
+        "a0 = J * wn**2\na1 = 2.0 * J * zeta * wn\nKp = a0 / K\nKd = (a1 - F) / K\nreturn Kp, Kd",
+        "target = np.array([2 * zeta * wn, wn**2])\nKd, Kp = (target * J - np.array([F, 0.0])) / K\n"
+        "return float(Kp), float(Kd)",
     ],
     ("01_dc_motor", "dc_euler_step_limit"): [
         "lam = np.linalg.eigvals(np.atleast_2d(A))\nreturn float(np.min(-2.0 * lam.real / np.abs(lam) ** 2))",
@@ -130,7 +131,7 @@ DISGUISED = {
     ("01_dc_motor", "dc_kp_for_damping", 1): ({"inertia": "Jeq", "friction": "feq", "b": "mid"}, (0, 1)),
     ("01_dc_motor", "dc_kp_for_damping", 2): ({"damping": "zeta_of", "hi": "upper", "J": "Jt", "f": "ft"}, (1, 2)),
     ("01_dc_motor", "dc_position_wn_zeta", 2): ({"poles": "roots", "wn": "w_n", "zeta": "z"}, None),
-    ("01_dc_motor", "dc_pd_position_gains", 2): ({"a0": "c0", "a1": "c1", "Kp": "P", "Kv": "D"}, (0, 1)),
+    ("01_dc_motor", "dc_pd_position_gains", 2): ({"a0": "c0", "a1": "c1", "Kp": "P", "Kd": "D"}, (0, 1)),
     ("01_dc_motor", "dc_euler_step_limit", 2): ({"radius": "rho", "hi": "ts", "I": "eye"}, (0, 1)),
     ("01_dc_motor", "dc_euler_step_limit", 3): ({"best": "smallest", "s": "lam"}, None),
     ("02_second_order", "so_zeta_from_overshoot", 1): ({"a": "r"}, None),
@@ -235,7 +236,7 @@ def timing_class(n_students, seed=0):
     by_student = {}
     for k in range(n_students):
         answered = {}
-        for ex in sol:
+        for ex in (g for g in sol if g in release):      # the exercises of both (a release may lag)
             bodies = HONEST.get((lecture, ex))
             roll = rng.random()
             if roll < 0.1:
@@ -251,6 +252,32 @@ def timing_class(n_students, seed=0):
     return lecture, by_student
 
 
+def timed_command(by_student, lecture, repeat):
+    """``(median wall s, median CPU s, flagged pairs)`` of ``tsidedu similarity lecture`` on a temporary
+    course holding ``by_student``'s answers as submitted notebooks (read, compared, page written)."""
+    import contextlib
+    import io
+    import sys
+    import tempfile
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from instructor_course import course, submit
+
+    with tempfile.TemporaryDirectory(prefix="tsidedu-similarity-bench-") as tmp:
+        c = course(tmp, [lecture])
+        for student, answered in by_student.items():
+            submit(c, student, lecture, answered)
+        times, cpu = [], []
+        for _ in range(repeat):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            with contextlib.redirect_stdout(io.StringIO()) as out:
+                similarity.similarity(c.root, [lecture])
+            times.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
+        flagged = int(re.search(r"(\d+) flagged pair", out.getvalue()).group(1))
+    return statistics.median(times), statistics.median(cpu), flagged
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--students", type=int, default=300)
@@ -263,24 +290,13 @@ def main():
         print(f"  missed: {m}")
     for w in wrong:
         print(f"  honest pair flagged: {w}")
-    from tsidedu.instructor.course import load
-
-    c = load(REPO / "course")
     lecture, by_student = timing_class(args.students)
-    release = nbformat.read(c.notebook(c.release, lecture), as_version=4)
-    times, cpu = [], []
-    for _ in range(args.repeat):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        defined = {n for a in by_student.values() for s in a.values() for n in re.findall(r"^def (\w+)", s, re.M)}
-        pairs = similarity.compare(lecture, by_student, similarity.reference_sources(lecture, defined),
-                                   similarity.boilerplate(release))
-        times.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    print(f"time: {args.students} students x {lecture} ({len(next(iter(by_student.values())))} "
-          f"exercises): median {statistics.median(times):.1f} s of {args.repeat} (target < 60 s), "
-          f"CPU {statistics.median(cpu):.1f} s; "
-          f"{len(pairs)} pairs with a match; load average {os.getloadavg()[0]:.1f} on "
-          f"{len(os.sched_getaffinity(0))} cores")
+    load_before = os.getloadavg()[0]
+    wall, cpu, flagged = timed_command(by_student, lecture, args.repeat)
+    print(f"time: `tsidedu similarity {lecture}` on {args.students} submitted notebooks "
+          f"({len(next(iter(by_student.values())))} exercises each): median {wall:.1f} s wall of {args.repeat} "
+          f"(target < 60 s), CPU {cpu:.1f} s; {flagged} flagged pairs; load average {load_before:.1f} before, "
+          f"{os.getloadavg()[0]:.1f} after, on {len(os.sched_getaffinity(0))} cores")
 
 
 if __name__ == "__main__":

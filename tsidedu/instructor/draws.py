@@ -1,10 +1,23 @@
 """``tsidedu validate --draws N``: are the hidden tests fair to the model solution over many draws?
 
 Hidden test cells draw fresh random inputs at every run (``random_state()``), so one passing
-``validate`` says little about a test that fails the model solution one draw in twenty. Here each
-solution notebook runs top to bottom in one kernel, and every test cell is executed ``N`` times
-in place (right where it stands, with the state the cells above it left), each time with new
-draws. Per test cell the report gives the runs that failed (with the first message) and the worst
+``validate`` says little about a test that fails the model solution one draw in twenty. Here
+each solution notebook runs in one kernel, once, and each test cell is judged ``N`` times
+right where it stands, each time with new draws, the way ``tsidedu grade`` judges it
+(:mod:`tsidedu.instructor.verdict`): in a fresh namespace holding only the names the cell
+reads without binding them (:func:`~tsidedu.instructor.verdict.free_names`) -- the values
+the lecture's own cells assign rebuilt by that assignment
+(:func:`~tsidedu.instructor.source.instructor_values`), plain data copied, the rest (the
+answers) the notebook's own objects -- executed by the grader's own ``_execute``, the
+test's stderr counted as its stdout. So the test cell's bindings never reach the notebook,
+and the judge drawn is the one that grades.
+
+A draw costs what the judge costs (a closed-loop simulation of the model policy for the
+behavioural tests); the notebook is not executed again. Of the notebook only the answer
+cells, the test cells and the worked examples these read from are run
+(:func:`cells_to_run`): a cell that only plots or prints what others computed is skipped.
+
+Per test cell the report gives the runs that failed (with the first message) and the worst
 margin: the largest ``|got - expected| / (atol + rtol |expected|)`` over the cell's tolerance
 comparisons (those of ``check_function`` and ``check_value``; 1 is the limit). Cells that judge
 by behaviour (tracking bounds, thresholds) report failures only: their margin is shown as ``-``.
@@ -26,7 +39,7 @@ from pathlib import Path
 
 import nbformat
 
-__all__ = ["CellDraws", "run_draws", "validate_draws", "SETUP"]
+__all__ = ["CellDraws", "LectureDraws", "run_draws", "cells_to_run", "validate_draws", "print_draws", "SETUP"]
 
 CELL_TIMEOUT = 300.0        # s per cell execution
 
@@ -50,7 +63,7 @@ def _tsidedu_draws(seed):
         npr.default_rng = default_rng
     try:
         import tsidedu.grading.messages as messages
-        compare = messages._compare
+        compare = messages.compare
     except (ImportError, AttributeError):
         return state, False
 
@@ -70,9 +83,39 @@ def _tsidedu_draws(seed):
         return compare(got, expected, rtol, atol, *rest)
 
     for name, module in list(sys.modules.items()):
-        if name.startswith("tsidedu.grading") and getattr(module, "_compare", None) is compare:
-            module._compare = probe
+        if name.startswith("tsidedu.grading") and getattr(module, "compare", None) is compare:
+            module.compare = probe
     return state, True
+
+
+def _tsidedu_judge(source, names, lecture, solutions):
+    """Judge a test cell as the grader does: a fresh namespace of the names it reads, its stderr as stdout."""
+    import builtins
+    import contextlib
+    import copy
+    import sys
+
+    import numpy as np
+
+    from tsidedu.instructor.source import instructor_values
+    from tsidedu.instructor.verdict import _execute
+
+    try:
+        own = instructor_values(lecture, names, solutions)
+    except (OSError, ValueError):
+        own = {}
+    notebook = globals()
+    namespace = {"__name__": "__main__", "__builtins__": builtins}
+    for name in names:
+        if name in notebook and name not in own:
+            value = notebook[name]
+            if isinstance(value, (list, tuple, dict, set, np.ndarray)):     # plain data crosses as a copy
+                with contextlib.suppress(Exception):
+                    value = copy.deepcopy(value)
+            namespace[name] = value
+    namespace.update(own)
+    with contextlib.redirect_stderr(sys.stdout):
+        _execute(source, namespace)
 '''
 
 
@@ -94,22 +137,45 @@ class CellDraws:
         return max(margins) if margins else None
 
 
+@dataclass
+class LectureDraws:
+    """One notebook's draws: its test cells, the other cells that raised ``(cell index, error)``,
+    whether margins were observable, and the seconds (wall) of the whole run and of the notebook's
+    own cells, and the kernel's CPU seconds."""
+
+    lecture: str
+    draws: int
+    seed: int | None
+    cells: list = field(default_factory=list)
+    errors: list = field(default_factory=list)
+    observable: bool = False
+    seconds: float = 0.0
+    notebook_seconds: float = 0.0
+    cpu_seconds: float = 0.0
+
+    @property
+    def failures(self):
+        """Failing test cells and other cells that raised."""
+        return sum(1 for c in self.cells if c.failures) + len(self.errors)
+
+
 def _execute(kc, code, timeout=CELL_TIMEOUT):
-    """Run ``code`` in the kernel; "" if it passed, else the error (or stderr, which nbgrader scores 0)."""
-    errors, stderr = [], []
+    """Run ``code`` in the kernel; "" if it passed, else the error.
+
+    Text on stderr is no failure: the grader shows a test's stderr as its stdout, and nbgrader
+    scores only a test cell.
+    """
+    errors = []
 
     def hook(msg):
-        content = msg["content"]
         if msg["msg_type"] == "error":
-            errors.append(f"{content['ename']}: {content['evalue']}")
-        elif msg["msg_type"] == "stream" and content.get("name") == "stderr":
-            stderr.append(content.get("text", ""))
+            errors.append(f"{msg['content']['ename']}: {msg['content']['evalue']}")
 
     reply = kc.execute_interactive(code, store_history=False, timeout=timeout, output_hook=hook)
     if reply["content"]["status"] != "ok":
         return errors[0] if errors else f"{reply['content'].get('ename', 'error')}: " \
                                         f"{reply['content'].get('evalue', '')}"
-    return ("wrote to stderr: " + "".join(stderr).strip()[:200]) if stderr else ""
+    return ""
 
 
 def _value(kc, expression):
@@ -120,21 +186,80 @@ def _value(kc, expression):
     return out["data"]["text/plain"] if out.get("status") == "ok" else None
 
 
-def run_draws(path, draws, seed=None):
-    """Execute the notebook at ``path`` with each test cell run ``draws`` times in place.
+def cells_to_run(nb):
+    """Indexes of the code cells a draw needs: answers, tests, and the worked examples they read.
 
-    Returns ``([CellDraws], [(cell index, error)] of other cells, margins observable, seconds)``.
+    Walking back from the last cell, a worked example is kept when it binds a name (assigns,
+    imports, defines, or changes in place: ``x[i] = ...``, ``x.attr = ...``, ``x.method(...)``
+    as a statement) that a kept cell after it reads; a cell that cannot be parsed, or that
+    imports ``*``, is kept. The rest (plots, prints, demonstrations) is skipped.
     """
+    from .execute import is_test
+
+    keep, needed = [], set()
+    for index in range(len(nb.cells) - 1, -1, -1):
+        cell = nb.cells[index]
+        if cell.cell_type != "code":
+            continue
+        graded = is_test(cell) or cell.get("metadata", {}).get("nbgrader", {}).get("solution", False)
+        names = _names(cell.source)
+        if graded or names is None or names[0] & needed:
+            keep.append(index)
+            needed |= names[1] if names is not None else set()
+    return sorted(keep)
+
+
+def _names(source):
+    """``(bound, read)`` global names of a cell's code (IPython magics left out), None if it does not parse."""
+    import ast
+    import symtable
+
+    code = "\n".join(line for line in source.splitlines() if not line.lstrip().startswith(("%", "!")))
+    try:
+        tree, table = ast.parse(code), symtable.symtable(code, "<cell>", "exec")
+    except SyntaxError:
+        return None
+    if any(isinstance(n, ast.ImportFrom) and any(a.name == "*" for a in n.names) for n in ast.walk(tree)):
+        return None
+    bound = {s.get_name() for s in table.get_symbols() if s.is_assigned() or s.is_imported() or s.is_namespace()}
+    read = {s.get_name() for s in table.get_symbols() if s.is_referenced()}
+    stack = list(table.get_children())
+    while stack:                                 # functions and classes read globals when they run
+        child = stack.pop()
+        stack += child.get_children()
+        read.update(s.get_name() for s in child.get_symbols() if s.is_global() and s.is_referenced())
+        bound.update(s.get_name() for s in child.get_symbols() if s.is_declared_global() and s.is_assigned())
+    for node in tree.body:                       # changed in place at top level: x[i] = ..., x.a = ..., x.m(...)
+        targets = (node.targets if isinstance(node, ast.Assign) else [node.target]
+                   if isinstance(node, (ast.AugAssign, ast.AnnAssign)) else
+                   [node.value.func] if isinstance(node, ast.Expr) and isinstance(node.value, ast.Call) else [])
+        for target in targets:
+            while isinstance(target, (ast.Attribute, ast.Subscript)):
+                target = target.value
+                if isinstance(target, ast.Name):
+                    bound.add(target.id)
+    return bound, read
+
+
+def run_draws(path, draws, seed=None):
+    """Run the notebook at ``path`` once (:func:`cells_to_run`) and judge each test cell ``draws`` times.
+
+    Returns a :class:`LectureDraws`.
+    """
+    import psutil
     from jupyter_client.manager import start_new_kernel
 
     from .execute import is_test
+    from .verdict import free_names
 
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ValueError(f"draws must be a positive integer, got {draws!r}")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
-    path = Path(path)
+    path = Path(path).resolve()
     nb = nbformat.read(path, as_version=4)
+    out = LectureDraws(path.parent.name, draws, seed)
+    solutions = str(path.parent.parent)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="tsidedu-draws-") as tmp:
         work = Path(tmp) / path.parent.name
@@ -142,30 +267,35 @@ def run_draws(path, draws, seed=None):
         env = dict(os.environ, MPLBACKEND="Agg", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
         km, kc = start_new_kernel(kernel_name="python3", cwd=str(work), env=env, stderr=subprocess.DEVNULL)
         try:
+            kernel = psutil.Process(km.provisioner.pid)
             _execute(kc, SETUP + f"\n_tsidedu_state, _tsidedu_margins = _tsidedu_draws({seed!r})\n")
-            observable = _value(kc, "_tsidedu_margins") == "True"
-            cells, errors = [], []
-            for index, cell in enumerate(nb.cells):
-                if cell.cell_type != "code":
-                    continue
+            out.observable = _value(kc, "_tsidedu_margins") == "True"
+            for index in cells_to_run(nb):
+                cell = nb.cells[index]
                 if not is_test(cell):
+                    t0 = time.perf_counter()
                     why = _execute(kc, cell.source)
+                    out.notebook_seconds += time.perf_counter() - t0
                     if why:
-                        errors.append((index, why))
+                        out.errors.append((index, why))
                     continue
                 result = CellDraws(cell.metadata.nbgrader.get("grade_id", f"cell {index}"))
+                judge = f"_tsidedu_judge({cell.source!r}, {free_names(cell.source)!r}, {out.lecture!r}, {solutions!r})"
                 t0 = time.perf_counter()
                 for run in range(draws):
                     _execute(kc, f"_tsidedu_state.update(cell={index}, run={run}, calls=0, margin=None)")
-                    why = _execute(kc, cell.source)
+                    why = _execute(kc, judge)
                     margin = _value(kc, "_tsidedu_state['margin']")
                     result.runs.append((why, None if margin in (None, "None") else float(margin)))
                 result.seconds = time.perf_counter() - t0
-                cells.append(result)
+                out.cells.append(result)
+            times = kernel.cpu_times()
+            out.cpu_seconds = times.user + times.system
         finally:
             kc.stop_channels()
             km.shutdown_kernel(now=True)
-    return cells, errors, observable, time.perf_counter() - start
+    out.seconds = time.perf_counter() - start
+    return out
 
 
 def validate_draws(course="course", lectures=(), draws=20, seed=None):
@@ -178,26 +308,28 @@ def validate_draws(course="course", lectures=(), draws=20, seed=None):
         path = c.notebook(c.source, a)
         if not path.is_file():
             raise ValueError(f"{rel(path)} is missing: expected the solution notebook of {a}")
-        cells, errors, observable, seconds = run_draws(path, draws, seed)
-        bad += print_draws(a, cells, errors, observable, seconds, draws, seed)
+        result = run_draws(path, draws, seed)
+        print_draws(result)
+        bad += result.failures
     print("validate --draws: OK" if not bad else f"validate --draws: {bad} test cell(s) or cell(s) FAILED")
     return 1 if bad else 0
 
 
-def print_draws(lecture, cells, errors, observable, seconds, draws, seed):
-    """One lecture's lines; returns the number of failing test cells and other cells that raised."""
-    mode = f"seed {seed}" if seed is not None else "fresh draws"
-    print(f"{lecture}: {len(cells)} test cells x {draws} runs ({mode}), {seconds:.1f} s"
-          + ("" if observable else " (margins not observable: the tolerance check was not found)"))
-    width = max([len("test cell")] + [len(c.grade_id) for c in cells])
-    for c in cells:
+def print_draws(result):
+    """One lecture's lines (a :class:`LectureDraws`)."""
+    r = result
+    mode = f"seed {r.seed}" if r.seed is not None else "fresh draws"
+    print(f"{r.lecture}: {len(r.cells)} test cells x {r.draws} runs ({mode}), {r.seconds:.1f} s "
+          f"(notebook {r.notebook_seconds:.1f} s; kernel CPU {r.cpu_seconds:.1f} s)"
+          + ("" if r.observable else " (margins not observable: the tolerance check was not found)"))
+    width = max([len("test cell")] + [len(c.grade_id) for c in r.cells])
+    for c in r.cells:
         margin = "-" if c.worst_margin is None else f"{c.worst_margin:.3g}"
         fails = c.failures
         line = (f"  {c.grade_id:<{width}}  {len(c.runs) - len(fails):>3}/{len(c.runs)} pass  worst margin "
                 f"{margin:>8}  {c.seconds / max(len(c.runs), 1):.2f} s/run")
         if fails:
-            line += f"  FAILED runs {', '.join(str(r) for r, _ in fails[:10])}: {fails[0][1][:160]}"
+            line += f"  FAILED runs {', '.join(str(run) for run, _ in fails[:10])}: {fails[0][1][:160]}"
         print(line)
-    for index, why in errors:
+    for index, why in r.errors:
         print(f"  cell {index} raised {why[:160]}")
-    return sum(1 for c in cells if c.failures) + len(errors)
