@@ -128,3 +128,35 @@ def test_bad_input(arm2r):
         SpringWall([0, 0], [1, 0], stiffness=-1.0)
     with pytest.raises(SimulationDiverged, match="diverged"), np.errstate(over="ignore", invalid="ignore"):
         simulate(arm2r, lambda t, q, v: -1e6 * v, [0.0, 0.0], [1.0, 1.0], T=1.0, dt=1e-2)
+
+
+def test_slot_pushes_out_through_the_nearest_free_boundary():
+    """SpringSlot: the face, the slot's sides and its bottom push back K_e times the depth; inside the slot
+    and in front of the face nothing pushes; a tip that drops in stops on the bottom."""
+    from tsidedu.contact import SpringSlot
+    slot = SpringSlot(x_s=1.0, y_hole=0.2, width=0.004, depth=0.02, stiffness=1e4)
+    cases = {(0.99, 0.2): (0.0, 0.0), (1.01, 0.2): (0.0, 0.0),               # in front of the face, in the slot
+             (1.002, 0.25): (-20.0, 0.0),                                     # 2 mm into the face
+             (1.01, 0.2025): (0.0, -5.0), (1.01, 0.1975): (0.0, 5.0),          # 0.5 mm into a side
+             (1.0215, 0.2): (-15.0, 0.0),                                     # 1.5 mm into the bottom
+             (1.0005, 0.2021): (0.0, -1.0),                                   # at the edge: its side is nearer
+             (1.0005, 0.2030): (-5.0, 0.0)}                                   # 1 mm from the edge: the face
+    for p, f in cases.items():
+        np.testing.assert_allclose(slot.force(np.array(p)), f, atol=1e-9, err_msg=str(p))
+    assert slot.bottom == pytest.approx(1.02)
+    with pytest.raises(ValueError, match="width"):
+        SpringSlot(1.0, 0.0, 0.0, 0.02, 1e4)
+
+
+def test_mass_spring_contact_is_free_before_contact_and_a_spring_after():
+    """MassSpringContact: from 1 cm in front, a constant push f reaches the spring at t = sqrt(2 m d / f) and
+    comes to rest, damped, at f_e = f (the force on the spring equals the push)."""
+    from tsidedu.contact import MassSpringContact
+    plant = MassSpringContact(m=2.0, K_e=1e3)
+    push = 4.0
+    log = simulate(plant, lambda t, q, v: np.array([push - 20.0 * v[0] * (q[0] > 0)]), [-0.01], [0.0], T=3.0,
+                   method="rk4")
+    contact = log.t[np.flatnonzero(log.q[:, 0] >= 0.0)[0]]
+    assert contact == pytest.approx(np.sqrt(2 * 2.0 * 0.01 / push), abs=2e-3)
+    np.testing.assert_allclose(plant.force(log.q[-1]), push, rtol=1e-3)
+    np.testing.assert_allclose(plant.force([-0.5, 0.0, 0.01]), [0.0, 0.0, 10.0])
