@@ -191,26 +191,39 @@ def cells_to_run(nb):
 
     Walking back from the last cell, a worked example is kept when it binds a name (assigns,
     imports, defines, or changes in place: ``x[i] = ...``, ``x.attr = ...``, ``x.method(...)``
-    as a statement) that a kept cell after it reads; a cell that cannot be parsed, or that
-    imports ``*``, is kept. The rest (plots, prints, demonstrations) is skipped.
+    as a statement, unless ``x`` is only ever bound by imports: ``plt.plot(...)``) that a kept
+    cell after it reads; a cell that cannot be parsed, or that imports ``*``, is kept. The rest
+    (plots, prints, demonstrations) is skipped.
     """
     from .execute import is_test
 
+    names = {i: _names(c.source) for i, c in enumerate(nb.cells) if c.cell_type == "code"}
+    parsed = [n for n in names.values() if n is not None]
+    imported = set().union(*(n.imported for n in parsed)) - set().union(*(n.bound - n.imported for n in parsed))
     keep, needed = [], set()
-    for index in range(len(nb.cells) - 1, -1, -1):
-        cell = nb.cells[index]
-        if cell.cell_type != "code":
-            continue
+    for index in sorted(names, reverse=True):
+        cell, n = nb.cells[index], names[index]
         graded = is_test(cell) or cell.get("metadata", {}).get("nbgrader", {}).get("solution", False)
-        names = _names(cell.source)
-        if graded or names is None or names[0] & needed:
+        if graded or n is None or (n.bound | (n.changed - imported)) & needed:
             keep.append(index)
-            needed |= names[1] if names is not None else set()
+            needed |= n.read if n is not None else set()
     return sorted(keep)
 
 
+@dataclass(frozen=True)
+class _CellNames:
+    bound: frozenset        # assigned, imported, defined at top level
+    imported: frozenset     # of those, bound by an import
+    changed: frozenset      # changed in place at top level
+    read: frozenset         # needed from the cells before
+
+
 def _names(source):
-    """``(bound, read)`` global names of a cell's code (IPython magics left out), None if it does not parse."""
+    """The global names of a cell's code (IPython magics left out), None if it does not parse.
+
+    ``read``: the names the cell needs from before it: read at top level before the cell binds them
+    (or never bound there), and the globals its functions read that the cell does not bind.
+    """
     import ast
     import symtable
 
@@ -222,13 +235,16 @@ def _names(source):
     if any(isinstance(n, ast.ImportFrom) and any(a.name == "*" for a in n.names) for n in ast.walk(tree)):
         return None
     bound = {s.get_name() for s in table.get_symbols() if s.is_assigned() or s.is_imported() or s.is_namespace()}
-    read = {s.get_name() for s in table.get_symbols() if s.is_referenced()}
+    first_read, first_bound = _first_uses(tree)
+    read = {name for name, at in first_read.items() if at < first_bound.get(name, float("inf"))}
     stack = list(table.get_children())
     while stack:                                 # functions and classes read globals when they run
         child = stack.pop()
         stack += child.get_children()
-        read.update(s.get_name() for s in child.get_symbols() if s.is_global() and s.is_referenced())
+        read.update(s.get_name() for s in child.get_symbols()
+                    if s.is_global() and s.is_referenced() and s.get_name() not in bound)
         bound.update(s.get_name() for s in child.get_symbols() if s.is_declared_global() and s.is_assigned())
+    changed = set()
     for node in tree.body:                       # changed in place at top level: x[i] = ..., x.a = ..., x.m(...)
         targets = (node.targets if isinstance(node, ast.Assign) else [node.target]
                    if isinstance(node, (ast.AugAssign, ast.AnnAssign)) else
@@ -237,8 +253,61 @@ def _names(source):
             while isinstance(target, (ast.Attribute, ast.Subscript)):
                 target = target.value
                 if isinstance(target, ast.Name):
-                    bound.add(target.id)
-    return bound, read
+                    changed.add(target.id)
+    imported = {s.get_name() for s in table.get_symbols() if s.is_imported()}
+    return _CellNames(frozenset(bound), frozenset(imported), frozenset(changed), frozenset(read))
+
+
+def _first_uses(tree):
+    """``({name: first read}, {name: first binding})`` in evaluation order at the cell's top level
+    (function, class, lambda and comprehension bodies are their own scopes): ``x = f(x)`` and
+    ``x += 1`` read ``x`` before they bind it."""
+    import ast
+    import itertools
+
+    first_read, first_bound, clock = {}, {}, itertools.count()
+
+    def note(table, name):
+        table.setdefault(name, next(clock))
+
+    def visit(node):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            for child in [*node.decorator_list, *getattr(node, "bases", [])]:
+                visit(child)
+            if not isinstance(node, ast.ClassDef):
+                for default in [*node.args.defaults, *node.args.kw_defaults]:
+                    if default is not None:
+                        visit(default)
+            note(first_bound, node.name)
+        elif isinstance(node, ast.Lambda):
+            for default in [*node.args.defaults, *node.args.kw_defaults]:
+                if default is not None:
+                    visit(default)
+        elif isinstance(node, (ast.ListComp, ast.SetComp, ast.DictComp, ast.GeneratorExp)):
+            visit(node.generators[0].iter)        # evaluated in the cell's scope; the rest is the comprehension's
+        elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign, ast.NamedExpr)):
+            if getattr(node, "value", None) is not None:
+                visit(node.value)
+            if isinstance(node, ast.AugAssign) and isinstance(node.target, ast.Name):
+                note(first_read, node.target.id)
+            for target in getattr(node, "targets", None) or [node.target]:
+                visit(target)
+        elif isinstance(node, (ast.For, ast.AsyncFor)):
+            visit(node.iter)
+            visit(node.target)
+            for child in [*node.body, *node.orelse]:
+                visit(child)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            for alias in node.names:
+                note(first_bound, (alias.asname or alias.name).split(".")[0])
+        elif isinstance(node, ast.Name):
+            note(first_read if isinstance(node.ctx, ast.Load) else first_bound, node.id)
+        else:
+            for child in ast.iter_child_nodes(node):
+                visit(child)
+
+    visit(tree)
+    return first_read, first_bound
 
 
 def run_draws(path, draws, seed=None):
