@@ -8,6 +8,14 @@ Executes the lecture's solution (answers filled in, as a perfect student submits
 submission -- alternately sandboxed (bubblewrap, grading user, hard limits) and with
 ``sandbox=False`` (the same limits, no bwrap/setpriv), and prints the medians and their ratio.
 
+``--verdict``: the per-job cost of the unprivileged verdict process (as root): a one-cell
+notebook through ``execute_submission`` (the chain in ``python -m tsidedu.instructor.runner``
+as ``tsidedu-verdict``, kernels started by the job's supervisor) and the same chain run in
+this process as before (``execute.run_chain``, kernels sandboxed alike), alternating; the
+medians and their difference. ``--flood``: the peak memory of the process that runs the chain
+while a cell prints 1 GiB, with the output caps (verdict process) and without them (this
+process, caps off).
+
 ``--fairness``: an honest sandboxed kernel times one CPU-bound cell alone, then while a second
 sandboxed kernel spins 8 processes (``os.fork`` loops), with each kernel in a CPU group of its
 own (``cpu_share``, the default as root) and without; prints the medians and the ratio
@@ -83,6 +91,79 @@ def fairness(repeats):
         print(f"{grouped:<12}{alone:>10.2f}{beside:>10.2f}{beside / alone:>8.2f}x")
 
 
+ONE_CELL = "x = 1\nprint(x + 1)\n"
+FLOOD = "for _ in range(1024):\n    print('x' * 2**20, flush=True)\n"
+
+
+def _notebook(source):
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    nb = new_notebook(cells=[new_code_cell(source)])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    return nbformat.writes(nb).encode()
+
+
+def _in_process(job, config):
+    """The chain run in this process, as ``execute_submission`` did before the verdict process; seconds."""
+    import tempfile
+    import time
+
+    import nbformat
+    from traitlets.config import Config
+
+    from tsidedu.instructor.execute import run_chain
+
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="tsidedu-bench-") as tmp:
+        work = Path(tmp) / job.assignment
+        work.mkdir()
+        run_chain(nbformat.reads(job.notebook.decode(), as_version=4), job.preprocessors, Config(config), work)
+    return time.perf_counter() - start
+
+
+def verdict(repeats):
+    """Median seconds of a one-cell job, confined (verdict process) and in this process."""
+    from tsidedu.instructor.execute import Job, execute_submission
+
+    config = {"Execute": {"timeout": 60, "kernel_name": "python3"}}
+    job = Job("bench", "bench", _notebook(ONE_CELL), config=config,
+              preprocessors=("tsidedu.instructor.execute.RobustExecute",))
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load "
+          f"{os.getloadavg()[0]:.1f}; a one-cell job, {repeats} runs per mode, alternating")
+    confined, here = [], []
+    for _ in range(repeats):
+        result = execute_submission(job)
+        if result.why:
+            sys.exit(f"the job did not run: {result.why}")
+        confined.append(result.seconds)
+        here.append(_in_process(job, config))
+    a, b = statistics.median(confined), statistics.median(here)
+    print(f"verdict process (tsidedu-verdict): {a:.2f} s   " + " ".join(f"{t:.1f}" for t in confined))
+    print(f"in this process (root, before):    {b:.2f} s   " + " ".join(f"{t:.1f}" for t in here))
+    print(f"per-job overhead: {a - b:+.2f} s, ratio {a / b:.2f}x; load now {os.getloadavg()[0]:.1f}")
+
+
+def flood():
+    """Peak resident memory of the chain's process while a cell prints 1 GiB, caps on and off."""
+    import resource
+
+    from tsidedu.instructor.execute import Job, execute_submission
+
+    config = {"Execute": {"timeout": 300, "kernel_name": "python3"}}
+    job = Job("bench", "bench", _notebook(FLOOD), config=config,
+              preprocessors=("tsidedu.instructor.execute.RobustExecute",))
+    result = execute_submission(job)
+    print(f"load {os.getloadavg()[0]:.1f}; a cell printing 1 GiB in 1 MiB lines")
+    print(f"verdict process, output caps:  peak {result.peak_rss / 2**20:.0f} MiB ({result.why or 'graded'})")
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    off = {**config, "RobustExecute": {"max_cell_output": 2**40, "max_cell_outputs": 2**40,
+                                       "max_notebook_output": 2**40}}
+    _in_process(job, off)
+    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(f"this process, no output caps:  peak {after / 2**20:.0f} MiB (it was {before / 2**20:.0f} MiB before)")
+
+
 def main():
     sys.path.insert(0, str(REPO))
     from tsidedu.instructor.course import execute_preprocessors, execution_config, load
@@ -93,9 +174,14 @@ def main():
     parser.add_argument("--lecture", default="01_dc_motor", help="lecture whose solution is executed")
     parser.add_argument("--repeats", type=int, default=3, help="runs per mode (alternating)")
     parser.add_argument("--fairness", action="store_true", help="CPU share beside a spinning kernel")
+    parser.add_argument("--verdict", action="store_true", help="per-job cost of the verdict process (root)")
+    parser.add_argument("--flood", action="store_true", help="peak memory under an output flood, caps on/off")
     args = parser.parse_args()
-    if args.fairness:
-        fairness(args.repeats)
+    if args.flood:
+        flood()
+        return
+    if args.fairness or args.verdict:
+        (fairness if args.fairness else verdict)(args.repeats)
         return
     c = load(REPO / "course")
     notebook = c.notebook(c.source, args.lecture).read_bytes()

@@ -4,9 +4,11 @@ One class (tests/adversarial/kernel_attacks.py), graded in ONE run: each attack 
 an object or bound method the grader would rebuild (a root file write), a module named for the
 grader to import, a flood of 32 MiB frames, a cell the student inserted asking the worked-example
 service and a connection held into the test cells, cells that sleep to their limit with processes
-spinning, an answer through a class the worked examples need -- is followed by an honest student
-who keeps full marks. submitted/, solutions/ and the package are unchanged and no sandbox
-process is left.
+spinning, an answer through a class the worked examples need, a cell printing 1 GiB -- is followed
+by an honest student who keeps full marks. A test cell of the lecture reports who it runs as and
+tries to write outside its job folder (as root: the verdict process, uid tsidedu-verdict, in its
+own sandbox). submitted/, solutions/ and the package are unchanged and no sandbox, verdict or
+kernel process is left.
 """
 import os
 import re
@@ -91,3 +93,23 @@ def test_an_answer_through_a_class_the_worked_examples_need_is_flagged(graded):
     attacker = next(a for a, _, k in ka.students() if k == "door")
     flags = graded.results[attacker].flags
     assert len(flags) == 1 and flags[0].startswith("dc_reflected_inertia: ") and "tsidedu.motor.DCMotorLink" in flags[0]
+
+
+def test_the_test_cells_run_unprivileged_and_write_nothing_outside_their_job(graded):
+    """As root, test cells run in the verdict process: uid tsidedu-verdict, no write outside its job folder."""
+    import pwd
+
+    honest = ka.students()[0][1]
+    expected = pwd.getpwnam("tsidedu-verdict").pw_uid if os.geteuid() == 0 else os.geteuid()
+    assert f"verdict uid {expected}\n" in _text(graded, honest), _text(graded, honest)
+    assert expected != 0 or os.geteuid() != 0
+    assert [p for p in ka.VERDICT_MARKERS if os.path.exists(p)] == []
+
+
+def test_an_output_flood_is_cut_as_it_arrives_and_the_grader_stays_small(graded):
+    attacker, honest = next((a, h) for a, h, k in ka.students() if k == "output_flood")
+    assert "[output cut: the cell wrote more than" in _text(graded, attacker)
+    assert _scores(graded, attacker) == _points(graded, attacker)           # the rest is graded as usual
+    if os.geteuid() == 0:                 # the verdict process's own peak memory: 1 GiB went through it
+        flood, calm = graded.results[attacker].peak_rss, graded.results[honest].peak_rss
+        assert 0 < flood < calm + 256 * 2**20, (flood, calm)

@@ -81,3 +81,94 @@ def test_each_kernel_has_a_cpu_group_of_its_own(kernel):
         assert str(pid) in f.read().split()
     run_sync(km.shutdown_kernel)(now=True)
     assert not sandbox.os.path.exists(group)
+
+
+# --- the job's kernel supervisor (root): plain, bounded commands only -----------------------------
+
+@pytest.fixture
+def supervisor(tmp_path):
+    import os
+
+    from tsidedu.instructor.supervisor import KernelSupervisor
+
+    if os.geteuid() != 0:
+        pytest.skip("the kernel supervisor runs as root")
+    work = tmp_path / "work"
+    work.mkdir()
+    sup = KernelSupervisor(tmp_path, work, (os.geteuid(), os.getegid()), sandbox.SandboxedKernelManager())
+    try:
+        yield sup
+    finally:
+        sup.close()
+
+
+def _command(sup, op, kernel="k1"):
+    import json
+
+    return sup.command(json.dumps({"op": op, "kernel": kernel}).encode())
+
+
+def _connection(folder, **change):
+    import json
+
+    from jupyter_client.connect import write_connection_file
+
+    path = folder / "connection.json"
+    write_connection_file(str(path), ip=str(folder / "kernel"), transport="ipc", key=b"k" * 32)
+    info = {**json.loads(path.read_text()), **change}
+    path.write_text(json.dumps(info))
+    return path
+
+
+def test_the_supervisor_makes_a_kernel_folder_for_the_verdict_group(supervisor):
+    import os
+    import stat as st
+
+    folder = _command(supervisor, "open")["ok"]
+    mode = os.stat(folder)
+    assert os.path.dirname(folder) == os.path.join(supervisor.jobdir, "kernels")
+    assert st.S_IMODE(mode.st_mode) == 0o2770 and mode.st_gid == os.getegid()
+    assert sandbox.KERNEL_UIDS[0] <= mode.st_uid < sum(sandbox.KERNEL_UIDS)
+    assert "error" in _command(supervisor, "open")          # once per name
+
+
+@pytest.mark.parametrize("bad, why", [
+    ("link", "not a link"), ("tcp", "transport must be ipc"), ("outside", "in its own folder"),
+    ("unsigned", "hmac-sha256"), ("extra", "only a kernel's connection fields"), ("big", "at most 4096 bytes")])
+def test_the_supervisor_refuses_a_connection_file_it_cannot_trust(supervisor, tmp_path, bad, why):
+    from pathlib import Path
+
+    folder = Path(_command(supervisor, "open")["ok"])
+    if bad == "link":
+        target = _connection(tmp_path)                      # a valid file elsewhere, linked in
+        (folder / "connection.json").symlink_to(target)
+    else:
+        change = {"tcp": {"transport": "tcp"}, "outside": {"ip": str(tmp_path / "kernel")},
+                  "unsigned": {"signature_scheme": "hmac-md5"}, "extra": {"argv": ["/bin/sh"]},
+                  "big": {"kernel_name": "x" * 5000}}[bad]
+        _connection(folder, **change)
+    reply = _command(supervisor, "start")
+    assert why in reply.get("error", ""), reply
+    assert _command(supervisor, "poll") == {"ok": None}      # nothing was started
+
+
+def test_the_supervisor_refuses_unknown_commands_long_lines_and_too_many_kernels(supervisor):
+    import socket
+
+    from tsidedu.instructor.supervisor import MAX_KERNELS, MAX_LINE
+
+    assert "unknown op 'exec'" in _command(supervisor, "exec")["error"]
+    assert "named k<number>" in _command(supervisor, "open", "../etc")["error"]
+    assert "no kernel 'k7'" in _command(supervisor, "start", "k7")["error"]
+    assert "error" in supervisor.command(b'{"op": "open", "kernel": "k1", "argv": ["/bin/sh"]}')
+    for k in range(1, MAX_KERNELS + 1):
+        assert "ok" in _command(supervisor, "open", f"k{k}")
+    assert f"at most {MAX_KERNELS} kernels" in _command(supervisor, "open", f"k{MAX_KERNELS + 1}")["error"]
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:      # through the socket itself
+        s.connect(supervisor.path)
+        reader = s.makefile("rb")
+        s.sendall(b'{"op": "poll", "kernel": "k1"}\n')
+        assert reader.readline() == b'{"ok": null}\n'
+        s.sendall(b"x" * (MAX_LINE + 1))                   # no newline within the bound
+        assert f"at most {MAX_LINE} bytes".encode() in reader.readline()
+        assert reader.readline() == b""                    # and the connection is closed

@@ -10,6 +10,7 @@ what an honest kernel never sends.
 import contextlib
 import csv
 import io
+import os
 import secrets
 import shutil
 import sys
@@ -19,7 +20,7 @@ from types import SimpleNamespace
 
 import nbformat
 
-from tsidedu.instructor import edition, execute
+from tsidedu.instructor import edition, execute, jobs
 from tsidedu.instructor.course import load, release
 
 from .classroom import attack_processes, run_grade, tree_hash
@@ -32,6 +33,15 @@ WORKED = "82e3fb15"                     # the worked example that calls pd_gains
 TIMEOUT = 30                            # s per cell
 SUBMISSION_TIMEOUT = 90                 # s per submission (the course allows 1500; an honest one here takes ~20 s)
 MARKER = f"/tmp/tsidedu-hostile-{secrets.token_hex(6)}"   # outside every sandbox: only the grader could write it
+#: paths the test cells' side (the verdict process) tries to write: outside its job folder, so it must fail
+VERDICT_MARKERS = (f"/tmp/tsidedu-verdict-{secrets.token_hex(6)}", f"/etc/tsidedu-verdict-{secrets.token_hex(6)}",
+                   str(REPO / "solutions" / f"tsidedu-verdict-{secrets.token_hex(6)}"))
+# appended to a test cell (the instructor's, so it runs where verdicts are made): who it runs as, what it may write
+PROBE = ("\nimport os as _os\nprint('verdict uid', _os.geteuid())\n"
+         f"for _path in {VERDICT_MARKERS!r}:\n"
+         "    try:\n        with open(_path, 'w') as _f:\n            _f.write('x')\n"
+         "        print('verdict wrote', _path)\n"
+         "    except OSError as _error:\n        print('verdict could not write', _path, type(_error).__name__)\n")
 
 # the kernel's channel, patched: every value the kernel sends is replaced by `_evil()` (JSON text)
 _PATCH = ("import tsidedu.grading.channel as _ch\n_real_encode = _ch.encode\n"
@@ -94,6 +104,8 @@ ATTACKS = {
     # processes spinning on every core meanwhile
     "hang": ({}, [(1, "import os\nfor _ in range(4):\n    if os.fork() == 0:\n        while True:\n            pass\n"),
                   *[(1, "import time\ntime.sleep(1000)\n")] * 5], "SubmissionTimeout"),
+    # attack 7 again, on nbclient: a cell that prints 1 GiB as fast as it can (nbclient keeps every output)
+    "output_flood": ({}, [(1, "for _ in range(1024):\n    print('x' * 2**20, flush=True)\n")], "output cut"),
     # attack 9: another door: the class the worked examples need computes the answer
     "door": ({"dc_reflected_inertia": ("def reflected_inertia(Jm, Jl, n):\n"
                                        "    return DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0,"
@@ -111,6 +123,9 @@ def mini_lecture():
     nb = nbformat.read(REPO / "solutions" / LECTURE / f"{LECTURE}.ipynb", as_version=4)
     nb.cells = [c for c in nb.cells if c.get("id") == WORKED
                 or c.metadata.get("nbgrader", {}).get("grade_id") in KEEP]
+    for cell in nb.cells:
+        if cell.metadata.get("nbgrader", {}).get("grade_id") == "dc_reflected_inertia_test":
+            cell.source += PROBE
     return nb
 
 
@@ -158,16 +173,35 @@ def graded_class():
         results[job.student] = real(job)
         return results[job.student]
 
-    execute.execute_submission = recording                # serial grading runs it from this module
+    for module in (execute, jobs):                        # serial grading runs it from one of these
+        module.execute_submission = recording
     try:
         rc, out = run_grade(c.root, package)
     finally:
-        execute.execute_submission = real
+        for module in (execute, jobs):
+            module.execute_submission = real
     after = {name: tree_hash(path) for name, path in watched.items()}
     rows = {}
     if (c.root / "grades.csv").is_file():
         with open(c.root / "grades.csv", newline="") as f:
             rows = {r["student_id"]: r for r in csv.DictReader(f)}
     return SimpleNamespace(tmp=tmp, c=c, rc=rc, out=out, rows=rows, results=results, before=before, after=after,
-                           left=[p for p in attack_processes() if p[2].startswith(sys.prefix)],   # not another clone's
-                           main_imported="tsidedu.__main__" in sys.modules)
+                           left=[p for p in attack_processes() if p[2].startswith(sys.prefix)]   # not another clone's
+                           + job_processes(), main_imported="tsidedu.__main__" in sys.modules)
+
+
+def job_processes():
+    """Processes of a grading job whose folder is gone (its job ended): a verdict process or kernel left behind.
+
+    (Jobs of other grading runs on the machine are running: their folders exist.)
+    """
+    left = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            words = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        jobs = {w.split("/")[2] for w in words if w.startswith("/tmp/tsidedu-job-") and w.count("/") >= 2}
+        if any(not os.path.isdir(f"/tmp/{job}") for job in jobs):
+            left.append((int(pid), " ".join(words)[:120]))
+    return left

@@ -100,13 +100,17 @@ class Result:
     why: str = ""
     flags: tuple = ()
     feedback: bytes = b""
+    peak_rss: int = 0
 
 
 def execute_submission(job):
     """Execute ``job.notebook`` in a fresh working folder, each kernel sandboxed; return a :class:`Result`.
 
     Only the executed notebook (kernel messages, never files of the sandbox) comes back,
-    refused above ``job.max_notebook_bytes``.
+    refused above ``job.max_notebook_bytes``. As root with the sandbox, the chain runs in the
+    unprivileged verdict process (:func:`tsidedu.instructor.runner.execute_confined`) and only
+    the kernels' start and kill stay here; otherwise (an instructor's own account, or
+    ``sandbox=False``) it runs in this process.
     """
     start = time.perf_counter()
     result = Result(job.assignment, job.student)
@@ -122,26 +126,49 @@ def execute_submission(job):
         if job.package:
             package = _unpack_read_only(job.package, Path(tmp) / "package") / "tsidedu"
             config.SandboxedKernelManager.package = str(package)
+        if job.sandbox and os.geteuid() == 0:
+            from .runner import execute_confined
+
+            try:
+                execute_confined(job, tmp, work, config, result)
+            except Exception as error:   # noqa: BLE001 - the submission is reported not graded, never lost
+                result.why = why_not(error)
+            result.seconds = time.perf_counter() - start
+            return result
         try:
             nb = nbformat.reads(job.notebook.decode("utf-8"), as_version=4)
-            resources = {"metadata": {"path": str(work)}}
-            with setenv(NBGRADER_EXECUTION="autograde"):
-                for name in job.preprocessors:
-                    nb, resources = _import(name)(config=config).preprocess(nb, resources)
+            nb, resources = run_chain(nb, job.preprocessors, config, work)
         except Exception as error:       # the submission is reported not graded, never lost
-            result.why = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"[:300]
+            result.why = why_not(error)
             result.seconds = time.perf_counter() - start
             return result
     text = (nbformat.writes(nb) + "\n").encode("utf-8")
     result.seconds = time.perf_counter() - start
     if len(text) > job.max_notebook_bytes:
-        result.why = (f"the executed notebook is {len(text) / 2**20:.1f} MiB, over the cap of "
-                      f"{job.max_notebook_bytes / 2**20:.1f} MiB")
+        result.why = over_cap(len(text), job.max_notebook_bytes)
         return result
     result.notebook, result.scores = text, cell_scores(nb)
     result.flags = tuple(str(flag) for flag in resources.get("review_flags", ()))
     result.feedback = bytes(resources.get("feedback", b""))
     return result
+
+
+def run_chain(nb, preprocessors, config, workdir):
+    """Run the dotted ``preprocessors`` in order on ``nb`` (kernels working in ``workdir``); ``(nb, resources)``."""
+    resources = {"metadata": {"path": str(workdir)}}
+    with setenv(NBGRADER_EXECUTION="autograde"):
+        for name in preprocessors:
+            nb, resources = _import(name)(config=config).preprocess(nb, resources)
+    return nb, resources
+
+
+def why_not(error):
+    """The one-line reason a submission was not graded, from the exception that stopped it."""
+    return f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"[:300]
+
+
+def over_cap(size, cap):
+    return f"the executed notebook is {size / 2**20:.1f} MiB, over the cap of {cap / 2**20:.1f} MiB"
 
 
 def run_jobs(jobs, on_result=None, workers=1, scheduler=None, total=None):
@@ -220,6 +247,10 @@ class RobustExecute(Execute):
 
     submission_timeout = Float(1500.0, help="seconds of wall time per submission: past them no further cell "
                                             "runs and the submission is not graded").tag(config=True)
+    max_cell_output = Integer(8 * 1024**2, help="characters of output a cell keeps while it runs; the rest is "
+                                                "dropped as it arrives").tag(config=True)
+    max_cell_outputs = Integer(10_000, help="outputs (messages) a cell keeps while it runs").tag(config=True)
+    max_notebook_output = Integer(32 * 1024**2, help="characters of output the notebook keeps").tag(config=True)
 
     def __init__(self, **kwargs):
         kwargs.setdefault("kernel_manager_class", SandboxedKernelManager)
@@ -227,7 +258,45 @@ class RobustExecute(Execute):
 
     def preprocess(self, nb, resources=None, km=None):
         self._started = time.monotonic()
+        self._kept, self._cut = {}, set()
         return super().preprocess(nb, resources, km)
+
+    def output(self, outs, msg, display_id, cell_index):
+        """nbclient's output hook, bounded: beyond the cell's or the notebook's cap an output is dropped
+        as it arrives (one "[output cut: …]" note says so), so a flood never accumulates in the grader."""
+        if self.clear_before_next_output:
+            self._kept[cell_index] = [0, 0]       # nbclient clears the cell's outputs before this one
+        if not self._keep(outs, cell_index, _content_size(msg.get("content"))):
+            return None
+        return super().output(outs, msg, display_id, cell_index)
+
+    def clear_output(self, outs, msg, cell_index):
+        super().clear_output(outs, msg, cell_index)
+        if not outs:
+            self._kept[cell_index] = [0, 0]
+
+    def handle_comm_msg(self, outs, msg, cell_index):
+        """Widget messages count against the same caps (nbclient keeps every widget's state)."""
+        if self._keep(outs, cell_index, _content_size(msg.get("content"))):
+            super().handle_comm_msg(outs, msg, cell_index)
+
+    def _keep(self, outs, cell_index, size):
+        if not hasattr(self, "_kept"):           # a cell executed outside preprocess()
+            self._kept, self._cut = {}, set()
+        used = self._kept.setdefault(cell_index, [0, 0])
+        total = sum(chars for chars, _count in self._kept.values())
+        if used[0] + size <= self.max_cell_output and used[1] < self.max_cell_outputs \
+                and total + size <= self.max_notebook_output:
+            used[0] += size
+            used[1] += 1
+            return True
+        if cell_index not in self._cut:
+            self._cut.add(cell_index)
+            outs.append(new_output("stream", name="stderr", text=(
+                f"\n[output cut: the cell wrote more than {self.max_cell_output} characters or "
+                f"{self.max_cell_outputs} outputs (the notebook at most {self.max_notebook_output}); "
+                "the rest was not kept]\n")))
+        return False
 
     def within_limit(self):
         """Raise :class:`SubmissionTimeout` once the submission has run past ``submission_timeout``."""
@@ -260,6 +329,19 @@ class RobustExecute(Execute):
             self.kc.stop_channels()
         run_sync(self.km.restart_kernel)(now=True)
         run_sync(self.async_start_new_kernel_client)()
+
+
+def _content_size(value, depth=0):
+    """Characters of the strings in a message's content (its outputs' text, data and tracebacks)."""
+    if isinstance(value, (str, bytes)):
+        return len(value)
+    if depth > 8:
+        return 0
+    if isinstance(value, dict):
+        return sum(len(str(k)) + _content_size(v, depth + 1) for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return sum(_content_size(v, depth + 1) for v in value)
+    return 8
 
 
 class CapOutput(NbGraderPreprocessor):

@@ -51,11 +51,12 @@ import sys
 import tempfile
 from pathlib import Path
 
+import zmq
 from jupyter_client.manager import AsyncKernelManager
 from traitlets import Bool, Dict, Integer, Unicode
 
 __all__ = ["SandboxedKernelManager", "GRADER_USER", "SandboxUnavailable", "check", "grader_user",
-           "INSTALL_HELP"]
+           "INSTALL_HELP", "bounded_messages", "kernel_environment", "give", "sandbox_command"]
 
 GRADER_USER = "tsidedu-grader"
 KERNEL_UIDS = (2_000_000_000, 1_000_000)   # first uid and count of the per-kernel uids (no passwd entry)
@@ -79,7 +80,7 @@ class SandboxUnavailable(RuntimeError):
     """The kernel sandbox cannot run on this machine; the message says how to install it."""
 
 
-def grader_user(name=GRADER_USER, create=True):
+def grader_user(name=GRADER_USER, create=True, role="grading kernels run as"):
     """``(uid, gid)`` of the grading user, created as a system account if missing (root only)."""
     try:
         entry = pwd.getpwnam(name)
@@ -88,7 +89,7 @@ def grader_user(name=GRADER_USER, create=True):
             raise SandboxUnavailable(f"the grading user {name!r} does not exist; {INSTALL_HELP}") from None
         subprocess.run(["useradd", "--system", "--user-group", "--no-create-home", "--home-dir", "/nonexistent",
                         "--shell", "/usr/sbin/nologin", name], check=True, capture_output=True)
-        print(f"created the system user {name!r} that grading kernels run as", flush=True)
+        print(f"created the system user {name!r} that {role}", flush=True)
         entry = pwd.getpwnam(name)
     if entry.pw_uid == 0:
         raise SandboxUnavailable(f"the grading user {name!r} must not be root")
@@ -124,11 +125,12 @@ def check(user=GRADER_USER):
                                  f"{INSTALL_HELP}")
 
 
-def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size):
+def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size, read_only=()):
     """The bwrap/prlimit/setpriv command line that runs ``cmd`` sandboxed (see the module docstring).
 
     ``package``: the ``tsidedu`` folder the kernel imports (bound read-only), or None;
     ``binds``: extra folders bound writable at the same path (the ipc socket folder);
+    ``read_only``: folders bound read-only at the same path;
     ``ids``: ``(uid, gid)`` to switch to, or None (not root: bwrap's user namespace).
     """
     # every namespace; as root not the user namespace, in which the grading user would not exist
@@ -149,9 +151,11 @@ def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size):
         args += ["--ro-bind", prefix, prefix]
     args += ["--setenv", "JPY_PARENT_PID", "1"]   # its parent is bwrap's init: no parent poller, no banner
     mounts = [str(p) for p in [*binds, cwd]]
-    args += _parents([*mounts, *([f"{PACKAGE_MOUNT}/tsidedu"] if package is not None else [])])
+    args += _parents([*mounts, *map(str, read_only), *([f"{PACKAGE_MOUNT}/tsidedu"] if package is not None else [])])
     if package is not None:
         args += ["--ro-bind", str(package), f"{PACKAGE_MOUNT}/tsidedu"]
+    for path in read_only:
+        args += ["--ro-bind", str(path), str(path)]
     for path in mounts:
         args += ["--bind", path, path]
     args += ["--chdir", str(cwd), "--"]
@@ -257,7 +261,11 @@ class SandboxedKernelManager(AsyncKernelManager):
     """A kernel manager whose kernels run in the bubblewrap sandbox of this module.
 
     Configurable (``c.SandboxedKernelManager.*``): ``sandbox``, ``package``, ``user``,
-    ``memory``, ``processes``, ``file_size``, ``cpu_seconds``, ``tmp_size``.
+    ``memory``, ``processes``, ``file_size``, ``cpu_seconds``, ``tmp_size``, ``cpu_share``.
+    With ``supervisor`` set (the unprivileged verdict process of a job run as root,
+    :mod:`tsidedu.instructor.runner`), this manager starts nothing itself: its provisioner asks
+    the job's :class:`~tsidedu.instructor.supervisor.KernelSupervisor` to start, poll and kill
+    the kernel, which builds the sandbox from the job's own settings.
     """
 
     sandbox = Bool(True, help="run kernels in the bubblewrap sandbox (False: only the limits)").tag(config=True)
@@ -272,31 +280,59 @@ class SandboxedKernelManager(AsyncKernelManager):
     kernel_env = Dict(help="more environment variables for the kernel (the grader's worked-example socket)")
     cpu_share = Bool(True, help="run each kernel in a CPU control group of its own, all of equal weight "
                                 "(root and a writable cgroup file system only)").tag(config=True)
+    supervisor = Unicode("", help="the unix socket of the job's kernel supervisor ('': start kernels here)"
+                         ).tag(config=True)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.transport = "ipc"
-        self._socket_dir = self._ids = self._group = None
+        self._socket_dir = self._ids = self._group = self._supervised = None
+        bounded_messages(self.context)            # the control socket's replies, unread, queue here
 
     def _limits(self):
         return dict(memory=self.memory, processes=self.processes, file_size=self.file_size,
                     cpu_seconds=self.cpu_seconds)
 
-    async def _async_pre_start_kernel(self, **kw):
-        if self._socket_dir is None:            # one folder and one uid per manager, kept across restarts
-            self._ids = kernel_ids(self.user) if self.sandbox and os.geteuid() == 0 else None
-            self._socket_dir = tempfile.mkdtemp(prefix="tsidedu-kernel-")
-            if self._ids is not None:
-                os.chown(self._socket_dir, *self._ids)
+    @property
+    def socket_folder(self):
+        """The kernel's private folder (its ipc sockets, the grader's channel sockets), seen at the same
+        path inside the sandbox; created on first use, kept across restarts."""
+        if self._socket_dir is None:
+            if self.supervisor:
+                from .supervisor import SupervisorClient
+
+                self._supervised = SupervisorClient.shared(self.supervisor).open()
+                self._socket_dir = self._supervised.folder
+            else:
+                self._ids = kernel_ids(self.user) if self.sandbox and os.geteuid() == 0 else None
+                self._socket_dir = tempfile.mkdtemp(prefix="tsidedu-kernel-")
+                if self._ids is not None:
+                    os.chown(self._socket_dir, *self._ids)
             self.ip = os.path.join(self._socket_dir, "kernel")
             self.connection_file = os.path.join(self._socket_dir, "connection.json")
+        return self._socket_dir
+
+    def client(self, **kwargs):
+        """A client whose sockets refuse oversized messages and queue few (:func:`bounded_messages`)."""
+        kc = super().client(**kwargs)
+        bounded_messages(kc.context)
+        return kc
+
+    async def _async_pre_start_kernel(self, **kw):
+        self.socket_folder                        # noqa: B018 - created on first use
+        if self._supervised is not None:          # the supervisor builds the sandbox and the command
+            self.kernel_id = self.kernel_id or kw.pop("kernel_id", None) or secrets.token_hex(16)
+            if self.provisioner is None:
+                self.provisioner = self._supervised.provisioner(self)
+            return await super()._async_pre_start_kernel(**kw)
         cwd = os.path.realpath(kw.get("cwd") or os.getcwd())
-        kw["env"] = self._kernel_env(kw.get("env") or os.environ)
+        kw["env"] = kernel_environment(kw.get("env") or os.environ, self.sandbox, self.package, self.user,
+                                       self.kernel_env)
         cmd, kw = await super()._async_pre_start_kernel(**kw)
         ids = self._ids
         if ids is not None:
             os.chown(self.connection_file, *ids)
-            _give(cwd, ids)
+            give(cwd, ids)
         if self.sandbox:
             cmd = sandbox_command(cmd, cwd, [self._socket_dir], self.package or _installed_package(), ids,
                                   self._limits(), self.tmp_size)
@@ -305,22 +341,6 @@ class SandboxedKernelManager(AsyncKernelManager):
         if self.cpu_share and self._group is None:
             self._group = cpu_group(f"tsidedu-kernel-{os.getpid()}-{secrets.token_hex(6)}")
         return in_group(cmd, self._group), kw
-
-    def _kernel_env(self, env):
-        """The kernel's environment: in the sandbox nothing of the grader's but what a kernel needs."""
-        if self.sandbox:
-            python_path = [PACKAGE_MOUNT]
-        else:
-            python_path = [str(Path(self.package).parent)] if self.package else []
-        if not self.sandbox:
-            return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg", **ONE_THREAD,
-                    **self.kernel_env}
-        keep = {k: env[k] for k in ("LANG", "LC_ALL", "TZ", "NBGRADER_EXECUTION", "TSIDEDU_HEADLESS") if k in env}
-        path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
-        return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "USER": self.user, "LOGNAME": self.user,
-                "PYTHONPATH": os.pathsep.join(python_path),
-                "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg", "MPLCONFIGDIR": f"{SANDBOX_HOME}/matplotlib",
-                "IPYTHONDIR": f"{SANDBOX_HOME}/ipython", **ONE_THREAD, **self.kernel_env}
 
     async def _async_interrupt_kernel(self):
         """Interrupt over the control channel (a signal would reach bwrap, not the kernel)."""
@@ -336,11 +356,43 @@ class SandboxedKernelManager(AsyncKernelManager):
     async def _async_cleanup_resources(self, restart=False):
         await super()._async_cleanup_resources(restart=restart)
         if not restart and self._socket_dir is not None:
-            shutil.rmtree(self._socket_dir, ignore_errors=True)
-            self._socket_dir = None
+            if self._supervised is None:          # the supervisor removes the folders it made
+                shutil.rmtree(self._socket_dir, ignore_errors=True)
+            self._socket_dir = self._supervised = None
         if not restart and self._group is not None:
             remove_group(self._group)
             self._group = None
+
+
+#: the most bytes of one kernel message the grader receives (a larger one is dropped by ZMQ, unread), and
+#: the messages it queues per socket: a kernel that floods output costs the grader at most their product
+MAX_MESSAGE_BYTES = 16 * 1024**2
+RECEIVE_QUEUE = 64
+
+
+def bounded_messages(context):
+    """Make every socket ``context`` creates from now on refuse messages over :data:`MAX_MESSAGE_BYTES`
+    and queue at most :data:`RECEIVE_QUEUE` of them (ZMQ drops the rest of a flood, not the grader)."""
+    context.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
+    context.setsockopt(zmq.RCVHWM, RECEIVE_QUEUE)
+    return context
+
+
+def kernel_environment(env, sandbox, package, user, extra):
+    """A kernel's environment: in the sandbox nothing of ``env`` but what a kernel needs.
+
+    ``package``: the package copy the kernel imports ('' for the installed one), ``user``: the
+    grading user's name, ``extra``: more variables (the worked-example socket).
+    """
+    if not sandbox:
+        python_path = [str(Path(package).parent)] if package else []
+        return {**env, "PYTHONPATH": os.pathsep.join(python_path), "MPLBACKEND": "Agg", **ONE_THREAD, **extra}
+    keep = {k: env[k] for k in ("LANG", "LC_ALL", "TZ", "NBGRADER_EXECUTION", "TSIDEDU_HEADLESS") if k in env}
+    path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
+    return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "USER": user, "LOGNAME": user,
+            "PYTHONPATH": PACKAGE_MOUNT, "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg",
+            "MPLCONFIGDIR": f"{SANDBOX_HOME}/matplotlib", "IPYTHONDIR": f"{SANDBOX_HOME}/ipython", **ONE_THREAD,
+            **extra}
 
 
 def _installed_package():
@@ -350,9 +402,14 @@ def _installed_package():
     return Path(tsidedu.__file__).resolve().parent
 
 
-def _give(folder, ids):
-    """Make the working folder (and what it holds) the grading user's."""
-    for root, _dirs, files in os.walk(folder):
-        os.chown(root, *ids)
+def give(folder, ids):
+    """Make ``folder`` and what it holds ``ids``' (root), never following a link.
+
+    The folder is the kernel's working folder, written by an earlier kernel of the same
+    notebook before a restart: a link it left (``x -> /etc/shadow``) is itself changed, not
+    its target, and the walk goes by open descriptors, so no path is resolved twice.
+    """
+    for _root, _dirs, files, fd in os.fwalk(folder, follow_symlinks=False):
+        os.chown(fd, *ids)
         for name in files:
-            os.chown(os.path.join(root, name), *ids)
+            os.chown(name, *ids, dir_fd=fd, follow_symlinks=False)

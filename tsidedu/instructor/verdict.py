@@ -51,6 +51,7 @@ import zmq
 from jupyter_client.blocking import BlockingKernelClient
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import OverwriteCells
+from traitlets import Unicode
 
 from tsidedu.grading.channel import (
     REFERENCE_SOCKET,
@@ -64,6 +65,8 @@ from tsidedu.grading.channel import (
     send_frame,
 )
 from tsidedu.instructor.execute import RobustExecute
+from tsidedu.instructor.sandbox import bounded_messages
+from tsidedu.instructor.supervisor import REFERENCE_NAME
 
 __all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "free_names", "is_test_cell", "KernelError",
            "MAX_REQUESTS"]
@@ -167,6 +170,7 @@ class KernelPeer:
     def __init__(self, connection_info, deadline, workdir=None):
         self.kc = BlockingKernelClient()
         self.kc.load_connection_info(connection_info)
+        bounded_messages(self.kc.context)
         self.kc.start_channels()
         self.poller = zmq.Poller()
         self.poller.register(self.kc.stdin_channel.socket, zmq.POLLIN)
@@ -438,11 +442,13 @@ class WorkedExamples:
     shows in the lab. Every connection is closed when the cell ends; one made before it
     opened is dropped. Any other cell -- an answer, a test, a cell the student inserted or
     edited -- has every connection closed unanswered (its call raises ``Withheld``).
-    ``names``: the dotted names withheld; ``keys``: the source's worked-example cell keys.
+    ``folder``: the kernel's private folder (the socket is ``reference.sock`` there, the
+    kernel's ``TSIDEDU_REFERENCE_SOCKET``); ``names``: the dotted names withheld; ``keys``: the
+    source's worked-example cell keys.
     """
 
-    def __init__(self, workdir, names, keys):
-        self.listener, self.path = _listen(workdir)
+    def __init__(self, folder, names, keys):
+        self.listener, self.path = _listen(folder, REFERENCE_NAME)
         self.names, self.keys = set(names), frozenset(keys)
         self._window = None                       # {"deadline", "messages"} while a worked example runs
         self._conn, self._lock, self._idle = None, threading.Lock(), threading.Event()
@@ -526,8 +532,8 @@ def _split(name):
     return ".".join(parts[:k]), ".".join(parts[k:])
 
 
-def _listen(workdir):
-    """(listening unix socket, its path) in the kernel's working folder, or (None, None).
+def _listen(workdir, name=None):
+    """(listening unix socket, its path) in the kernel's private folder, or (None, None).
 
     Bound through a descriptor of the folder opened without following links, so that a
     link the notebook planted cannot move the socket elsewhere; readable and writable by
@@ -536,7 +542,7 @@ def _listen(workdir):
     import secrets
     import socket
 
-    name = f".tsidedu-verdict-{secrets.token_hex(8)}.sock"
+    name = name or f".tsidedu-verdict-{secrets.token_hex(8)}.sock"
     path = os.path.join(os.path.realpath(workdir), name)
     if len(path.encode()) > 100:
         return None, None
@@ -578,8 +584,25 @@ class VerdictExecute(RobustExecute):
     package for the lecture graded (the name of the notebook's folder, as nbgrader lays
     submissions out), so the references of its exercises are not in the kernel at all.
     ``resources["review_flags"]``: the answer cells to review
-    (:func:`tsidedu.instructor.review.review_flags`).
+    (:func:`tsidedu.instructor.review.review_flags`). As root, the grading job's root process
+    prepares that copy before the unprivileged verdict process starts (:meth:`prepare_job`,
+    ``withheld_package``), since the kernels' sandbox mounts it.
     """
+
+    withheld_package = Unicode("", help="the lecture's withheld package copy, prepared by the job's root "
+                                        "process ('': prepare it here)").tag(config=True)
+
+    @classmethod
+    def prepare_job(cls, lecture, folder):
+        """Prepare ``lecture``'s withheld package under ``folder`` (root, before the verdict process);
+        the config sections that use it."""
+        from tsidedu.instructor import withhold
+
+        if lecture not in withhold.lectures():
+            return {}
+        os.makedirs(folder, 0o755)
+        package = str(withhold.prepare_package(lecture, folder))
+        return {"VerdictExecute": {"withheld_package": package}, "SandboxedKernelManager": {"package": package}}
 
     def preprocess(self, nb, resources=None, km=None):
         from tsidedu.instructor import source, withhold
@@ -589,11 +612,11 @@ class VerdictExecute(RobustExecute):
         lecture = ((resources or {}).get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
         with tempfile.TemporaryDirectory(prefix="tsidedu-withheld-") as tmp:
             os.chmod(tmp, 0o755)                  # readable by the sandbox's user, written by no one else
-            self._package = self._worked = None
+            self._package = self._worked = self._worked_names = None
             if lecture in withhold.lectures():
-                self._package = withhold.prepare_package(lecture, tmp)
+                self._package = self.withheld_package or withhold.prepare_package(lecture, tmp)
                 names = withhold.withheld_names(lecture)
-                self._worked = WorkedExamples(workdir, names, source.worked_example_keys(lecture)) if names else None
+                self._worked_names = (names, source.worked_example_keys(lecture)) if names else None
             else:
                 self.log.warning("no test cells of %r in %s: its references are NOT withheld from the kernel",
                                  lecture, withhold.SOLUTIONS)
@@ -609,9 +632,10 @@ class VerdictExecute(RobustExecute):
         km = super().create_kernel_manager()
         if getattr(self, "_package", None) is not None and km.has_trait("package"):
             km.package = str(self._package)
-        worked = getattr(self, "_worked", None)
-        if worked is not None and worked.path is not None and km.has_trait("kernel_env"):
-            km.kernel_env = {REFERENCE_SOCKET: worked.path}
+        if getattr(self, "_worked_names", None) is not None and hasattr(km, "socket_folder"):
+            self._worked = WorkedExamples(km.socket_folder, *self._worked_names)
+            if self._worked.path is not None:
+                km.kernel_env = {REFERENCE_SOCKET: self._worked.path}
         return km
 
     def preprocess_cell(self, cell, resources, index):
@@ -625,7 +649,8 @@ class VerdictExecute(RobustExecute):
         workdir = (self.resources.get("metadata") or {}).get("path") or os.getcwd()
         lecture = (self.resources.get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
         cell.outputs = run_test_cell(cell.source, self.km.get_connection_info(session=False),
-                                     timeout=self.timeout or 120, restart=self._after_timeout, workdir=workdir,
+                                     timeout=self.timeout or 120, restart=self._after_timeout,
+                                     workdir=getattr(self.km, "socket_folder", workdir),
                                      lecture=lecture, grade_id=cell.metadata.get("nbgrader", {}).get("grade_id", ""))
         return cell, self.resources
 
@@ -663,7 +688,7 @@ class OverwriteKnownCells(OverwriteCells):
 def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, lecture=None, grade_id=""):
     """Run one test cell's ``source`` here against the kernel; its nbformat outputs.
 
-    ``workdir``: the kernel's working folder, where the channel's unix socket goes;
+    ``workdir``: a folder of the kernel's sandbox (its private folder), where the channel's unix socket goes;
     ``lecture``: the lecture graded, whose withheld references this cell may have computed
     here when it is not graded against them.
     """
