@@ -172,3 +172,45 @@ def test_the_supervisor_refuses_unknown_commands_long_lines_and_too_many_kernels
         s.sendall(b"x" * (MAX_LINE + 1))                   # no newline within the bound
         assert f"at most {MAX_LINE} bytes".encode() in reader.readline()
         assert reader.readline() == b""                    # and the connection is closed
+
+
+@pytest.mark.slow
+def test_a_link_left_by_a_dead_kernel_is_not_followed_and_nothing_of_the_job_is_left(tmp_path):
+    """The working folder is given to the restarted kernel without following the links the last one left
+    (root once changed their targets' owner), and no process of the job outlives it."""
+    import os
+
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    from tsidedu.instructor.execute import Job, execute_submission
+
+    try:
+        sandbox.check()
+    except sandbox.SandboxUnavailable as exc:
+        pytest.skip(f"no sandbox here: {exc}")
+    target = tmp_path / "roots-file"
+    target.write_text("root's")
+    owner = os.stat(target).st_uid
+    nb = new_notebook(cells=[new_code_cell(f"import os\nos.symlink({str(target)!r}, 'link')\nprint(os.getcwd())"),
+                             new_code_cell("os._exit(1)"), new_code_cell("import os\nprint(sorted(os.listdir('.')))")])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    job = Job("probe", "s", nbformat.writes(nb).encode(), config={"Execute": {"timeout": 120}},
+              preprocessors=("tsidedu.instructor.execute.RobustExecute",))
+    result = execute_submission(job)
+    assert result.why == "", result.why
+    cells = nbformat.reads(result.notebook.decode(), as_version=4).cells
+    assert cells[1].outputs[0]["ename"] == "DeadKernelError"          # the kernel was restarted ...
+    assert "['link']" in cells[2].outputs[0]["text"]                   # ... on the folder holding the link
+    assert os.stat(target).st_uid == owner and target.read_text() == "root's"
+    job_folder = cells[0].outputs[0]["text"].strip().rsplit("/work/", 1)[0]
+    assert not os.path.exists(job_folder)
+    left = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                if job_folder.encode() in f.read():
+                    left.append(pid)
+        except OSError:
+            continue
+    assert left == []
