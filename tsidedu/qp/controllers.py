@@ -171,10 +171,8 @@ class IDQPController(_Controller):
             a_des = desired(t, q, v)
             try:
                 M, h = terms(q, v)
-                tau = torque(M, h, a_des, v, q)
-            except QPInfeasible:
-                raise
-            except FALLBACK:
+                return torque(M, h, a_des, v, q)
+            except FALLBACK:                  # the checked path: the relaxed re-check, or the argument named
                 tau = self(q, v, a_des).tau
             if tau is None:
                 raise self._infeasible(t)
