@@ -115,6 +115,15 @@ def first_order_robustness(K0, x, y):
     return (x / y - 1.0) / K0
 
 
+def time_constant_only(J, F, K, tau_max, Td, max_drop, Omega_d, V_max):
+    Kp = (J / tau_max - F) / K                 # the load specification forgotten
+    return None if Kp * abs(Omega_d) > V_max else Kp
+
+
+def never_none(J, F, K, tau_max, Td, max_drop, Omega_d, V_max):
+    return max(J / tau_max - F, abs(Td) / max_drop - F) / K      # the supply forgotten
+
+
 def set_point_vdot(robot, q, v, q_ref, v_ref, Kp, Kd):
     return float(-v @ Kd @ v)
 
@@ -138,6 +147,8 @@ def identity_p_layer(Kp, Kd, rho, dt):
 WRONG = [
     ("02_second_order", "so_pd_load_error_test", {"pd_load_error": friction_in_the_denominator}, range(100)),
     ("01_dc_motor", "dc_kp_for_robustness_test", {"kp_for_robustness": first_order_robustness}, range(100)),
+    ("01_dc_motor", "dc_speed_loop_gain_test", {"speed_loop_gain": time_constant_only}, range(100)),
+    ("01_dc_motor", "dc_speed_loop_gain_test", {"speed_loop_gain": never_none}, range(100)),
     ("03_lyapunov", "ly_attraction_level_test", {"attraction_level": upright_level}, range(100)),
     ("03_lyapunov", "ly_thinnest_layer_test", {"thinnest_layer": identity_p_layer}, range(100)),
 ]
@@ -181,6 +192,7 @@ FAIR_SLOW = [
     ("03_lyapunov", "ly_kp_for_rest_error_test", range(4)),
     ("03_lyapunov", "ly_robust_rho_test", range(3)),
     ("02_second_order", "so_pd_design_test", range(10)),
+    ("01_dc_motor", "dc_speed_loop_gain_test", range(10)),
 ]
 
 
@@ -200,8 +212,8 @@ def test_the_solution_passes_every_hidden_draw_of_a_simulated_design(lecture, te
 # ---------------------------------------------------------------- design exercises get >= 3 hidden draws
 DESIGNS = {
     "00_trajectories": ("tr_quintic_duration", "tr_c2_via_velocity", "tr_line_duration", "tr_slerp_peak_speed"),
-    "01_dc_motor": ("dc_best_gear_ratio", "dc_kp_for_robustness", "dc_speed_error", "dc_pd_position_gains",
-                    "dc_euler_step_limit", "dc_kp_for_damping"),
+    "01_dc_motor": ("dc_best_gear_ratio", "dc_kp_for_robustness", "dc_speed_error", "dc_speed_loop_gain",
+                    "dc_pd_position_gains", "dc_euler_step_limit", "dc_kp_for_damping"),
     "02_second_order": ("so_pd_design", "so_pd_load_error", "so_critical_ki", "so_modified_set_point"),
     "03_lyapunov": ("ly_kp_for_rest_error", "ly_critical_kp", "ly_pd_vdot", "ly_attraction_level", "ly_robust_rho",
                     "ly_thinnest_layer"),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 
 from tsidedu.grading.checks import check_threshold, check_value
 from tsidedu.motor import DCMotorLink
@@ -63,16 +63,6 @@ def check_robust(kp_for_robustness, K0, x, y, rtol=1e-6):
                 label=f"speed change for a {x:g} % increase of K0={K0:g} with your Kp={Kp:.4g}")
 
 
-def check_budget(kp_for_disturbance, F, K, Td, max_drop, rtol=1e-6):
-    """With the answer's Kp the torque Td lowers the closed-loop steady speed by max_drop."""
-    Kp = kp_for_disturbance(F, K, Td, max_drop)
-    assert np.ndim(Kp) == 0, f"kp_for_disturbance must return one number, got {Kp!r}"
-    assert Kp > 0, f"Kp must be > 0, got {Kp:.4g} at F={F:.4g}, K={K:.4g}, Td={Td:.4g}, max_drop={max_drop:.4g}"
-    drop = abs(_plant(1.0, F, K).steady_state_speed(Omega_d=0.0, Kp=Kp, Td=Td))
-    check_value(drop, max_drop, rtol=rtol, units="rad/s",
-                label=f"speed change with your Kp={Kp:.4g} V·s/rad (F={F:.4g}, K={K:.4g}, Td={Td:.4g} N·m)")
-
-
 def simulated_error(J, F, K, n, Kp, Omega_d, Tl):
     """Omega_d - Omega after 30 time constants of eq. (8) under Va = Kp (Omega_d - Omega), Td = n Tl."""
     tau = J / (F + K * Kp)
@@ -81,14 +71,54 @@ def simulated_error(J, F, K, n, Kp, Omega_d, Tl):
     return Omega_d - sol.y[0, -1]
 
 
-def check_tau(kp_for_time_constant, J, F, K, tau, rtol=1e-6):
-    """The pole of the package's closed speed loop with the answer's Kp is at -1/tau."""
-    Kp = kp_for_time_constant(J, F, K, tau)
-    assert np.ndim(Kp) == 0, f"kp_for_time_constant must return one number, got {Kp!r}"
-    assert Kp > 0, f"Kp must be > 0, got {Kp:.4g} at J={J:.4g}, F={F:.4g}, K={K:.4g}, tau={tau:.4g}"
-    pole = _plant(J, F, K).closed_loop_speed_tf(Kp).poles()
-    check_value(-1.0 / pole.real[0], tau, rtol=rtol, units="s",
-                label=f"closed-loop time constant with your Kp={Kp:.4g} (J={J:.3g}, F={F:.3g}, K={K:.3g})")
+def speed_loop_run(J, F, K, Kp, Omega_d, Td):
+    """Eq. (8) under Va = Kp (Omega_d - Omega) from rest (``solve_ivp``): the step Omega_d at t = 0, the torque Td on
+    the motor shaft from t1 = 20 J / (F + K Kp). Returns the measured 63.2 % time, the speed change Td causes and the
+    largest |Va| of the step response (before the load)."""
+    rate = (F + K * Kp) / J
+    t1 = 20.0 / rate
+    rhs = lambda t, w: [(K * Kp * (Omega_d - w[0]) - F * w[0] + (Td if t >= t1 else 0.0)) / J]    # noqa: E731
+    first = solve_ivp(rhs, (0.0, t1), [0.0], method="LSODA", rtol=1e-9, atol=1e-12, dense_output=True)
+    settled = first.y[0, -1]
+    second = solve_ivp(rhs, (t1, 2.0 * t1), [settled], method="LSODA", rtol=1e-9, atol=1e-12)
+    rise = brentq(lambda t: first.sol(t)[0] - (1.0 - np.exp(-1.0)) * settled, 0.0, t1, xtol=1e-14 * t1)
+    return rise, abs(second.y[0, -1] - settled), float(np.max(np.abs(Kp * (Omega_d - first.y[0]))))
+
+
+def smallest_gain(J, F, K, tau_max, Td, max_drop):
+    """The smallest Kp whose closed speed loop (the package's plant) has tau <= tau_max and drops by <= max_drop
+    under Td: each requirement's gain found by root finding on the package's pole and steady speed."""
+    plant = _plant(J, F, K)
+    tau = lambda Kp: -1.0 / plant.closed_loop_speed_tf(Kp).poles().real[0] - tau_max                 # noqa: E731
+    drop = lambda Kp: abs(plant.steady_state_speed(Omega_d=0.0, Kp=Kp, Td=Td)) - max_drop           # noqa: E731
+    top = 1e3 * (J / tau_max + abs(Td) / max_drop) / K
+    return max(brentq(spec, 1e-12 * top, top, xtol=1e-14, rtol=1e-12) for spec in (tau, drop))
+
+
+def check_speed_loop(speed_loop_gain, J, F, K, tau_max, Td, max_drop, Omega_d, V_max, rtol=1e-3, margin=0.02):
+    """The answer's Kp meets tau <= tau_max, a drop <= max_drop under Td and |Va| <= V_max in a simulation, and
+    a gain ``margin`` smaller misses one of the two specifications; None exactly when no P gain meets all three."""
+    where = (f"(J={J:.3g} kg·m², F={F:.3g} N·m·s/rad, K={K:.3g} N·m/V, tau_max={tau_max:.4g} s, Td={Td:.3g} N·m, "
+             f"max_drop={max_drop:.4g} rad/s, Omega_d={Omega_d:.4g} rad/s, V_max={V_max:.3g} V)")
+    Kp = speed_loop_gain(J, F, K, tau_max, Td, max_drop, Omega_d, V_max)
+    feasible = smallest_gain(J, F, K, tau_max, Td, max_drop) * abs(Omega_d) <= V_max
+    if Kp is None:
+        assert not feasible, f"you returned None, but a P gain meets both specifications within the supply {where}"
+        return
+    assert np.ndim(Kp) == 0 and np.isfinite(Kp) and Kp > 0, \
+        f"speed_loop_gain must return one positive gain or None, got {Kp!r} {where}"
+    Kp = float(Kp)
+    rise, drop, volts = speed_loop_run(J, F, K, Kp, Omega_d, Td)
+    assert rise <= tau_max * (1 + rtol), \
+        f"with your Kp={Kp:.4g} V·s/rad the speed reaches 63.2 % after {rise:.4g} s, later than tau_max {where}"
+    assert drop <= max_drop * (1 + rtol), f"with your Kp={Kp:.4g} V·s/rad the load changes the speed by {drop:.4g} " \
+                                          f"rad/s, more than max_drop {where}"
+    assert volts <= V_max * (1 + rtol), \
+        f"your Kp={Kp:.4g} V·s/rad asks for {volts:.4g} V at the step, more than V_max {where}"
+    softer = speed_loop_run(J, F, K, Kp / (1 + margin), Omega_d, Td)
+    assert softer[0] > tau_max or softer[1] > max_drop, (
+        f"Kp / {1 + margin:g} = {Kp / (1 + margin):.4g} V·s/rad still meets both specifications (63.2 % after "
+        f"{softer[0]:.4g} s, speed change {softer[1]:.4g} rad/s): your gain is not the smallest {where}")
 
 
 def reference_wn_zeta(J, F, K, Kp):
