@@ -52,7 +52,7 @@ STYLES = {
         "font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "xtick.labelsize": 10,
         "ytick.labelsize": 10, "legend.fontsize": 10, "figure.titlesize": 11, "lines.linewidth": 1.4,
         "figure.dpi": 100, "savefig.dpi": 100, "savefig.bbox": "tight"}, width=7.5),
-    "projector": PlotStyle(_COMMON | {        # 12 pt at 150 dpi = 25 px, 1.5 pt = 3.1 px
+    "projector": PlotStyle(_COMMON | {        # at 150 dpi: 12 pt = 25 px, lines 2 pt = 4.2 px, limits 2.5 px
         "font.size": 12, "axes.titlesize": 13, "axes.labelsize": 12, "xtick.labelsize": 12,
         "ytick.labelsize": 12, "legend.fontsize": 12, "figure.titlesize": 14, "lines.linewidth": 2.0,
         "axes.linewidth": 1.2, "xtick.major.width": 1.2, "ytick.major.width": 1.2, "grid.linewidth": 1.0,
