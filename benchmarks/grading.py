@@ -1,117 +1,251 @@
-"""Grading throughput: a generated class graded serially, by local workers and on a Dask cluster.
+"""Grading at class size: throughput, where the grading process's time goes, and a projection for a cluster.
 
-    .venv/bin/python benchmarks/grading.py [--students 32] [--lectures 01_dc_motor 03_lyapunov]
+    .venv/bin/python benchmarks/grading.py [--students 25] [--lectures NN_name ...] [--workers 2]
+    .venv/bin/python benchmarks/grading.py --synthetic 100 1000
+    .venv/bin/python benchmarks/grading.py --guard 100 1000 4000
 
-A copy of the course gets ``--students`` submissions per lecture, each the solved
-notebook (the sample class's ``perfect`` student, under other names). The same class is
-graded three times through ``tsidedu.instructor.grade.grade`` -- the whole pipeline:
-sandboxed execution, gradebook, feedback, grades.csv -- serially (``workers=1``), with
-2 local workers, and on a Dask cluster (``dask scheduler`` + two ``dask worker``
-processes on 127.0.0.1); it prints submissions per minute and the ratios to the serial
-run side by side (target: >= 1.8x with 2 workers on 2 cores). Nothing is asserted.
+Default mode: a copy of the course gets ``--students`` solved submissions per lecture (the sample
+class's ``perfect`` student under other names; all 8 lectures unless ``--lectures``). Each lecture
+is graded once serially, to measure the CPU that executing one of its submissions costs (this
+process and its kernels, less the grading process's own bookkeeping), then the whole class in one
+``tsidedu grade`` run on ``--workers`` local workers. Printed: submissions per minute, the grading
+process's CPU per submission and its peak memory, the execution CPU per submission per lecture,
+the speedup over the serial runs, and a projection for 4,000 submissions on 16, 64 and 256
+workers from those rates, naming the bottleneck (the workers' CPU, or the one grading process).
+
+``--synthetic N ...``: classes of N submissions of the lecture template whose jobs run no kernel
+(an empty execute chain: the worker only checks the metadata and renders the feedback page), so
+the grading process's own cost per submission shows, graded with 2 workers; it should stay flat
+from 100 to 1,000 (O(N) per run). ``--guard N ...``: the integrity Guard alone on synthetic trees
+of N submissions: seconds and entries looked at per write.
+
+Each grading run is a child process (its CPU, peak memory and nothing else measured). The kernels
+import a frozen copy of the package. Nothing is asserted; say the machine's load with the figures.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
 import io
+import json
 import os
+import resource
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from tsidedu.instructor.grade import grade
-from tsidedu.instructor.jobs import usable_cores
-from tsidedu.instructor.samples import make_samples
-
 REPO = Path(__file__).resolve().parents[1]
+TEMPLATE = "99_template"
+PROJECTED, CLUSTERS = 4000, (16, 64, 256)
 
 
 def generated_class(root, lectures, students):
     """``root`` holding solutions/, lectures/ and course/ with ``students`` solved submissions per lecture."""
-    for part in ("solutions", "lectures"):
-        shutil.copytree(REPO / part, root / part)
+    from tsidedu.instructor.samples import make_samples
+
+    for lecture in lectures:
+        for part in ("solutions", "lectures"):
+            shutil.copytree(REPO / part / lecture, root / part / lecture)
     shutil.copytree(REPO / "course", root / "course", ignore=shutil.ignore_patterns(
-        "submitted", "autograded", "feedback", "gradebook.db", "grades.csv", "exchange"))
+        "submitted", "autograded", "feedback", "gradebook.db", "grades.csv", "exchange", "grade.log"))
     make_samples(root / "course", released=root / "lectures")
-    submitted = root / "course" / "submitted"
-    for kind in [p for p in submitted.iterdir() if p.name != "perfect"]:
-        shutil.rmtree(kind)
-    for lecture in [p for p in (submitted / "perfect").iterdir() if p.name not in lectures]:
-        shutil.rmtree(lecture)
-    for i in range(1, students):
-        shutil.copytree(submitted / "perfect", submitted / f"student{i:03d}")
+    _clone_perfect(root / "course" / "submitted", students)
     return root / "course"
 
 
-@contextlib.contextmanager
-def dask_cluster(n_workers):
-    """A ``dask scheduler`` and ``n_workers`` one-thread ``dask worker`` processes on 127.0.0.1."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    dask = Path(sys.executable).parent / "dask"
-    env = dict(os.environ, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1",
-               DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0")
-    address = f"tcp://127.0.0.1:{port}"
-    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True, "env": env}
-    procs = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--no-dashboard"], **quiet)]
-    procs += [subprocess.Popen([str(dask), "worker", address, "--nthreads", "1", "--host", "127.0.0.1",
-                                "--no-dashboard", "--memory-limit", "0"], **quiet) for _ in range(n_workers)]
-    try:
-        from distributed import Client
+def synthetic_class(root, students):
+    """``root`` with the lecture template released as ``99_template``, ``students`` solved submissions of it,
+    and a course config whose jobs run no kernel (only the worker's metadata check and feedback page)."""
+    from tsidedu.instructor.course import release
+    from tsidedu.instructor.samples import make_samples
 
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(n_workers, timeout=120)
-        yield address
-    finally:
-        for p in procs:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+    (root / "solutions" / TEMPLATE).mkdir(parents=True)
+    shutil.copy(REPO / "lecture_template" / "NN_name.ipynb",
+                root / "solutions" / TEMPLATE / f"{TEMPLATE}.ipynb")
+    shutil.copytree(REPO / "course", root / "course", ignore=shutil.ignore_patterns(
+        "submitted", "autograded", "feedback", "gradebook.db", "grades.csv", "exchange", "grade.log"))
+    with open(root / "course" / "nbgrader_config.py", "a") as f:
+        f.write("\nc.TsideduCourse.execute_preprocessors = []   # benchmarks/grading.py --synthetic: no kernel\n")
+    with contextlib.redirect_stdout(io.StringIO()):
+        release(root / "course", [TEMPLATE])
+    make_samples(root / "course", released=root / "lectures")
+    _clone_perfect(root / "course" / "submitted", students)
+    return root / "course"
 
 
-def timed(course_dir, **how):
-    """Seconds to grade the class at ``course_dir`` (a fresh copy of it) with ``how``."""
+def _clone_perfect(submitted, students):
+    for kind in [p for p in submitted.iterdir() if p.name != "perfect"]:
+        shutil.rmtree(kind)
+    for i in range(1, students):
+        shutil.copytree(submitted / "perfect", submitted / f"student{i:04d}")
+
+
+def frozen_package(root):
+    """A copy of the package for the kernels (the tree may be edited while the benchmark runs)."""
+    from tsidedu.instructor import edition
+
+    shutil.copytree(edition.PACKAGE, root / "package" / "tsidedu", ignore=shutil.ignore_patterns("__pycache__"))
+    return root / "package" / "tsidedu"
+
+
+def run_child(course, package, **how):
+    """Grade ``course`` in a child process with ``how``; its wall time, CPU, peak memory and per-lecture seconds."""
+    out = subprocess.run([sys.executable, __file__, "--child", json.dumps({"course": str(course),
+                          "package": str(package), "how": how})], capture_output=True, text=True, check=False)
+    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+    if out.returncode or not lines:
+        raise RuntimeError(f"grading {course} with {how} failed:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}")
+    return json.loads(lines[-1])
+
+
+def _child(spec):
+    """In the child: one ``grade`` run; print its measures as one JSON line."""
+    from tsidedu.instructor import edition
+    from tsidedu.instructor.grade import grade
+
+    edition.PACKAGE = Path(spec["package"])
+    start, cpu = time.perf_counter(), time.process_time()
+    with contextlib.redirect_stdout(io.StringIO()) as report:
+        status = grade(spec["course"], **spec["how"])
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if status != 0:
+        print(report.getvalue()[-3000:])
+        sys.exit(f"grade returned {status}")
+    graded = [line for line in report.getvalue().splitlines() if line.startswith("[")]
+    print(json.dumps({"wall": wall, "cpu": cpu, "children_cpu": children.ru_utime + children.ru_stime,
+                      "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "graded": len(graded)}))
+
+
+def class_benchmark(args):
+    """The default mode (see the module docstring)."""
+    from tsidedu.instructor.course import load
+
+    lectures = args.lectures or load(REPO / "course").assignments
     with tempfile.TemporaryDirectory(prefix="tsidedu-bench-") as tmp:
         root = Path(tmp)
-        for part in ("solutions", "lectures", "course"):
-            shutil.copytree(course_dir.parent / part, root / part)
-        start = time.perf_counter()
-        with contextlib.redirect_stdout(io.StringIO()) as out:
-            status = grade(root / "course", **how)
-        seconds = time.perf_counter() - start
-    if status != 0:
-        raise RuntimeError(f"grading with {how} failed (status {status}):\n{out.getvalue()[-3000:]}")
-    return seconds
+        course, package = generated_class(root / "class", lectures, args.students), frozen_package(root)
+        n = args.students * len(lectures)
+        print(f"{n} submissions ({args.students} x {len(lectures)} lectures), {args.workers} workers, "
+              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start")
+        parallel = run_child(_copy(course, root / "parallel"), package, workers=args.workers)
+        parent = parallel["cpu"] / n
+        serial = {a: run_child(_copy(course, root / f"serial-{a}"), package, workers=1, lectures=[a])
+                  for a in lectures}
+    execution = {a: max(0.0, (r["cpu"] + r["children_cpu"]) / args.students - parent) for a, r in serial.items()}
+    serial_wall = sum(r["wall"] for r in serial.values())
+    print(f"\n{'lecture':<28}{'execution CPU s/submission':>28}")
+    for a in lectures:
+        print(f"{a:<28}{execution[a]:>28.1f}")
+    mean = sum(execution.values()) / len(execution)
+    print(f"{'mean':<28}{mean:>28.1f}")
+    print(f"\n{args.workers} workers: {parallel['wall']:.0f} s, {60 * n / parallel['wall']:.1f} submissions/min; "
+          f"serial {serial_wall:.0f} s: speedup {serial_wall / parallel['wall']:.2f}x")
+    print(f"grading process: {parent:.3f} s CPU per submission (incl. start-up, Dask's scheduler and "
+          f"nbgrader), peak memory {parallel['peak_mib']:.0f} MiB (load average now {os.getloadavg()[0]:.1f})")
+    print(f"\nprojection for {PROJECTED} submissions of these lectures (mean execution {mean:.1f} s CPU):")
+    for cores in CLUSTERS:
+        workers_limit, parent_limit = PROJECTED * mean / cores, PROJECTED * parent
+        bottleneck = "the workers' CPU" if workers_limit >= parent_limit else "the grading process"
+        print(f"  {cores:>3} workers: {max(workers_limit, parent_limit) / 60:7.1f} min "
+              f"({max(workers_limit, parent_limit) / workers_limit:.2f}x the workers' own limit of "
+              f"{workers_limit / 60:.1f} min); bottleneck: {bottleneck}")
+
+
+def synthetic_benchmark(sizes, workers=2):
+    """The grading process's CPU per submission for classes of ``sizes`` submissions that run no kernel."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="tsidedu-bench-") as tmp:
+        root = Path(tmp)
+        package = frozen_package(root)
+        for n in sizes:
+            course = synthetic_class(root / f"synthetic-{n}", n)
+            r = run_child(course, package, workers=workers, unsafe_no_sandbox=True)
+            rows.append((n, r))
+            shutil.rmtree(root / f"synthetic-{n}")
+    print(f"synthetic submissions (no kernel), {workers} workers, load average {os.getloadavg()[0]:.1f}")
+    print(f"{'submissions':>12}{'graded':>8}{'wall s':>9}{'parent CPU s':>14}{'per submission':>16}{'peak MiB':>10}")
+    for n, r in rows:
+        print(f"{n:>12}{r['graded']:>8}{r['wall']:>9.1f}{r['cpu']:>14.1f}{r['cpu'] / n:>16.3f}{r['peak_mib']:>10.0f}")
+    if len(rows) > 1:
+        (n0, r0), (n1, r1) = rows[0], rows[-1]
+        print(f"marginal parent CPU per submission from {n0} to {n1}: {(r1['cpu'] - r0['cpu']) / (n1 - n0):.3f} s")
+    return rows
+
+
+def guard_benchmark(sizes):
+    """Seconds and entries looked at per :meth:`Guard.writing` on synthetic trees of ``sizes`` submissions,
+    averaged over two full rounds of ``EVERY`` writes (so the comparisons of every tree are included)."""
+    from tsidedu.instructor.integrity import EVERY
+
+    rows, writes = [], 2 * EVERY
+    for n in sizes:
+        with tempfile.TemporaryDirectory(prefix="tsidedu-guard-") as tmp:
+            guard, paths = synthetic_guard(Path(tmp), n)
+            before, start = guard.stat_calls, time.perf_counter()
+            for i in range(writes):
+                with guard.writing("benchmark", paths(i % n)):
+                    pass
+            rows.append((n, (time.perf_counter() - start) / writes, (guard.stat_calls - before) / writes))
+    print(f"Guard.writing on synthetic classes, mean of {writes} writes (every {EVERY}th compares every tree), "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'submissions':>12}{'s per write':>14}{'entries per write':>19}")
+    for n, seconds, entries in rows:
+        print(f"{n:>12}{seconds:>14.5f}{entries:>19.1f}")
+    return rows
+
+
+def synthetic_guard(root, n):
+    """A :class:`Guard` over ``n`` submissions (a notebook and a timestamp each, submitted and autograded)
+    and a gradebook file; and ``paths(i)``: what the i-th submission's write touches."""
+    from tsidedu.instructor.integrity import EVERY, Guard
+
+    for tree in ("submitted", "autograded"):
+        for i in range(n):
+            folder = root / tree / f"s{i:04d}" / "01_dc_motor"
+            folder.mkdir(parents=True)
+            (folder / "01_dc_motor.ipynb").write_text("{}" * 100)
+            (folder / "timestamp.txt").write_text("2026-12-23 12:00:00")
+    (root / "feedback").mkdir()
+    (root / "gradebook.db").write_bytes(b"\0" * 4096)
+    guard = Guard({"submitted/": root / "submitted"}, {"the gradebook": root / "gradebook.db",
+                  "autograded/": root / "autograded", "feedback/": root / "feedback"},
+                  every=max(EVERY, n // 10))          # as tsidedu grade sets it
+
+    def paths(i):
+        return [root / tree / f"s{i:04d}" / "01_dc_motor" for tree in ("submitted", "autograded", "feedback")] + \
+            [root / "gradebook.db"]
+    return guard, paths
+
+
+def _copy(course, target):
+    for part in ("solutions", "lectures", "course"):
+        shutil.copytree(course.parent / part, target / part)
+    return target / "course"
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--students", type=int, default=32, help="submissions per lecture (default: 32)")
-    parser.add_argument("--lectures", nargs="+", default=["01_dc_motor", "03_lyapunov"],
-                        help="lectures to grade (default: 01_dc_motor 03_lyapunov)")
+    parser.add_argument("--students", type=int, default=25, help="submissions per lecture (default: 25)")
+    parser.add_argument("--lectures", nargs="+", default=None, help="lectures to grade (default: all 8)")
+    parser.add_argument("--workers", type=int, default=2, help="local workers of the parallel run (default: 2)")
+    parser.add_argument("--synthetic", type=int, nargs="+", metavar="N",
+                        help="instead: classes of N kernel-less submissions (e.g. 100 1000)")
+    parser.add_argument("--guard", type=int, nargs="+", metavar="N",
+                        help="instead: the Guard alone on N synthetic submissions (e.g. 100 1000 4000)")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="tsidedu-class-") as tmp:
-        course_dir = generated_class(Path(tmp), args.lectures, args.students)
-        n = args.students * len(args.lectures)
-        print(f"{n} submissions ({args.students} x {', '.join(args.lectures)}), "
-              f"{usable_cores()} usable cores, load average {os.getloadavg()[0]:.1f}")
-        serial = timed(course_dir, workers=1)
-        local = timed(course_dir, workers=2)
-        with dask_cluster(2) as address:
-            cluster = timed(course_dir, scheduler=address)
-    print(f"{'how':<28}{'s':>9}{'submissions/min':>18}{'vs serial':>11}")
-    for name, seconds in [("serial (workers=1)", serial), ("2 local workers", local),
-                          ("Dask cluster, 2 workers", cluster)]:
-        print(f"{name:<28}{seconds:>9.1f}{60 * n / seconds:>18.1f}{serial / seconds:>10.2f}x")
-    print("target: >= 1.8x with 2 workers on 2 cores")
+    if args.child:
+        _child(json.loads(args.child))
+    elif args.guard:
+        guard_benchmark(args.guard)
+    elif args.synthetic:
+        synthetic_benchmark(args.synthetic, args.workers)
+    else:
+        class_benchmark(args)
 
 
 if __name__ == "__main__":

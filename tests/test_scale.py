@@ -1,7 +1,7 @@
 """Grading a class in parallel: local workers and a Dask cluster give the serial run's grades.
 
 The class is small and quick so that the test stays cheap: the lecture template
-(``solutions/_template``, released as ``99_template``) submitted by eight students -- six
+(``lecture_template/NN_name.ipynb``, released as ``99_template``) submitted by eight students -- six
 who solved it, one who submitted the release, and one whose answer cell sleeps 20 s, long
 enough to kill a worker while it is grading that submission. The same class is graded
 serially, with two local workers, and on a Dask cluster (``dask scheduler`` and two
@@ -21,8 +21,12 @@ import nbformat
 import pytest
 
 from tsidedu import course
-from tsidedu.instructor import jobs
+from tsidedu.instructor import edition, jobs
 from tsidedu.instructor.grade import grade
+from tsidedu.instructor.integrity import IntegrityError
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import grading as bench  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -41,7 +45,7 @@ def _answers(solution):
 def _class(root):
     """A course with the template released and the eight submissions of the module docstring."""
     (root / "solutions" / NAME).mkdir(parents=True)
-    shutil.copy(REPO / "solutions" / "_template" / "_template.ipynb", root / "solutions" / NAME / f"{NAME}.ipynb")
+    shutil.copy(REPO / "lecture_template" / "NN_name.ipynb", root / "solutions" / NAME / f"{NAME}.ipynb")
     (root / "lectures").mkdir()
     shutil.copytree(REPO / "course", root / "course", ignore=shutil.ignore_patterns(
         "submitted", "autograded", "feedback", "gradebook.db", "grades.csv", "exchange"))
@@ -59,6 +63,14 @@ def _class(root):
         folder.mkdir(parents=True)
         nbformat.write(nb, folder / f"{NAME}.ipynb")
     return root / "course"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def frozen_package(tmp_path_factory):
+    """The kernels import a copy of the package: edits in the tree during the run are not the run's concern."""
+    before, edition.PACKAGE = edition.PACKAGE, bench.frozen_package(tmp_path_factory.mktemp("package"))
+    yield edition.PACKAGE
+    edition.PACKAGE = before
 
 
 @pytest.fixture(scope="module")
@@ -189,3 +201,34 @@ def test_workers_default_to_the_usable_cores():
     assert jobs.usable_cores() == len(os.sched_getaffinity(0)) >= 1
     with pytest.raises(ValueError, match="positive"):
         jobs.run_jobs([object()], workers=0)
+
+
+def test_a_synthetic_class_goes_through_the_real_parent(tmp_path, capsys):
+    """The benchmark's kernel-less class: every submission graded, fed back and exported, full marks."""
+    c = bench.synthetic_class(tmp_path, 5)
+    assert grade(c, workers=1, unsafe_no_sandbox=True) == 0
+    out = capsys.readouterr().out
+    assert len([line for line in out.splitlines() if line.startswith("[")]) == 5
+    rows = [r.split(",") for r in (c / "grades.csv").read_text().splitlines()[1:]]
+    assert len(rows) == 5 and all(r[-1] == "graded" and r[-3] == r[-2] for r in rows), rows
+    assert len(list((c / "feedback").glob(f"*/{NAME}/{NAME}.html"))) == 5
+
+
+def test_a_write_looks_at_the_same_entries_whatever_the_class_size(tmp_path):
+    """The Guard compares one submission's folders and the gradebook per write; every tree only at the
+    K-th write, where a change in another submission's folder is noticed."""
+    counts = {}
+    for n in (10, 300):
+        guard, paths = bench.synthetic_guard(tmp_path / str(n), n)
+        before = guard.stat_calls
+        with guard.writing("one write", paths(3)):
+            (paths(3)[1] / "01_dc_motor.ipynb").write_text("graded")
+        counts[n] = guard.stat_calls - before
+    assert counts[10] == counts[300] > 0, counts
+    (paths(7)[1] / "planted.txt").write_text("not the grader's")
+    for i in range(guard.every - 2):
+        with guard.writing("a write of another submission", paths(8 + i % 50)):
+            pass
+    with pytest.raises(IntegrityError, match="autograded/ changed outside the grader"):
+        with guard.writing("the K-th write", paths(9)):
+            pass

@@ -11,17 +11,22 @@ cell "Test cell". :class:`FeedbackCells`, run by ``generate_feedback`` after ``G
 - cells tagged ``instructor`` are left out;
 - each graded cell gets its exercise's title (:func:`exercise_titles`: the last heading before
   it in the lecture's own notebook), shown with its points by the page's table of contents.
+
+:class:`FeedbackPage`, the last step of each grading job, renders the page on the worker, so
+the grading process only writes its bytes.
 """
 from __future__ import annotations
 
+import copy
 import functools
 from pathlib import Path
 
 import nbformat
 from nbgrader.preprocessors import NbGraderPreprocessor
-from traitlets import Dict
+from traitlets import Dict, Float, List, Unicode
 
-__all__ = ["FeedbackCells", "exercise_titles", "hide_tests", "hidden_lines", "BEGIN_HIDDEN", "END_HIDDEN"]
+__all__ = ["FeedbackCells", "FeedbackPage", "exercise_titles", "hide_tests", "hidden_lines", "BEGIN_HIDDEN",
+           "END_HIDDEN"]
 
 BEGIN_HIDDEN, END_HIDDEN = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
 
@@ -153,3 +158,93 @@ def markdown_to_html(source):
     return nh3.clean(md.render(source), tags=nh3.ALLOWED_TAGS | MATH_TAGS, attributes=attributes,
                      url_schemes={"http", "https", "mailto"})
 
+
+
+# --- the page, rendered on the worker at the end of the job ------------------------------------
+
+class FeedbackPage(NbGraderPreprocessor):
+    """The last step of a grading job, on the worker: the executed notebook made inert, its page rendered.
+
+    The notebook is cleaned in place (:func:`~tsidedu.instructor.sanitize.clean_notebook`, the
+    lecture's own markdown kept): that is what comes back to be recorded. Its feedback page goes to
+    ``resources["feedback"]`` (UTF-8 bytes), rendered from a copy: scores and comments as nbgrader's
+    ``GetGrades`` reads them back after a fresh autograde, the late penalty of ``seconds_late`` by the
+    course's ``AssignLatePenalties`` plugin, :class:`FeedbackCells`, then the ``tsidedu_feedback``
+    template (no script, math as MathML) -- without nbconvert's BeautifulSoup pass over the page.
+    """
+
+    notebook = Unicode(help="the notebook's name (the lecture), the page's title").tag(config=True)
+    titles = Dict(help="{grade_id: exercise title} of the lecture's graded cells").tag(config=True)
+    course_sources = List(Unicode(), help="markdown sources of the lecture's own notebook, kept").tag(config=True)
+    seconds_late = Float(0.0, help="how late the submission is (nbgrader's total_seconds_late)").tag(config=True)
+
+    def preprocess(self, nb, resources):
+        from .sanitize import clean_notebook
+
+        clean_notebook(nb, self.course_sources)
+        page = copy.deepcopy(nb)
+        score, max_score = _read_back_grades(page)
+        penalty = self._late_penalty(score)
+        page, _ = FeedbackCells(titles=self.titles).preprocess(page, {})
+        html, _ = _exporter().from_notebook_node(page, resources={"nbgrader": {
+            "notebook": self.notebook, "score": score - penalty, "max_score": max_score, "late_penalty": penalty}})
+        resources["feedback"] = html.encode("utf-8")
+        return nb, resources
+
+    def _late_penalty(self, score):
+        """nbgrader's ``AssignLatePenalties`` arithmetic: the plugin's penalty, kept within [0, score]."""
+        if self.seconds_late <= 0:
+            return 0.0
+        from nbgrader.preprocessors import AssignLatePenalties
+
+        late = AssignLatePenalties(parent=self)
+        late.init_plugin()
+        penalty = late.plugin_inst.late_submission_penalty("", score, self.seconds_late)
+        return 0.0 if penalty is None else min(max(float(penalty), 0.0), score)
+
+
+def _read_back_grades(nb):
+    """Each graded cell's ``score``/``points`` and each answer's ``comment`` in its metadata, as nbgrader's
+    ``GetGrades`` finds them in the gradebook after ``SaveAutoGrades``; returns (score, max score)."""
+    from nbgrader import utils
+
+    score = max_score = 0.0
+    for cell in nb.cells:
+        meta = cell.metadata.get("nbgrader", {})
+        if utils.is_solution(cell) or utils.is_task(cell):
+            unchanged = meta.get("checksum") == utils.compute_checksum(cell) and not utils.is_task(cell)
+            meta["comment"] = "No response." if unchanged else None
+        if utils.is_grade(cell) or utils.is_task(cell):
+            auto, points = utils.determine_grade(cell)
+            meta["score"], meta["points"] = auto, points
+            score, max_score = score + float(auto or 0), max_score + float(points or 0)
+    return score, max_score
+
+
+@functools.lru_cache(maxsize=1)
+def _exporter():
+    """The page's exporter (built once per process: loading the template is the slow part)."""
+    import nbgrader
+    from nbconvert.exporters import HTMLExporter, TemplateExporter
+    from nbconvert.filters.highlight import Highlight2HTML
+    from nbconvert.filters.widgetsdatatypefilter import WidgetsDataTypeFilter
+    from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor
+    from traitlets.config import Config
+
+    class PageExporter(HTMLExporter):
+        def from_notebook_node(self, nb, resources=None, **kw):
+            """HTMLExporter's, but for its final BeautifulSoup pass (alt texts, tab stops) over the page."""
+            info = nb.metadata.get("language_info", {})
+            self.register_filter("highlight_code", Highlight2HTML(
+                pygments_lexer=info.get("pygments_lexer", info.get("name")), parent=self))
+            resources = self._init_resources(resources)
+            self.register_filter("filter_data_type", WidgetsDataTypeFilter(
+                notebook_metadata=self._nb_metadata, parent=self, resources=resources))
+            return TemplateExporter.from_notebook_node(self, nb, resources, **kw)
+
+    templates = Path(nbgrader.__file__).parent / "server_extensions" / "formgrader" / "templates"
+    exporter = PageExporter(config=Config({"HTMLExporter": {
+        "template_name": "tsidedu_feedback", "template_file": "page.html.j2",
+        "extra_template_basedirs": [str(TEMPLATES), str(templates)], "filters": {"markdown2html": markdown_to_html}}}))
+    exporter.register_preprocessor(CSSHTMLHeaderPreprocessor(), enabled=True)
+    return exporter

@@ -6,9 +6,8 @@ On a temporary copy of the course (``submitted/`` and ``solutions/`` are only re
    gradebook gets the assignment; the workers are already executing the previous lecture's);
 2. per submission, in this process, nbgrader's ``autograde`` *sanitize* step (test cells restored
    from the gradebook, kernelspec reset, outputs cleared) makes a :class:`~tsidedu.instructor.execute.Job`;
-3. :func:`~tsidedu.instructor.execute.run_jobs` executes the jobs (serial, or ``--workers`` /
-   ``--scheduler`` through ``tsidedu.instructor.jobs``), drawing the jobs one at a time and handing
-   each out at once;
+3. :func:`~tsidedu.instructor.jobs.run_jobs` executes the jobs (serial, or ``--workers`` /
+   ``--scheduler`` on Dask), drawing them lazily, at most two per worker out at a time;
 4. as each result comes back, this process alone writes the gradebook: nbgrader's ``autograde``
    *record* step on that executed notebook (``SaveAutoGrades``, late penalties), then its
    ``generate_feedback``; around each of its own writes the :class:`Guard
@@ -37,13 +36,11 @@ which the report then says.
 from __future__ import annotations
 
 import contextlib
-import copy
 import csv
 import logging
 import os
 import shutil
 import tempfile
-import warnings
 from pathlib import Path
 
 import nbformat
@@ -56,24 +53,25 @@ from .course import (
     generate,
     load,
     pick,
-    reason,
     rel,
     why_zero,
     working_copy,
 )
-from .execute import Job, is_test, run_jobs
-from .feedback import TEMPLATES, FeedbackCells, exercise_titles, markdown_to_html
-from .integrity import Guard, IntegrityError, cross_check
-from .sanitize import clean_notebook
+from .execute import Job, is_test
+from .feedback import exercise_titles
+from .integrity import EVERY, Guard, IntegrityError, cross_check
+from .jobs import run_jobs
+from .record import Recorder
 from .submission_files import refusal, secret_digests
 
 __all__ = ["grade", "MAX_FEEDBACK_BYTES", "LOG"]
 
 MAX_FEEDBACK_BYTES = 12 * 1024**2
 LOG = "grade.log"         # in the course root: what Dask, Tornado and nbgrader said during the run
-RECORD = ["nbconvert.preprocessors.ClearMetadataPreprocessor", "nbgrader.preprocessors.SaveAutoGrades",
-          "nbgrader.preprocessors.AssignLatePenalties", "nbgrader.preprocessors.CheckCellMetadata"]
-EXECUTED = "executed"     # the working copy's folder of executed notebooks, input of the record step
+#: after the course's execute chain, on the worker: nbgrader's metadata check (taken out of the sanitize step
+#: here), the inert notebook and its page
+WORKER_STEPS = ("nbgrader.preprocessors.CheckCellMetadata", "tsidedu.instructor.feedback.FeedbackPage")
+LATE_SECTIONS = ("AssignLatePenalties", "LateSubmissionPlugin", "SubMarks")   # the late penalty's config
 CSV_KEYS = ["assignment", "duedate", "timestamp", "student_id", "last_name", "first_name", "email", "raw_score",
             "late_submission_penalty", "score", "max_score", "status"]
 QUIET = ("distributed", "tornado", "asyncio", "bokeh", "traitlets", "nbgrader", "py.warnings")
@@ -108,8 +106,8 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
             if (not students or s in students) and os.path.lexists(c.submitted / s / a)]
     secrets = secret_digests(c.source)
     refused = {(s, a): refusal(c.submitted / s / a, secrets=secrets) for s, a in todo}
-    watched = {"the package": PACKAGE, "solutions/": c.source, "submitted/": c.submitted}
-    whole_run = Guard(watched)
+    guard = Guard({"the package": PACKAGE, "solutions/": c.source, "submitted/": c.submitted},
+                  every=max(EVERY, len(todo) // 10))     # every tree at most 20 times a run (two writes each)
     with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp, \
             _quiet_logs(c.root / LOG, parallel=workers != 1 or bool(scheduler)):
         w = working_copy(c, Path(tmp).resolve())
@@ -117,8 +115,8 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
               f"{len({a for _, a in todo})} lectures) from {rel(c.submitted)}; {mode}")
         try:
             results, failures = _grade(w, todo, refused, kernel_package(), not unsafe_no_sandbox, workers,
-                                       scheduler, watched)
-            whole_run.check("at the end of the run")
+                                       scheduler, guard, c.submitted)
+            guard.check("at the end of the run")
         except IntegrityError as error:
             print(f"\nINTEGRITY CHECK FAILED: {error}")
             return 2
@@ -129,23 +127,28 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
     return 1 if failures or not any(r.graded for r in results) else 0
 
 
-def _grade(w, todo, refused, package, sandbox, workers, scheduler, watched):
-    """Sanitize, execute, record, give feedback, export, cross-check; return (submissions, failed steps).
+def _grade(w, todo, refused, package, sandbox, workers, scheduler, guard, submitted):
+    """Sanitize, execute, record, export, cross-check; return (submissions, failed steps).
 
     One submission at a time flows through this process -- sanitized as the workers ask for
-    work, recorded and given its feedback page as its result comes back -- so the bookkeeping
-    overlaps with the execution of the others. The :class:`Guard` is checked before each of
-    this process's own writes and re-taken after them: a change made by anything else between
-    two of them stops the run. A submission that fails on its own is taken out of the gradebook
-    and its outputs (:func:`_ungrade`), and the run goes on.
+    work, recorded and its feedback page (rendered by the worker) written as its result comes
+    back -- so the bookkeeping overlaps with the execution of the others. Around each of this
+    process's own writes the :class:`Guard` compares that submission's folders (in
+    ``submitted``, the working ``autograded/`` and ``feedback/``) and the gradebook, every tree
+    every :data:`~tsidedu.instructor.integrity.EVERY` writes: a change made by anything else
+    stops the run. A submission that fails on its own is taken out of the gradebook and its
+    outputs (:func:`_ungrade`), and the run goes on.
     """
-    with _tool_path():
+    with _tool_path(), Recorder(w) as gb:
+        guard.add_written({"the gradebook": w.root / "gradebook.db", "autograded/": w.autograded,
+                           "feedback/": w.feedback})
         reports = {(s, a): Submission(s, a) for s, a in todo}
-        guard = Guard({**watched, "the gradebook": w.root / "gradebook.db", "autograded/": w.autograded})
-        failures, done, generated, own = [], iter(range(1, len(todo) + 1)), {}, {}
-        # serial: this bar counts every submission, refused ones too (parallel runs show the workers' own)
-        bar = tqdm(total=len(todo), unit="submission", desc="graded",
-                   disable=len(todo) < 2 or workers != 1 or bool(scheduler))
+        failures, done, lectures = [], iter(range(1, len(todo) + 1)), {}
+        # counts every submission as its line is printed, refused ones too, whatever runs the jobs
+        bar = tqdm(total=len(todo), unit="submission", desc="graded", disable=len(todo) < 2)
+
+        def own(s, a):
+            return [submitted / s / a, w.autograded / s / a, w.feedback / s / a, w.root / "gradebook.db"]
 
         def say(name, outcome):
             with tqdm.external_write_mode():              # above the progress bar, when there is one
@@ -156,21 +159,20 @@ def _grade(w, todo, refused, package, sandbox, workers, scheduler, watched):
             """(job, "") or (None, why not graded); a lecture enters the gradebook with its first submission."""
             if refused[(s, a)]:
                 return None, refused[(s, a)]
-            if a not in generated:
-                generated[a] = generate(w, a, db=True)[1]
-                own[a] = _course_sources(w, a)
-                if generated[a]:
-                    failures.append(f"generate_assignment {a}: {generated[a]}")
-            if generated[a]:
-                return None, f"generate_assignment {a} failed: {generated[a]}"
-            return _sanitize(w, s, a, package, sandbox)
+            if a not in lectures:
+                lectures[a] = _Lecture(w, a)
+                if lectures[a].failed:
+                    failures.append(f"generate_assignment {a}: {lectures[a].failed}")
+            if lectures[a].failed:
+                return None, f"generate_assignment {a} failed: {lectures[a].failed}"
+            return _sanitize(w, gb, s, lectures[a], package, sandbox)
 
         def jobs():
             for s, a in todo:
-                with guard.writing(f"before preparing {a} / {s}"):
+                with guard.writing(f"before preparing {a} / {s}", own(s, a)):
                     job, reports[(s, a)].why = prepare(s, a)
                     if job is None:
-                        _ungrade(w, a, s)
+                        _ungrade(w, gb, a, s)
                 if job is not None:
                     yield job
                 else:
@@ -179,33 +181,29 @@ def _grade(w, todo, refused, package, sandbox, workers, scheduler, watched):
         def on_result(job, result):
             name = f"{job.assignment} / {job.student}"
             report = reports[(job.student, job.assignment)]
-            report.why, report.seconds, report.flags = result.why, result.seconds, getattr(result, "flags", ())
-            with guard.writing(f"when the result of {name} came back"):
+            report.why, report.seconds, report.flags = result.why, result.seconds, result.flags
+            with guard.writing(f"when the result of {name} came back", own(job.student, job.assignment)):
                 if not result.why:
-                    _stage(w, result, own[job.assignment])
-                    steps = [why for why in (_record(w, job.assignment, job.student),
-                                             _feedback(w, job.assignment, job.student)) if why]
-                    failures.extend(steps)
-                    report.why = "; ".join(steps) or _feedback_too_big(w, job.assignment, job.student)
+                    report.why, failed = _record(w, gb, result, report, lectures[job.assignment].titles)
+                    if failed:
+                        failures.append(report.why)
                 if report.why:
-                    _ungrade(w, job.assignment, job.student)
+                    _ungrade(w, gb, job.assignment, job.student)
             say(name, (f"{sum(x[1] for x in result.scores):g}/{sum(x[2] for x in result.scores):g}"
                        if not report.why else f"NOT GRADED: {report.why}") + f" ({result.seconds:.1f} s)")
 
         with bar:
             results = run_jobs(jobs(), on_result, workers, scheduler, total=len(todo))
         graded = [r for r in results if not reports[(r.student, r.assignment)].why]
-        with guard.writing("before the export"):
+        guard.check("before the export")
+        with guard.writing("during the export", [w.root / "gradebook.db", w.autograded, w.feedback]):
             _export(w, reports)
             disagree = cross_check(w, graded)
             for (s, a), why in disagree.items():
                 reports[(s, a)].why = f"integrity: {why}"
-                _ungrade(w, a, s)
+                _ungrade(w, gb, a, s)
             if disagree:
                 _export(w, reports)
-        for r in graded:
-            if reports[(r.student, r.assignment)].graded:
-                _read_back(w, reports[(r.student, r.assignment)])
     return list(reports.values()), failures
 
 
@@ -229,36 +227,33 @@ class Submission:
 
 # --- nbgrader's bookkeeping, in this process ----------------------------------------------------
 
-def _autograde(w, assignment, student, **overrides):
-    """nbgrader's Autograde converter on the working course with config ``overrides``; (ok, log)."""
-    from nbgrader.converters import Autograde
-    from nbgrader.coursedir import CourseDirectory
-    from nbgrader.utils import capture_log
-    from sqlalchemy.exc import SAWarning
-    from traitlets.config import Config
+class _Lecture:
+    """A lecture of the run: entered in the gradebook with its first submission; what each of its jobs carries."""
 
-    config = copy.deepcopy(w.config)
-    config.merge(Config(overrides))
-    coursedir = CourseDirectory(config=config)
-    coursedir.assignment_id, coursedir.student_id = assignment, student
-    app = Autograde(coursedir=coursedir, config=config)
-    app.force, app.create_student = True, True
-    with warnings.catch_warnings():       # nbgrader's gradebook session warns of its own autoflush
-        warnings.simplefilter("ignore", category=SAWarning)
-        out = capture_log(app)
-    return out["success"], out.get("log", "") + out.get("error", "")
+    def __init__(self, w, assignment):
+        self.failed = generate(w, assignment, db=True)[1]
+        if self.failed:
+            return
+        self.titles = exercise_titles(w.notebook(w.source, assignment))
+        self.page = {"notebook": assignment, "titles": self.titles,
+                     "course_sources": sorted(_course_sources(w, assignment))}
+        self.config = {**execution_config(w), **{k: dict(w.config[k]) for k in LATE_SECTIONS if k in w.config}}
+        self.preprocessors = (*execute_preprocessors(w), *WORKER_STEPS)
 
 
-def _sanitize(w, student, assignment, package, sandbox):
-    """The sanitize step of ``nbgrader autograde``; return (job, "") or (None, why not graded)."""
-    ok, log = _autograde(w, assignment, student, Autograde={"autograde_preprocessors": []})
-    path = w.notebook(w.autograded / student, assignment)
-    if not ok or not path.is_file():
-        return None, reason(log) or "nbgrader wrote no sanitized notebook"
+def _sanitize(w, gb, student, lecture, package, sandbox):
+    """The sanitize step of ``nbgrader autograde`` (:meth:`Recorder.sanitize`); (job, "") or (None, why not graded)."""
+    assignment = lecture.page["notebook"]
+    try:
+        path = gb.sanitize(assignment, student)
+    except Exception as error:            # nbformat, nbgrader: the submission is not graded, never lost
+        return None, f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"[:300]
     folder = path.parent
     files = {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file() and p != path}
-    return Job(assignment, student, path.read_bytes(), files=files, package=package, config=execution_config(w),
-               preprocessors=execute_preprocessors(w), sandbox=sandbox), ""
+    page = {**lecture.page, "seconds_late": gb.seconds_late(assignment, student)}
+    return Job(assignment, student, path.read_bytes(), files=files, package=package,
+               config={**lecture.config, "FeedbackPage": page}, preprocessors=lecture.preprocessors,
+               sandbox=sandbox), ""
 
 
 def _course_sources(w, assignment):
@@ -267,76 +262,34 @@ def _course_sources(w, assignment):
     return {cell.source for cell in nb.cells if cell.cell_type == "markdown"}
 
 
-def _stage(w, result, course_sources):
-    """Put an executed notebook, made inert, (and the submission's timestamp) where the record step reads it."""
-    target = w.notebook(w.root / EXECUTED / result.student, result.assignment)
-    target.parent.mkdir(parents=True, exist_ok=True)
+def _record(w, gb, result, report, titles):
+    """Write the executed notebook (made inert by the worker) into ``autograded/``, its page into
+    ``feedback/``, its scores into the gradebook; return (why it is not graded or "", whether a pipeline
+    step failed), and fill ``report`` with where points were lost."""
+    a, s = result.assignment, result.student
+    if not result.feedback:
+        return "the job returned no feedback page", True
+    if len(result.feedback) > MAX_FEEDBACK_BYTES:
+        return (f"the feedback page is {len(result.feedback) / 2**20:.1f} MiB, over the cap of "
+                f"{MAX_FEEDBACK_BYTES / 2**20:.0f} MiB"), False
     nb = nbformat.reads(result.notebook.decode("utf-8"), as_version=4)
-    clean_notebook(nb, course_sources)
-    target.write_text(nbformat.writes(nb) + "\n", encoding="utf-8")
-    stamp = w.submitted / result.student / result.assignment / "timestamp.txt"
-    if stamp.is_file():
-        shutil.copy2(stamp, target.parent / stamp.name)
+    w.notebook(w.autograded / s, a).write_bytes(result.notebook)
+    try:
+        gb.record(nb, a, s)
+    except Exception as error:            # the submission is reported not graded, the run goes on
+        return f"recording the grades of {s} / {a}: {type(error).__name__}: {error}"[:300], True
+    page = w.notebook(w.feedback / s, a).with_suffix(".html")
+    page.parent.mkdir(parents=True, exist_ok=True)
+    page.write_bytes(result.feedback)
+    gb.finish(a, s)
+    _read_back(nb, report, titles)
+    return "", False
 
 
-def _record(w, assignment, student):
-    """The record step of ``nbgrader autograde`` on ``executed/student/assignment``: scores into the gradebook."""
-    ok, log = _autograde(w, assignment, student, CourseDirectory={"submitted_directory": EXECUTED},
-                         Autograde={"sanitize_preprocessors": [], "autograde_preprocessors": RECORD})
-    why = reason(log) or "nbgrader autograde failed"
-    return "" if ok else f"recording the grades of {student} / {assignment}: {why}"
-
-
-def _feedback(w, assignment, student):
-    """``nbgrader generate_feedback`` for one autograded submission; "" or why it failed.
-
-    With :class:`~tsidedu.instructor.feedback.FeedbackCells` (hidden tests out, exercises named),
-    the ``tsidedu_feedback`` template (no script, a few KB of style) and math as MathML.
-    """
-    import nbgrader
-    from nbconvert.preprocessors import CSSHTMLHeaderPreprocessor
-    from nbgrader.converters import GenerateFeedback
-    from nbgrader.coursedir import CourseDirectory
-    from nbgrader.preprocessors import GetGrades
-    from nbgrader.utils import capture_log
-    from traitlets.config import Config
-
-    config = copy.deepcopy(w.config)
-    nbgrader_templates = Path(nbgrader.__file__).parent / "server_extensions" / "formgrader" / "templates"
-    config.merge(Config({"GenerateFeedback": {"preprocessors": [GetGrades, FeedbackCells,
-                                                                CSSHTMLHeaderPreprocessor]},
-                         "FeedbackCells": {"titles": exercise_titles(w.notebook(w.source, assignment))},
-                         "HTMLExporter": {"template_name": "tsidedu_feedback", "template_file": "page.html.j2",
-                                          "extra_template_basedirs": [str(TEMPLATES), str(nbgrader_templates)],
-                                          "filters": {"markdown2html": markdown_to_html}}}))
-    coursedir = CourseDirectory(config=config)
-    coursedir.assignment_id, coursedir.student_id = assignment, student
-    app = GenerateFeedback(coursedir=coursedir, config=config)      # NbGraderAPI would impose its template
-    app.force = True
-    out = capture_log(app)
-    log = out.get("log", "") + out.get("error", "")
-    return "" if out["success"] else f"generate_feedback {student} / {assignment}: {reason(log)}"
-
-
-def _feedback_too_big(w, assignment, student):
-    """Why the submission's feedback page cannot be handed back ("" when it can): missing, or over the cap."""
-    page = w.notebook(w.feedback / student, assignment).with_suffix(".html")
-    if not page.is_file():
-        return "nbgrader wrote no feedback page"
-    size = page.stat().st_size
-    if size > MAX_FEEDBACK_BYTES:
-        return f"the feedback page is {size / 2**20:.1f} MiB, over the cap of {MAX_FEEDBACK_BYTES / 2**20:.0f} MiB"
-    return ""
-
-
-def _ungrade(w, assignment, student):
+def _ungrade(w, gb, assignment, student):
     """Take a submission that is not graded out of the gradebook, ``autograded/`` and ``feedback/``."""
-    from nbgrader.api import Gradebook, MissingEntry
-
-    with Gradebook(w.config.CourseDirectory.db_url, w.config.CourseDirectory.course_id) as gb:
-        with contextlib.suppress(MissingEntry):
-            gb.remove_submission(assignment, student)
-    for folder in (w.autograded, w.feedback, w.root / EXECUTED):
+    gb.remove(assignment, student)
+    for folder in (w.autograded, w.feedback):
         if (folder / student / assignment).is_dir():
             shutil.rmtree(folder / student / assignment)
         if (folder / student).is_dir() and not any((folder / student).iterdir()):
@@ -382,12 +335,10 @@ def _export(w, reports):
                 out.writerow({"assignment": assignment, "student_id": student, "status": report.status})
 
 
-def _read_back(w, report):
-    """Score and where points were lost, from the autograded notebook."""
-    nb = nbformat.read(w.notebook(w.autograded / report.student, report.assignment), as_version=4)
+def _read_back(nb, report, titles):
+    """Score and where points were lost, from the executed notebook."""
     from nbgrader.utils import determine_grade
 
-    titles = exercise_titles(w.notebook(w.source, report.assignment))
     scored = [(titles.get(cell.metadata.nbgrader.get("grade_id", "?"), cell.metadata.nbgrader.get("grade_id", "?")),
                *determine_grade(cell), why_zero(cell))
               for cell in nb.cells if is_test(cell)]

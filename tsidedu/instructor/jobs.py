@@ -3,13 +3,14 @@
 Every submission is an independent :class:`~tsidedu.instructor.execute.Job` (plain data in, a
 :class:`~tsidedu.instructor.execute.Result` out), executed by
 :func:`~tsidedu.instructor.execute.execute_submission` in its own sandbox. :func:`run_jobs`
-hands them to Dask's distributed scheduler -- a :class:`distributed.LocalCluster` of
+runs them one after the other in this process (one worker), or hands them to Dask's
+distributed scheduler -- a :class:`distributed.LocalCluster` of
 ``workers`` processes on this machine, or the cluster at ``scheduler``
 (``tcp://HOST:8786``, started with ``dask scheduler`` and ``dask worker``, or by
 dask-jobqueue on Slurm) -- and calls ``on_result`` in this process as each result comes
-back, so the gradebook keeps one writer. Jobs are drawn one at a time from an iterator and
-handed out as they come, so this process prepares and records submissions while the workers
-execute others.
+back, so the gradebook keeps one writer. Jobs are drawn lazily from an iterator, at most two
+per worker out at a time, so this process prepares and records submissions while the workers
+execute others, and neither it nor the scheduler ever holds the whole class.
 
 A submission is never lost:
 
@@ -20,8 +21,8 @@ A submission is never lost:
   its worker is restarted (its sandboxes die with it), the job runs once more, then it is
   reported.
 
-``on_result`` is called exactly once per job, whatever happened. A progress bar (tqdm, on
-stderr) shows done/total, the rate and the time left.
+``on_result`` is called exactly once per job, whatever happened. Local worker processes log
+Dask's errors only (the caller's own log handlers take the rest).
 """
 from __future__ import annotations
 
@@ -29,14 +30,14 @@ import contextlib
 import os
 import time
 
-from tqdm import tqdm
-
 from .execute import Result, execute_submission
 
 __all__ = ["run_jobs", "usable_cores", "JOB_TIMEOUT"]
 
 JOB_TIMEOUT = 1800.0     # s: a job running longer than this is stuck (cells have their own limits)
 POLL = 2.0               # s between looks at what the workers are running
+IN_FLIGHT = 2            # jobs out per worker at most (one running, one waiting)
+QUIET_WORKERS = "DASK_LOGGING__DISTRIBUTED"   # the log level of local worker processes
 
 
 def usable_cores():
@@ -44,70 +45,92 @@ def usable_cores():
     return len(os.sched_getaffinity(0))
 
 
-def run_jobs(jobs, on_result=None, workers=None, scheduler=None, job_timeout=JOB_TIMEOUT, progress=True,
-             total=None):
-    """Execute ``jobs`` on Dask workers; call ``on_result(job, result)`` here as each finishes.
+def run_jobs(jobs, on_result=None, workers=None, scheduler=None, job_timeout=JOB_TIMEOUT, total=None):
+    """Execute ``jobs``; call ``on_result(job, result)`` here as each finishes; return the results in order.
 
-    ``jobs`` may be an iterator: each job is handed to the cluster as soon as it is drawn, and
-    results are taken in between, so preparing the next job (nbgrader's sanitize step) and
-    recording the last result overlap with the workers' execution. ``total``: how many jobs
-    at most (for the progress bar and the number of local workers; default ``len(jobs)``).
-    ``workers``: local worker processes (default: :func:`usable_cores`), ignored with a
-    ``scheduler`` address. Returns the results in the order of ``jobs``.
+    The one place where the jobs of a grading run are executed: serially in this process when
+    ``workers`` is 1 and there is no ``scheduler``, else on Dask workers -- ``workers`` local
+    processes (default: :func:`usable_cores`), or the cluster at the ``scheduler`` address
+    (``workers`` is then ignored). ``jobs`` may be an iterator: it is drawn lazily, at most
+    :data:`IN_FLIGHT` jobs per worker being out at a time (backpressure: the scheduler never
+    holds the whole class), and results are taken in between, so preparing the next job and
+    recording the last result overlap with the workers' execution. ``total``: how many jobs at
+    most (sizes the local cluster; default ``len(jobs)``). With an ``on_result``, each result's
+    ``notebook`` and ``feedback`` bytes are dropped once it returned, so the memory of a run does
+    not grow with the class; without one the results keep them.
     """
+    workers = usable_cores() if workers is None else workers
+    if workers < 1:
+        raise ValueError(f"workers must be a positive number of processes, got {workers}")
+    if workers == 1 and not scheduler:
+        return [_taken(job, execute_submission(job), on_result) for job in jobs]
     import dask
     from distributed import Client, LocalCluster
 
     total = len(jobs) if total is None else total
     if not total:
         return []
-    workers = usable_cores() if workers is None else workers
-    if workers < 1:
-        raise ValueError(f"workers must be a positive number of processes, got {workers}")
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
                           "distributed.scheduler.worker-saturation": 1.0,   # one job per worker at a time
                           "distributed.worker.memory.terminate": False,
-                          "distributed.logging.distributed": "error"}):
+                          "logging.distributed": "error"}), _quiet_local_workers():
         if scheduler:
             with Client(scheduler, timeout="30s") as client:
-                return _collect(client, jobs, total, on_result, job_timeout, progress)
+                return _collect(client, jobs, on_result, job_timeout)
         with LocalCluster(n_workers=min(workers, total), threads_per_worker=1, processes=True,
                           host="127.0.0.1", dashboard_address=None, memory_limit=0) as cluster, \
                 Client(cluster) as client:
-            return _collect(client, jobs, total, on_result, job_timeout, progress)
+            return _collect(client, jobs, on_result, job_timeout)
 
 
-def _collect(client, jobs, total, on_result, job_timeout, progress):
-    """Submit each job as it is drawn, hand each result to ``on_result`` once, restart stuck workers."""
+@contextlib.contextmanager
+def _quiet_local_workers():
+    """Local worker processes log Dask's errors only (they read it from the environment when they start)."""
+    before = os.environ.get(QUIET_WORKERS)
+    os.environ[QUIET_WORKERS] = "error"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(QUIET_WORKERS, None)
+        else:
+            os.environ[QUIET_WORKERS] = before
+
+
+def _taken(job, result, on_result):
+    """``result`` after ``on_result`` had it, its bytes dropped (see :func:`run_jobs`)."""
+    if on_result is not None:
+        on_result(job, result)
+        result.notebook = result.feedback = b""
+    return result
+
+
+def _collect(client, jobs, on_result, job_timeout):
+    """Submit jobs as they are drawn (at most :data:`IN_FLIGHT` per worker out), take each result once,
+    restart stuck workers."""
     from distributed import as_completed, wait
 
-    todo, submitted, results, started = iter(jobs), {}, [], {}
-    done = as_completed()
-    bar = tqdm(total=total, unit="submission", desc="grading", disable=not progress, smoothing=0.1)
-    with bar:
-        while todo is not None or not done.is_empty():
-            job = next(todo, None) if todo is not None else None
-            if job is None and todo is not None:          # every job is out: the bar's total is now known
-                todo, bar.total = None, len(submitted)
-                bar.refresh()
-            if job is not None:
-                future = client.submit(execute_submission, job, pure=False,
-                                       key=f"grade-{len(submitted)}-{job.assignment}-{job.student}")
-                submitted[future] = (len(submitted), job)
-                results.append(None)
-                done.add(future)
-            for future in done.next_batch(block=False) or ():
-                i, finished = submitted[future]
-                results[i] = _result(future, finished)
-                if on_result is not None:
-                    with tqdm.external_write_mode():
-                        on_result(finished, results[i])
-                bar.update()
-            _restart_stuck(client, started, job_timeout)
-            if todo is None and not done.is_empty() and not done.has_ready():
-                waiting = [f for f, (i, _) in submitted.items() if results[i] is None]
-                with contextlib.suppress(TimeoutError):      # wake at the first result, or look again
-                    wait(waiting, timeout=POLL, return_when="FIRST_COMPLETED")
+    todo, running, results, started = iter(jobs), {}, [], {}
+    done, drawn_all = as_completed(), False
+    while not drawn_all or running:
+        while not drawn_all and len(running) < IN_FLIGHT * max(1, len(client.scheduler_info()["workers"])):
+            job = next(todo, None)
+            if job is None:
+                drawn_all = True
+                break
+            future = client.submit(execute_submission, job, pure=False,
+                                   key=f"grade-{len(results)}-{job.assignment}-{job.student}")
+            running[future] = (len(results), job)
+            results.append(None)
+            done.add(future)
+        ready = done.next_batch(block=False) or ()
+        for future in ready:
+            i, finished = running.pop(future)
+            results[i] = _taken(finished, _result(future, finished), on_result)
+        _restart_stuck(client, started, job_timeout)
+        if running and not ready:
+            with contextlib.suppress(TimeoutError):      # wake at the first result, or look again
+                wait(list(running), timeout=POLL, return_when="FIRST_COMPLETED")
     return results
 
 
