@@ -32,7 +32,10 @@ Preprocessors:
   kernel. Subclass it to change how cells run; the sandbox comes with the kernel manager.
   A submission still running ``submission_timeout`` seconds after its first cell started
   runs no further cell and is reported "not graded" (whatever the number of workers: the
-  limit is the job's own, at most one cell's time limit late).
+  limit is the job's own, at most one cell's time limit late). While a cell runs, at most
+  ``max_cell_output`` characters and ``max_cell_outputs`` outputs of it are kept
+  (``max_notebook_output`` for the notebook): the rest is dropped as it arrives, with one
+  "[output cut: …]" note, so a kernel that prints without end never grows the grader.
 - :class:`CapOutput` -- every text output cut to ``max_chars`` characters and every other
   output (images, HTML) dropped above ``max_bytes`` (nbgrader's ``LimitOutput`` counts lines).
 """
@@ -66,6 +69,9 @@ DEAD_KERNEL = ("the kernel died while running this cell (os._exit, a crash, or m
 UNRESPONSIVE = ("the cell was still running after the time limit and ignored the interrupt (SIGINT "
                 "ignored, or a loop in C): its kernel was killed with everything it started; the cells "
                 "after it ran in a fresh kernel, without what this notebook defined before")
+FLOODED = ("the cell flooded its output faster than the grader reads it (the output was cut, and the kernel's "
+           "end-of-cell message was lost with the rest): its kernel was killed; the cells after it ran in a "
+           "fresh kernel, without what this notebook defined before")
 #: the one execute chain of a grading job (``course/nbgrader_config.py`` sets exactly this): test cells judged in
 #: the grader (:class:`~tsidedu.instructor.verdict.VerdictExecute`, a :class:`RobustExecute`), then the output caps
 EXECUTE_PREPROCESSORS = ("tsidedu.instructor.verdict.VerdictExecute", "nbgrader.preprocessors.IgnorePattern",
@@ -312,8 +318,10 @@ class RobustExecute(Execute):
             self.log.warning("cell %d killed the kernel: restarting it", index)
             self._record(cell, "DeadKernelError", DEAD_KERNEL)
         except CellTimeoutError:
-            self.log.warning("cell %d ignored the interrupt: killing its kernel", index)
-            self._record(cell, "CellTimeoutError", UNRESPONSIVE)
+            flooded = index in getattr(self, "_cut", ())
+            self.log.warning("cell %d %s: killing its kernel", index,
+                             "flooded its output" if flooded else "ignored the interrupt")
+            self._record(cell, "CellTimeoutError", FLOODED if flooded else UNRESPONSIVE)
         self._restart()
         return cell, self.resources
 
