@@ -134,8 +134,24 @@ def test_the_grader_never_computes_an_exercises_own_calls_during_its_test(lectur
         assert "tsidedu.control.task_inertia" in withhold.granted(lecture, source, "os_osc_posture_test")
 
 
-def test_no_solution_is_flagged():
+def test_no_solution_and_no_release_is_flagged():
     assert {lecture: review_flags(solution(lecture), lecture) for lecture in LECTURES} == {l: () for l in LECTURES}
+    released = {lecture: nbformat.read(REPO / "lectures" / lecture / f"{lecture}.ipynb", as_version=4)
+                for lecture in LECTURES}
+    assert {lecture: review_flags(nb, lecture) for lecture, nb in released.items()} == {l: () for l in LECTURES}
+
+
+def test_a_cell_the_student_inserted_that_uses_a_kept_call_is_flagged():
+    from nbformat.v4 import new_code_cell
+
+    nb = nbformat.read(REPO / "lectures" / "01_dc_motor" / "01_dc_motor.ipynb", as_version=4)
+    nb.cells.insert(3, new_code_cell("J_of_the_motor = motor.J"))
+    edited = next(c for c in nb.cells if c.cell_type == "code" and "motor.F" in c.source
+                  and not c.metadata.get("nbgrader", {}).get("solution"))
+    edited.source += "\nK_of_the_motor = motor.K"
+    flags = review_flags(nb, "01_dc_motor")
+    assert len(flags) == 2 and all("(not a cell of the lecture): the cell uses " in f for f in flags), flags
+    assert "motor.J (a tsidedu.motor.DCMotorLink)" in flags[0] and "motor.K (a tsidedu.motor.DCMotorLink)" in flags[1]
 
 
 @pytest.mark.parametrize("lecture", [name for name in LECTURES if answers.kept(name)])

@@ -5,17 +5,17 @@ Withholding (:mod:`tsidedu.instructor.withhold`) removes from the kernel every c
 computes an exercise's answer (:mod:`tsidedu.instructor.answers`) but those the worked
 examples need (01's ``DCMotorLink``, whose ``.J`` is :func:`reflected_inertia`'s answer; the
 robot models, whose ``jacobian`` is 05's ``jacobian_2r``). :func:`review_flags` names, for each
-answer cell that uses such a call (``kept`` in the lecture's table) -- imported anywhere in
-the notebook, or an object a worked example built from one (01's ``motor``) -- as a global
-name (not a parameter or a local of its own), what it uses of it, so the instructor reviews
-it; the score is not changed.
+answer cell (or code cell the student inserted or edited) that uses such a call (``kept`` in the
+lecture's table) -- imported anywhere in the notebook, or an object a worked example built from
+one (01's ``motor``) -- as a global name (not a parameter or a local of its own), what it uses of
+it, so the instructor reviews it; the score is not changed.
 """
 from __future__ import annotations
 
 import ast
 
 from . import answers
-from .source import free_names
+from .source import cell_key, free_names, worked_example_keys
 
 __all__ = ["review_flags"]
 
@@ -32,11 +32,15 @@ def review_flags(nb, lecture=""):
     for cell, tree in cells:
         if not _is_answer(cell):
             package.update(_package_objects(tree, package))
+    examples = _example_keys(lecture)
     flags = []
-    for cell, tree in cells:
-        if not _is_answer(cell):
+    for index, (cell, tree) in enumerate(cells):
+        if _is_answer(cell):
+            gid = cell.metadata["nbgrader"].get("grade_id", "?")
+        elif examples is not None and not _is_test(cell) and cell_key(cell) not in examples:
+            gid = f"code cell {index + 1} (not a cell of the lecture)"
+        else:
             continue
-        gid = cell.metadata["nbgrader"].get("grade_id", "?")
         own = {**package, **_package_names(tree)}
         meant = answers.tools(lecture, gid)
         used = {u for u in _used(cell.source, tree, own) if _door(u, doors) and _door(u, doors) not in meant}
@@ -44,7 +48,8 @@ def review_flags(nb, lecture=""):
                                                  for o in used))         # DCMotorLink.J, not DCMotorLink too
         if used:
             why = "; ".join(sorted({doors[_door(u, doors)] for u in used}))
-            flags.append(f"{gid}: the answer uses {', '.join(used)}, package code that may compute an exercise's "
+            flags.append(f"{gid}: the {'answer' if _is_answer(cell) else 'cell'} uses {', '.join(used)}, package "
+                         "code that may compute an exercise's "
                          f"answer and stays in the grading kernel ({why}): review it")
     return tuple(flags)
 
@@ -53,6 +58,19 @@ def _door(used, doors):
     """The kept call ``used`` is (or is an attribute of), else ""."""
     name = used.split(" (a ")[1].rstrip(")") if " (a " in used else used
     return next((d for d in doors if name == d or name.startswith(d + ".") or used.endswith(f"(a {d})")), "")
+
+
+def _example_keys(lecture):
+    """The lecture's worked-example cell keys, or None without its source notebook (nothing is inserted then)."""
+    try:
+        return worked_example_keys(lecture)
+    except (OSError, ValueError):
+        return None
+
+
+def _is_test(cell):
+    meta = cell.get("metadata", {}).get("nbgrader", {})
+    return bool(meta.get("grade")) and not meta.get("solution")
 
 
 def _is_answer(cell):
