@@ -38,9 +38,10 @@ def computed_torque_cases(rng, count, n, variant):
                          Kd=lambda r: np.diag(r.uniform(1.0, 100.0, n)), variant=lambda r: variant)
 
 
-def reference_wn_zeta(Kp, Kd, m):
-    """wn and zeta from the two roots s1, s2 of m s^2 + Kd s + Kp: wn^2 = s1 s2, 2 zeta wn = -(s1 + s2)."""
-    s1, s2 = np.roots([m, Kd, Kp])
+def reference_wn_zeta(Kp, Kd, m, b):
+    """wn and zeta of the PD loop on inertia m with viscous friction b, from the two roots s1, s2 of
+    m s^2 + (Kd + b) s + Kp: wn^2 = s1 s2, 2 zeta wn = -(s1 + s2)."""
+    s1, s2 = np.roots([m, Kd + b, Kp])
     wn = np.sqrt((s1 * s2).real)
     return wn, -(s1 + s2).real / (2.0 * wn)
 

@@ -24,18 +24,22 @@ def reference_J(q, l1, l2):
     return Planar2R(l1=l1, l2=l2).jacobian(q)
 
 
-def reference_dls(J, xdot_des, damping):
-    """Damped least squares in the SVD basis: each direction scaled by s / (s^2 + damping^2)."""
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    return Vt.T @ (s / (s**2 + damping**2) * (U.T @ xdot_des))
+def reference_dls(J, xdot_des, damping, weights):
+    """Weighted damped least squares: with u = W^-1/2 z it is the plain one of J W^-1/2 in z, solved in
+    the SVD basis (each direction scaled by s / (s^2 + damping^2))."""
+    root = 1.0 / np.sqrt(np.asarray(weights, dtype=float))
+    U, s, Vt = np.linalg.svd(J * root, full_matrices=False)
+    return root * (Vt.T @ (s / (s**2 + damping**2) * (U.T @ xdot_des)))
 
 
-def check_dls_bound(damped_least_squares, J, xdot_des, damping):
-    """|u| <= |xdot_des| / (2 damping) (the largest gain of the damped inverse, MEE5114)."""
-    u = damped_least_squares(J, xdot_des, damping)
+def check_dls_bound(damped_least_squares, J, xdot_des, damping, weights):
+    """|W^1/2 u| <= |xdot_des| / (2 damping) (the largest gain of the damped inverse, MEE5114, in z = W^1/2 u)."""
+    weights = np.asarray(weights, dtype=float)
+    u = damped_least_squares(J, xdot_des, damping, weights.copy())
     bound = float(np.linalg.norm(xdot_des)) / (2 * damping)
-    check_value(float(np.linalg.norm(u)) <= bound + 1e-9, True,
-                label=f"|u| <= |xdot_des| / (2 damping) = {bound:.4g} rad/s at J = {np.round(J, 3).tolist()}")
+    check_value(float(np.linalg.norm(np.sqrt(weights) * u)) <= bound + 1e-9, True,
+                label=f"|W^1/2 u| <= |xdot_des| / (2 damping) = {bound:.4g} rad/s at J = {np.round(J, 3).tolist()}, "
+                      f"weights {weights.tolist()}")
 
 
 def check_setpoint(jt_setpoint_policy, payload, q0, x_target):
