@@ -1,16 +1,116 @@
-"""Judges of lecture 03's tests (Module 7, lecture 6, Lyapunov's method; Mathiassen, Motion control, section 8.5.1):
-V(t) along simulations of the 2R and the pendulum's energy levels, each taking the answer first."""
+"""Judges of lecture 03's tests (Module 7, lecture 6, Lyapunov's method; Mathiassen, Motion control, sections 8.5.1
+and 8.5.3): V(t) along simulations of the 2R, rest points, the pendulum's energy levels and the robust term, each
+taking the answer first."""
 from __future__ import annotations
 
 import numpy as np
+from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import brentq
 
 from tsidedu.control import pd_gravity
-from tsidedu.grading.checks import check_threshold, check_value
+from tsidedu.grading.checks import check_function, check_threshold, check_value
 from tsidedu.lyapunov import pd_lyapunov, pendulum_energy
 from tsidedu.sim import simulate
 from tsidedu.trajectory import quintic
+
+
+def christoffel_N(robot, C, q, v, eps):
+    """N = Mdot - 2 C(q, v) without finite differences: Mdot = C_c + C_c^T, C_c the robot's Christoffel matrix
+    (Mathiassen, eq. (7.47))."""
+    Cc = robot.C(q, v)
+    return Cc + Cc.T - 2.0 * np.asarray(C(q, v), dtype=float)
+
+
+def same_Cv(robot, a, b):
+    """C(q, v) + a b_perp^T with b_perp orthogonal to v: the same C v as ``robot.C``, another matrix."""
+    def C(q, v):
+        v = np.asarray(v, dtype=float)
+        b_perp = b - (b @ v) / (v @ v) * v
+        return robot.C(q, v) + np.outer(a, b_perp)
+    return C
+
+
+def check_vdot_along(V_and_Vdot, reference, robot, q0, q_ref, Kp, Kd, T, rtol=1e-6, atol=1e-6, tol=0.03):
+    """The answer's (V(t), dV/dt) along a PD + gravity run of ``robot`` (RK4, 1 ms) match ``reference``, and its
+    dV/dt is -v^T Kd v (Mathiassen, eq. (8.52)) within ``tol`` of the largest |v^T Kd v|."""
+    policy = lambda t, q, v: pd_gravity(robot.g(q), q, v, q_ref, np.zeros(robot.nv), Kp, Kd)       # noqa: E731
+    log = simulate(robot, policy, q0, np.zeros(robot.nv), T=T, dt=1e-3, method="rk4")
+    V = lambda q, v: pd_lyapunov(robot, q, v, q_ref, Kp)                                          # noqa: E731
+    check_function(V_and_Vdot, reference, [(log, V)], names=("log", "V"), rtol=rtol, atol=atol, units=("J", "W"),
+                   label=("V(t) at sample {}", "dV/dt at sample {}"))
+    _, Vdot = V_and_Vdot(log, V)
+    predicted = -np.einsum("ki,ij,kj->k", log.v, Kd, log.v)
+    check_value(np.abs(Vdot - predicted)[1:-1].max() / np.abs(predicted).max(), 0.0, atol=tol,
+                label="largest |dV/dt + v^T Kd v|, relative to max |v^T Kd v|,")
+
+
+def check_rest_point(pd_rest_point, reference, robot, q_ref, Kp, rtol=1e-6, atol=1e-8, residual=1e-6):
+    """The answer's rest point matches ``reference`` and has Kp (q_ref - q) - g(q) = 0 within ``residual`` N·m."""
+    check_function(pd_rest_point, reference, [(robot, q_ref, Kp)], names=("robot", "q_ref", "Kp"), rtol=rtol,
+                   atol=atol, units="rad", label="rest point q[{}]")
+    q = np.asarray(pd_rest_point(robot, q_ref, Kp), dtype=float)
+    check_value(Kp @ (q_ref - q) - robot.g(q), np.zeros(robot.nv), atol=residual, units="N·m",
+                label="residual Kp (q_ref - q) - g(q) on joint {}")
+
+
+def check_rest_gain(k, rest_point, robot, q_ref, eps, rtol=1e-6, waste=0.25):
+    """With Kp = k I the rest point (``rest_point``, the reference) is within eps of q_ref on every joint, and k is at
+    most (1 + waste) times the smallest such gain (found by bisection)."""
+    where = f"at q_ref={np.round(q_ref, 4)} rad, eps={eps:.4g} rad, {robot}"
+    assert np.ndim(k) == 0 and np.isfinite(k) and k > 0, f"k must be one positive finite gain, got {k!r} {where}"
+    k = float(k)
+
+    def error(gain):
+        return float(np.abs(rest_point(robot, q_ref, gain * np.eye(robot.nv)) - q_ref).max())
+
+    first = np.abs(robot.g(q_ref)).max() / eps
+    k_min = brentq(lambda x: error(x) - eps, 0.5 * first, 2.0 * first, xtol=1e-6 * first)
+    assert error(k) <= eps * (1 + rtol), (f"with k = {k:.5g} N·m/rad the arm rests {error(k):.4g} rad from q_ref, more "
+                                          f"than eps {where} (the smallest k that meets eps is {k_min:.5g} N·m/rad)")
+    assert k <= (1 + waste) * k_min, (f"k = {k:.5g} N·m/rad meets eps but is more than {waste:.0%} above the smallest "
+                                      f"gain that does, {k_min:.5g} N·m/rad {where}")
+
+
+def pendulum_rest_points(Kp, m, l, g, theta_d):
+    """Roots of Kp (theta - theta_d) + m g l sin(theta), by sign changes on a fine grid (all lie within m g l / Kp
+    of theta_d)."""
+    reach = m * g * l / Kp + 0.1
+    theta = theta_d + np.linspace(-reach, reach, 20000)       # even count: theta_d itself is not a node
+    f = Kp * (theta - theta_d) + m * g * l * np.sin(theta)
+    theta, s = theta[f != 0.0], np.sign(f[f != 0.0])
+    return theta[1:][s[1:] != s[:-1]]
+
+
+def check_critical_gain(critical_kp, m, l, g, margin=0.005):
+    """Just above the answer's gain every set point in [0, 2 pi] has one rest point, just below some have several."""
+    Kc = critical_kp(m, l, g)
+    assert np.ndim(Kc) == 0, f"critical_kp must return one number, got {Kc!r}"
+    Kc = float(Kc)
+    assert Kc > 0, f"a critical gain must be > 0 N·m/rad, got {Kc} at m={m:.4g}, l={l:.4g}, g={g:.4g}"
+    set_points = np.linspace(0.0, 2 * np.pi, 181)          # includes pi; other theta_d repeat by 2 pi
+    for theta_d in set_points:
+        roots = pendulum_rest_points((1 + margin) * Kc, m, l, g, theta_d)
+        assert len(roots) == 1, (
+            f"with Kp = {1 + margin:g} x your value = {(1 + margin) * Kc:.4g} N·m/rad (m={m:.4g}, l={l:.4g}, "
+            f"g={g:.4g}) the set point theta_d = {theta_d:.4g} rad has {len(roots)} rest points "
+            f"{np.round(roots, 3)}: your critical gain is too small")
+    several = any(len(pendulum_rest_points((1 - margin) * Kc, m, l, g, theta_d)) > 1 for theta_d in set_points)
+    assert several, (
+        f"with Kp = {1 - margin:g} x your value = {(1 - margin) * Kc:.4g} N·m/rad (m={m:.4g}, l={l:.4g}, "
+        f"g={g:.4g}) every set point still has a single rest point: your critical gain is too large")
+
+
+def simulated_rest(m, l, g, Kp, theta_d):
+    """Final angle of the damped link released at rest at theta_d under Kp (theta_d - theta) - Kd theta' (about
+    critically damped), integrated (LSODA) for 40 slowest time constants."""
+    I = m * l**2
+    Kd = 2.0 * np.sqrt((Kp + m * g * l) * I)
+    rate = np.sqrt((Kp - m * g * l) / I)              # the slowest linearised rate is above this
+    T = 40.0 / min(rate, Kd / (2 * I))
+    f = lambda t, x: [x[1], (Kp * (theta_d - x[0]) - Kd * x[1] - m * g * l * np.sin(x[0])) / I]   # noqa: E731
+    sol = solve_ivp(f, (0.0, T), [theta_d, 0.0], method="LSODA", rtol=1e-10, atol=1e-12)
+    return float(sol.y[0, -1])
 
 
 def tracking_run(robot, qa, qb, T, offset, Kp, Kd, T_sim=0.6, dt=1e-3):
