@@ -86,10 +86,7 @@ def _copy(course_dir, tmp_path_factory, name):
 
 
 def _grades(course_dir):
-    lines = (course_dir / "grades.csv").read_text().splitlines()
-    header = lines[0].split(",")
-    keep = [i for i, h in enumerate(header) if h not in ("timestamp",)]
-    return sorted(tuple(row.split(",")[i] for i in keep) for row in lines[1:])
+    return _grades_text((course_dir / "grades.csv").read_text())
 
 
 def _cell_scores(course_dir):
@@ -232,3 +229,31 @@ def test_a_write_looks_at_the_same_entries_whatever_the_class_size(tmp_path):
     with pytest.raises(IntegrityError, match="autograded/ changed outside the grader"):
         with guard.writing("the K-th write", paths(9)):
             pass
+
+
+def test_a_regrade_grades_only_the_submission_that_changed(tmp_path, capsys):
+    """Graded once; one student resubmits: the regrade grades that one only, keeps the others' grades and
+    feedback, and says how many it skipped; --force grades them all again."""
+    c = bench.synthetic_class(tmp_path, 4)
+    assert grade(c, workers=1, unsafe_no_sandbox=True) == 0
+    first = (c / "grades.csv").read_text()
+    capsys.readouterr()
+    path = c / "submitted" / "student0002" / NAME / f"{NAME}.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    nb.cells[-1].source += "\n# resubmitted"
+    nbformat.write(nb, path)
+    assert grade(c, workers=1, unsafe_no_sandbox=True) == 0
+    out = capsys.readouterr().out
+    assert [line.split(": ")[0] for line in out.splitlines() if line.startswith("[")] == \
+        [f"[1/1] {NAME} / student0002"], out
+    assert "3 unchanged since graded, skipped" in out
+    assert sorted(_grades(c)) == sorted(_grades_text(first))
+    assert len(list((c / "feedback").glob(f"*/{NAME}/{NAME}.html"))) == 4
+    assert grade(c, workers=1, unsafe_no_sandbox=True, force=True) == 0
+    assert len([line for line in capsys.readouterr().out.splitlines() if line.startswith("[")]) == 4
+
+
+def _grades_text(text):
+    lines = text.splitlines()
+    keep = [i for i, h in enumerate(lines[0].split(",")) if h != "timestamp"]
+    return sorted(tuple(row.split(",")[i] for i in keep) for row in lines[1:])

@@ -50,7 +50,8 @@ def _instructor(action):
         try:
             if action == "grade":
                 return grade.grade(args.course, args.lectures, args.student, workers=args.workers,
-                                   scheduler=args.scheduler, unsafe_no_sandbox=args.unsafe_no_sandbox)
+                                   scheduler=args.scheduler, unsafe_no_sandbox=args.unsafe_no_sandbox,
+                                   force=args.force)
             if action == "samples":
                 for path in samples.make_samples(args.course):
                     print(course.rel(path))
@@ -160,6 +161,9 @@ def build_parser():
                             f"(default: the {len(os.sched_getaffinity(0))} usable cores; 1: one at a time)")
     grade.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="a Dask scheduler, e.g. tcp://HOST:8786 (default: this machine)")
+    grade.add_argument("--force", action="store_true",
+                       help="grade every submission again (default: skip those graded before whose notebook, "
+                            "lecture and package are unchanged since)")
     grade.add_argument("--unsafe-no-sandbox", action="store_true",
                        help="run kernels without the bubblewrap sandbox (a trusted class only; said in the "
                             "report; default: sandboxed, and grade refuses to run without bubblewrap)")

@@ -46,6 +46,7 @@ from pathlib import Path
 import nbformat
 from tqdm import tqdm
 
+from . import incremental
 from .course import (
     execute_preprocessors,
     execution_config,
@@ -77,8 +78,12 @@ CSV_KEYS = ["assignment", "duedate", "timestamp", "student_id", "last_name", "fi
 QUIET = ("distributed", "tornado", "asyncio", "bokeh", "traitlets", "nbgrader", "py.warnings")
 
 
-def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, unsafe_no_sandbox=False):
+def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, unsafe_no_sandbox=False,
+          force=False):
     """Autograde the submissions of ``lectures`` (all) by ``students`` (all); print the score table.
+
+    A submission graded before and unchanged since (its folder, its lecture and the package:
+    :mod:`~tsidedu.instructor.incremental`) is skipped unless ``force``; the report counts them.
 
     Returns 0; 1 when a pipeline step failed or nothing could be graded; 2 when the sandbox is
     missing (the message says how to install it) or the grader's own trees changed.
@@ -106,25 +111,52 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
             if (not students or s in students) and os.path.lexists(c.submitted / s / a)]
     secrets = secret_digests(c.source)
     refused = {(s, a): refusal(c.submitted / s / a, secrets=secrets) for s, a in todo}
+    missing = [a for a in assignments if not any(a == x for _, x in todo)]
+    prints = incremental.fingerprints(c, PACKAGE, [k for k in todo if not refused[k]])
+    skipped = set() if force else incremental.unchanged(c, prints)
+    kept = _previous_scores(c, skipped)
+    todo = [k for k in todo if k not in skipped]
     guard = Guard({"the package": PACKAGE, "solutions/": c.source, "submitted/": c.submitted},
                   every=max(EVERY, len(todo) // 10))     # every tree at most 20 times a run (two writes each)
     with tempfile.TemporaryDirectory(prefix="tsidedu-grade-") as tmp, \
             _quiet_logs(c.root / LOG, parallel=workers != 1 or bool(scheduler)):
         w = working_copy(c, Path(tmp).resolve())
+        if skipped:
+            incremental.carry(c, w)
         print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, "
-              f"{len({a for _, a in todo})} lectures) from {rel(c.submitted)}; {mode}")
+              f"{len({a for _, a in todo})} lectures) from {rel(c.submitted)}; {mode}"
+              + (f"; {len(skipped)} unchanged since graded, skipped (--force grades them again)" if skipped else ""))
         try:
             results, failures = _grade(w, todo, refused, kernel_package(), not unsafe_no_sandbox, workers,
                                        scheduler, guard, c.submitted)
+            incremental.save(w, [(r.student, r.assignment) for r in results if r.graded], prints, skipped)
             guard.check("at the end of the run")
         except IntegrityError as error:
             print(f"\nINTEGRITY CHECK FAILED: {error}")
             return 2
         _copy_outputs(w, c)
-    _print_table(c, results, mode, [a for a in assignments if not any(a == x for _, x in todo)])
+    _print_table(c, results + kept, mode, missing)
+    if skipped:
+        print(f"unchanged since graded, skipped: {len(skipped)} submission(s) (their scores above are those "
+              "recorded; --force grades them again)")
     for why in failures:
         print(f"FAILED: {why}")
-    return 1 if failures or not any(r.graded for r in results) else 0
+    return 1 if failures or not any(r.graded for r in results + kept) else 0
+
+
+def _previous_scores(c, skipped):
+    """The report lines of the ``skipped`` submissions, their scores from the course's ``grades.csv``."""
+    rows = {}
+    if skipped and (c.root / "grades.csv").is_file():
+        with open(c.root / "grades.csv", newline="") as f:
+            rows = {(r["student_id"], r["assignment"]): r for r in csv.DictReader(f)}
+    out = []
+    for s, a in sorted(skipped):
+        report = Submission(s, a)
+        row = rows.get((s, a), {})
+        report.score, report.points = float(row.get("score") or 0), float(row.get("max_score") or 0)
+        out.append(report)
+    return out
 
 
 def _grade(w, todo, refused, package, sandbox, workers, scheduler, guard, submitted):
@@ -397,7 +429,7 @@ def _copy_outputs(w, c):
             shutil.rmtree(getattr(c, name))
         if getattr(w, name).exists():
             shutil.copytree(getattr(w, name), getattr(c, name))
-    for name in ("gradebook.db", "grades.csv"):
+    for name in ("gradebook.db", "grades.csv", incremental.STATE):
         if (w.root / name).exists():
             shutil.copy2(w.root / name, c.root / name)
 
