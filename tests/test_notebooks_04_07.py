@@ -195,3 +195,91 @@ def test_the_sign_scan_finds_what_it_looks_for():
     assert all(any(p.search(s) for p in (KV, *OTHER_SIGN)) for s in samples)
     assert not any(p.search(DECK_NOTES.sub("", r"(Del Prete's slides write $e = q - q^r$, the same law)"))
                    for p in OTHER_SIGN)
+
+
+# ---------------------------------------------------------------- 06: anti-windup and peg-in-hole stages 2-4
+def clamped_pi(sensor, m, K_e, f_d, Kpf, Kdf, Kif, f_max, dt, anti_windup="clamp"):
+    """(F1) with integral action: "clamp" (the integral's force within the headroom f_max - f_d, frozen while
+    saturated), "naive" (charged every step), "back" (back-calculation only), "none" (no integral)."""
+    from tsidedu.control import force_control
+    limit, state = (f_max - f_d) * K_e / (m * Kif), {"e_int": 0.0}
+
+    def policy(t, q, v):
+        f_e = sensor(q)
+        if anti_windup == "none":
+            return force_control(f_e, f_d, v, m, K_e, Kpf, Kdf)
+        f = force_control(f_e, f_d, v, m, K_e, Kpf, Kdf, Kif=Kif, e_int=[state["e_int"]])
+        e_f = f_d - f_e[0]
+        if anti_windup == "naive":
+            state["e_int"] += dt * e_f
+        elif anti_windup == "back":
+            excess = np.clip(f[0], -f_max, f_max) - f[0]
+            state["e_int"] += dt * (e_f + excess * K_e / (m * Kif) * np.sqrt(Kpf + K_e / m))
+        elif not (abs(f[0]) >= f_max and np.sign(f[0]) == np.sign(e_f)):
+            state["e_int"] = float(np.clip(state["e_int"] + dt * e_f, -limit, limit))
+        return f
+    return policy
+
+
+def antiwindup_draws(seed):
+    """The hidden test's three draws (its cell's ranges)."""
+    rng = np.random.default_rng(seed)
+    return [dict(m=rng.uniform(5.0, 15.0), K_e=rng.uniform(5e3, 2e4), f_d=rng.uniform(30.0, 60.0),
+                 gap=rng.uniform(0.01, 0.03), f_dist=rng.uniform(5.0, 15.0)) for _ in range(3)]
+
+
+def passes(check, *args, **kwargs):
+    try:
+        check(*args, **kwargs)
+    except AssertionError:
+        return False
+    return True
+
+
+@pytest.mark.slow
+def test_the_naive_integrator_winds_up_on_every_hidden_draw_a_clamped_one_passes():
+    from functools import partial
+
+    from tsidedu.grading.exercises.l06_hybrid_force_position import check_antiwindup
+    check_antiwindup(clamped_pi, 10.0, 1e4, 50.0, 0.02, 10.0)                  # the visible case
+    draws = [d for seed in range(6) for d in antiwindup_draws(seed)]
+    assert all(passes(check_antiwindup, clamped_pi, **d) for d in draws)
+    for baseline in ("naive", "back", "none"):                                 # windup, saturation only, no integral
+        answer = partial(clamped_pi, anti_windup=baseline)
+        assert not passes(check_antiwindup, answer, 10.0, 1e4, 50.0, 0.02, 10.0), baseline
+        assert not any(passes(check_antiwindup, answer, **d) for d in draws), baseline
+
+
+def slide_to_nominal(robot, sensor, F_c, y_hole):
+    """Stage 2 only: press with F_c and slide to the nominal y_hole (a position loop in y), never switching."""
+    from tsidedu.control import hybrid_force_position
+    from tsidedu.trajectory import line
+    start = {}
+
+    def policy(t, q, v):
+        J = robot.jacobian(q)
+        x = robot.fk(q)
+        start.setdefault("x", x.copy())
+        x_r, xd_r, xdd_r = line(start["x"], [start["x"][0], y_hole], 1.0, law="quintic")(t)
+        return hybrid_force_position(robot.M(q), robot.h(q, v), J, robot.dJv(q, v), x, J @ v, x_r, xd_r, xdd_r,
+                                     sensor(q, v), np.array([F_c, 0.0]), [0, 1], 400.0, 40.0, 100.0, 83.0, 1e4)
+    return policy
+
+
+@pytest.mark.slow
+def test_sliding_to_the_nominal_hole_fails_a_hidden_run_of_every_grading():
+    """The slot beyond y_hole (hidden run 0) is never found by a slide to y_hole; the solution finds it."""
+    from tsidedu.grading.exercises.l06_hybrid_force_position import check_insert
+    from tsidedu.instructor.hidden.l06_hybrid_force_position import insert_case
+    nb = nbformat.read(REPO / "solutions" / "06_hybrid_force_position" / "06_hybrid_force_position.ipynb",
+                       as_version=4)
+    answer = next(c.source for c in nb.cells if c.metadata.get("nbgrader", {}).get("grade_id") == "hf_insert_policy")
+    namespace = {}
+    exec("import numpy as np\nfrom tsidedu.control import hybrid_force_position\n"
+         "from tsidedu.trajectory import line\n" + answer, namespace)
+    assert not passes(check_insert, slide_to_nominal, 1.2, 0.05, 0.004, -0.015, 0.02, 10.0)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        cases = [insert_case(rng, k) for k in range(3)]
+        assert not passes(check_insert, slide_to_nominal, *cases[0]), cases[0]
+        assert all(passes(check_insert, namespace["insert_policy"], *case) for case in cases), cases

@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import fsolve
 
-from tsidedu.contact import SpringDisc
+from tsidedu.contact import MassSpringContact, SpringDisc, SpringSlot, SpringWall
 from tsidedu.control import force_control, hybrid_force_position, impedance, task_inertia
 from tsidedu.grading.behaviour import check_limits
 from tsidedu.grading.checks import check_value
 from tsidedu.plants import MassSpring
 from tsidedu.robots import Planar2R
-from tsidedu.sim import SpringWall, simulate
+from tsidedu.sim import simulate
 from tsidedu.trajectory import circle_arc, line
 
 FORCE_LAW_NAMES = ("f_e", "f_ref", "xdot", "m", "K_e", "Kpf", "Kdf")
@@ -35,6 +35,43 @@ def simulated_error(f_dist, m, K_e, Kpf, f_ref=50.0, T=2.0):
     log = simulate(plant, lambda t, q, v: force_control(plant.force(q), f_ref, v, m, K_e, Kpf, Kdf),
                    [0.0], [0.0], T, dt=1e-3, disturbance=[-f_dist])
     return float(f_ref - plant.force(log.q[-1, 0]))
+
+
+def antiwindup_gains(m, K_e):
+    """(Kpf, Kdf, Kif) of the anti-windup exercise: Kpf = 100 1/s², a critically damped loop
+    Kdf = 2 omega_f (omega_f² = Kpf + K_e/m), Kif a tenth of the Routh bound Kdf omega_f²."""
+    w2 = 100.0 + K_e / m
+    return 100.0, 2.0 * np.sqrt(w2), 0.2 * np.sqrt(w2) ** 3
+
+
+def approach_run(antiwindup_policy, m, K_e, f_d, gap, f_dist, T=2.0, dt=2e-3):
+    """The answer's force loop on the mass that starts ``gap`` in front of its spring, pushed away by
+    ``f_dist``, the actuator saturated at f_max = 1.15 (f_d + f_dist): (log, f_e(t), f_max)."""
+    plant = MassSpringContact(m, K_e)
+    f_max = 1.15 * (f_d + f_dist)
+    policy = antiwindup_policy(plant.force, m, K_e, f_d, *antiwindup_gains(m, K_e), f_max, dt)
+    assert callable(policy), f"antiwindup_policy must return a function (t, q, v) -> f, got {policy!r}"
+    log = simulate(plant, policy, [-gap], [0.0], T, dt=dt, tau_limits=[f_max], disturbance=[-f_dist])
+    return log, plant.force(log.q[:, 0]), f_max
+
+
+def check_antiwindup(antiwindup_policy, m, K_e, f_d, gap, f_dist):
+    """The answer's PI force loop with anti-windup (Module 7's law (F1) with integral action): contact by
+    1 s, the force peaks at most 30 % over f_d and is within 2 % of f_d from 0.8 s after the contact on."""
+    log, f_e, f_max = approach_run(antiwindup_policy, m, K_e, f_d, gap, f_dist)
+    setting = (f"m={m:.3g} kg, K_e={K_e:.4g} N/m, f_d={f_d:.3g} N, gap={100 * gap:.3g} cm, f_dist={f_dist:.3g} N, "
+               f"f_max={f_max:.3g} N")
+    touching = np.flatnonzero(f_e > 0.0)
+    assert touching.size and log.t[touching[0]] <= 1.0, (
+        "the mass must touch the spring by t = 1.0 s; " +
+        (f"first contact at t={log.t[touching[0]]:.3f} s" if touching.size else "it never did") + f" ({setting})")
+    k = int(np.argmax(f_e))
+    assert f_e[k] <= 1.3 * f_d, (f"the force peaks at {f_e[k]:.2f} N at t={log.t[k]:.3f} s, allowed 1.3 f_d = "
+                                 f"{1.3 * f_d:.2f} N ({setting})")
+    late = np.flatnonzero(log.t >= log.t[touching[0]] + 0.8 - 1e-9)
+    k = late[np.argmax(np.abs(f_e[late] - f_d))]
+    assert abs(f_e[k] - f_d) <= 0.02 * f_d, (f"force {f_e[k]:.2f} N at t={log.t[k]:.3f} s, expected {f_d:.3g} N "
+                                             f"+/- 2 % from 0.8 s after the first contact on ({setting})")
 
 
 def check_task(selection_from_natural, natural, diagonal, task):
@@ -150,6 +187,44 @@ def check_peg(peg_policy, x_s, gap, F_c, y_hole):
     k = end[np.argmax(np.abs(y[end] - y_hole))]
     assert abs(y[k] - y_hole) <= 2e-3, (f"tip at y={y[k]:.4f} m at t={log.t[k]:.3f} s, expected the hole at "
                                         f"y={y_hole:.4f} m +/- 2 mm from 1.9 s on ({setting})")
+
+
+def insert_run(insert_policy, x_s, y_hole, hole_offset, start_offset, depth, F_c, T=2.0):
+    """The answer's policy on the 2R at rest on the face x = x_s of a SpringSlot (4 mm wide, its centre at
+    y_hole + hole_offset), starting at y_hole + start_offset: (log, slot, tip positions)."""
+    robot = Planar2R()
+    slot = SpringSlot(x_s, y_hole + hole_offset, 4e-3, depth, 1e4)
+
+    def sensor(q, v):
+        return -slot.force(robot.fk(q))                      # force of the tip on the part
+
+    policy = insert_policy(robot, sensor, F_c, y_hole)
+    assert callable(policy), f"insert_policy must return a function (t, q, v) -> tau, got {policy!r}"
+    log = simulate(robot, policy, robot.ik([x_s, y_hole + start_offset]), np.zeros(2), T, dt=2e-3,
+                   environment=slot)
+    return log, slot, np.array([robot.fk(q) for q in log.q])
+
+
+def check_insert(insert_policy, x_s, y_hole, hole_offset, start_offset, depth, F_c):
+    """Peg-in-hole stages 2 -> 3 -> 4 (Module 7, Fig. 27): the force on the tip never above 2 F_c, and from
+    1.7 s on the tip within 2 mm of the slot's bottom, pressing it with F_c +/- 20 %."""
+    log, slot, tip = insert_run(insert_policy, x_s, y_hole, hole_offset, start_offset, depth, F_c)
+    setting = (f"face x_s={x_s:.4g} m, nominal y_hole={y_hole:.4g} m, the slot's centre "
+               f"{1e3 * hole_offset:+.2f} mm from it, start {1e3 * start_offset:+.1f} mm from it, "
+               f"depth={1e3 * depth:.1f} mm, F_c={F_c:.3g} N")
+    f = -log.f_ext
+    f_abs = np.linalg.norm(f, axis=1)
+    k = int(np.argmax(f_abs))
+    assert f_abs[k] <= 2.0 * F_c, (f"the force on the tip is {f_abs[k]:.2f} N at t={log.t[k]:.3f} s, allowed "
+                                   f"2 F_c = {2 * F_c:.2f} N ({setting})")
+    end = np.flatnonzero(log.t >= 1.7 - 1e-9)
+    k = end[np.argmax(np.abs(tip[end, 0] - slot.bottom))]
+    assert abs(tip[k, 0] - slot.bottom) <= 2e-3, (
+        f"tip at x={tip[k, 0]:.4f} m, y={tip[k, 1]:.4f} m at t={log.t[k]:.3f} s: not within 2 mm of the slot's "
+        f"bottom x={slot.bottom:.4f} m from 1.7 s on ({setting})")
+    k = end[np.argmax(np.abs(f[end, 0] - F_c))]
+    assert abs(f[k, 0] - F_c) <= 0.2 * F_c, (f"force on the bottom {f[k, 0]:.2f} N at t={log.t[k]:.3f} s, expected "
+                                             f"{F_c:.3g} N +/- 20 % from 1.7 s on ({setting})")
 
 
 def package_rest(K, K_e, n, p_wall, x_ref):
