@@ -9,6 +9,7 @@ serially, with two local workers, and on a Dask cluster (``dask scheduler`` and 
 """
 
 import os
+import re
 import shutil
 import signal
 import socket
@@ -209,6 +210,8 @@ def test_a_synthetic_class_goes_through_the_real_parent(tmp_path, capsys):
     rows = [r.split(",") for r in (c / "grades.csv").read_text().splitlines()[1:]]
     assert len(rows) == 5 and all(r[-1] == "graded" and r[-3] == r[-2] for r in rows), rows
     assert len(list((c / "feedback").glob(f"*/{NAME}/{NAME}.html"))) == 5
+    assert re.search(rf"^similarity: flagged pairs {NAME}: \d+ \(.*similarity.html\)$", out, re.M), out
+    assert (c / "similarity.html").is_file()
 
 
 def test_a_write_looks_at_the_same_entries_whatever_the_class_size(tmp_path):

@@ -5,23 +5,32 @@ On a temporary copy of the course (``submitted/`` and ``solutions/`` are only re
 1. ``nbgrader generate_assignment`` per lecture graded, when its first submission is prepared (the
    gradebook gets the assignment; the workers are already executing the previous lecture's);
 2. per submission, in this process, nbgrader's ``autograde`` *sanitize* step (test cells restored
-   from the gradebook, kernelspec reset, outputs cleared) makes a :class:`~tsidedu.instructor.execute.Job`;
+   from the gradebook, kernelspec reset, outputs cleared; :meth:`Recorder.sanitize
+   <tsidedu.instructor.record.Recorder.sanitize>`, on the run's one gradebook session) makes a
+   :class:`~tsidedu.instructor.execute.Job`;
 3. :func:`~tsidedu.instructor.jobs.run_jobs` executes the jobs (serial, or ``--workers`` /
-   ``--scheduler`` on Dask), drawing them lazily, at most two per worker out at a time;
-4. as each result comes back, this process alone writes the gradebook: nbgrader's ``autograde``
-   *record* step on that executed notebook (``SaveAutoGrades``, late penalties), then its
-   ``generate_feedback``; around each of its own writes the :class:`Guard
-   <tsidedu.instructor.integrity.Guard>` checks that the package, ``solutions/``, ``submitted/``,
-   ``autograded/`` and the working gradebook changed by nothing else; at the end ``export``;
+   ``--scheduler`` on Dask), drawing them lazily, at most two per worker out at a time; each job
+   ends, on the worker, with nbgrader's metadata check and
+   :class:`~tsidedu.instructor.feedback.FeedbackPage` (the notebook made inert, its feedback page
+   rendered);
+4. as each result comes back, this process alone writes: the notebook into ``autograded/``, the
+   page into ``feedback/``, the scores into the gradebook (``SaveAutoGrades``, late penalties, on
+   the same session); then it drops the result. Around each of its writes the :class:`Guard
+   <tsidedu.instructor.integrity.Guard>` compares that submission's folders and the gradebook, and
+   every tree (the package, ``solutions/``, ``submitted/``, ``autograded/``, ``feedback/``) every
+   K writes: nothing else may have changed them; at the end ``export``;
 5. :func:`~tsidedu.instructor.integrity.cross_check` compares the job's scores, the autograded
    notebooks, the gradebook and ``grades.csv``; feedback pages are size-capped;
-6. ``autograded/``, ``feedback/``, ``gradebook.db`` and ``grades.csv`` replace those of the course.
+6. ``autograded/``, ``feedback/``, ``gradebook.db``, ``grades.csv`` and the digests of what was
+   graded (:mod:`~tsidedu.instructor.incremental`: the next run skips what is unchanged) replace
+   those of the course; the report ends with the similarity line
+   (:func:`~tsidedu.instructor.similarity.grade_line`).
 
 Before any of it, each submission folder is checked as data
 (:func:`~tsidedu.instructor.submission_files.refusal`: no link, FIFO or device file, size caps) and
 copied without following anything; each executed notebook is made inert
-(:func:`~tsidedu.instructor.sanitize.clean_notebook`) before nbgrader records it, so what reaches
-``autograded/``, Formgrader and ``feedback/`` runs no script of the student's.
+(:func:`~tsidedu.instructor.sanitize.clean_notebook`, on the worker) before it is recorded, so what
+reaches ``autograded/``, Formgrader and ``feedback/`` runs no script of the student's.
 
 A submission that cannot be graded -- refused files, a notebook nbgrader cannot read, a job that
 failed, an executed notebook or a feedback page over its cap, scores that disagree between the
@@ -136,12 +145,24 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
             return 2
         _copy_outputs(w, c)
     _print_table(c, results + kept, mode, missing)
+    _print_similarity(c, [a for a in assignments if a not in missing])
     if skipped:
         print(f"unchanged since graded, skipped: {len(skipped)} submission(s) (their scores above are those "
               "recorded; --force grades them again)")
     for why in failures:
         print(f"FAILED: {why}")
     return 1 if failures or not any(r.graded for r in results + kept) else 0
+
+
+def _print_similarity(c, lectures):
+    """The similarity line (:func:`tsidedu.instructor.similarity.grade_line`): flagged pairs, where the page is."""
+    from .similarity import grade_line
+
+    if lectures:
+        try:
+            print(grade_line(c.root, lectures))
+        except Exception as error:          # a report beside the grades: it never undoes them
+            print(f"similarity: not computed ({type(error).__name__}: {str(error)[:200]})")
 
 
 def _previous_scores(c, skipped):
