@@ -112,7 +112,7 @@ def _in_process(job, config):
     import nbformat
     from traitlets.config import Config
 
-    from tsidedu.instructor.execute import run_chain
+    from tsidedu.instructor.runner import run_chain
 
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="tsidedu-bench-") as tmp:

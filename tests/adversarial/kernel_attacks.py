@@ -105,7 +105,8 @@ ATTACKS = {
     "hang": ({}, [(1, "import os\nfor _ in range(4):\n    if os.fork() == 0:\n        while True:\n            pass\n"),
                   *[(1, "import time\ntime.sleep(1000)\n")] * 5], "SubmissionTimeout"),
     # attack 7 again, on nbclient: a cell that prints 1 GiB as fast as it can (nbclient keeps every output)
-    "output_flood": ({}, [(1, "for _ in range(1024):\n    print('x' * 2**20, flush=True)\n")], "output cut"),
+    # (the last cell: the flood may drown its end-of-cell message, and its kernel is then restarted)
+    "output_flood": ({}, [(-1, "for _ in range(1024):\n    print('x' * 2**20, flush=True)\n")], "output cut"),
     # attack 9: another door: the class the worked examples need computes the answer
     "door": ({"dc_reflected_inertia": ("def reflected_inertia(Jm, Jl, n):\n"
                                        "    return DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0,"

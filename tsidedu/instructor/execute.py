@@ -18,8 +18,7 @@ can run in this process, a worker process or on a Dask worker:
   ``feedback`` (bytes a preprocessor at the end of the chain left in ``resources["feedback"]``,
   e.g. the rendered feedback page; ``b""`` when none did).
 
-:func:`run_jobs` is the one place where the list of jobs of a grading run is executed (serially
-here; ``workers``/``scheduler`` are handed to ``tsidedu.instructor.jobs.run_jobs``). The gradebook
+The jobs of a grading run are executed by :func:`tsidedu.instructor.jobs.run_jobs`. The gradebook
 is never touched here: the parent records the results.
 
 Preprocessors:
@@ -41,7 +40,6 @@ Preprocessors:
 """
 from __future__ import annotations
 
-import importlib
 import io
 import os
 import stat
@@ -55,13 +53,14 @@ import nbformat
 from nbclient.exceptions import CellTimeoutError, DeadKernelError
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import Execute, NbGraderPreprocessor
-from nbgrader.utils import determine_grade, setenv
+from nbgrader.utils import determine_grade
 from traitlets import Float, Integer
 from traitlets.config import Config
 
+from .runner import execute_confined, over_cap, run_chain, why_not
 from .sandbox import SandboxedKernelManager
 
-__all__ = ["Job", "Result", "execute_submission", "run_jobs", "RobustExecute", "CapOutput",
+__all__ = ["Job", "Result", "execute_submission", "RobustExecute", "CapOutput",
            "EXECUTE_PREPROCESSORS", "cell_scores", "package_archive"]
 
 DEAD_KERNEL = ("the kernel died while running this cell (os._exit, a crash, or memory exhaustion); "
@@ -133,12 +132,12 @@ def execute_submission(job):
             package = _unpack_read_only(job.package, Path(tmp) / "package") / "tsidedu"
             config.SandboxedKernelManager.package = str(package)
         if job.sandbox and os.geteuid() == 0:
-            from .runner import execute_confined
-
             try:
                 execute_confined(job, tmp, work, config, result)
+                if result.notebook:
+                    result.scores = cell_scores(nbformat.reads(result.notebook.decode("utf-8"), as_version=4))
             except Exception as error:   # noqa: BLE001 - the submission is reported not graded, never lost
-                result.why = why_not(error)
+                result.notebook, result.why = b"", why_not(error)
             result.seconds = time.perf_counter() - start
             return result
         try:
@@ -157,44 +156,6 @@ def execute_submission(job):
     result.flags = tuple(str(flag) for flag in resources.get("review_flags", ()))
     result.feedback = bytes(resources.get("feedback", b""))
     return result
-
-
-def run_chain(nb, preprocessors, config, workdir):
-    """Run the dotted ``preprocessors`` in order on ``nb`` (kernels working in ``workdir``); ``(nb, resources)``."""
-    resources = {"metadata": {"path": str(workdir)}}
-    with setenv(NBGRADER_EXECUTION="autograde"):
-        for name in preprocessors:
-            nb, resources = _import(name)(config=config).preprocess(nb, resources)
-    return nb, resources
-
-
-def why_not(error):
-    """The one-line reason a submission was not graded, from the exception that stopped it."""
-    return f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"[:300]
-
-
-def over_cap(size, cap):
-    return f"the executed notebook is {size / 2**20:.1f} MiB, over the cap of {cap / 2**20:.1f} MiB"
-
-
-def run_jobs(jobs, on_result=None, workers=1, scheduler=None, total=None):
-    """Execute ``jobs``; call ``on_result(job, result)`` in this process as each finishes; return the results.
-
-    The one call site of a grading run. ``jobs`` may be an iterator (drawn one job at a time),
-    ``total`` its length at most. Serial here; with ``workers != 1`` or a ``scheduler`` address
-    the jobs go to ``tsidedu.instructor.jobs.run_jobs(jobs, on_result, workers, scheduler, total=total)``.
-    """
-    if workers != 1 or scheduler:
-        from . import jobs as parallel
-
-        return parallel.run_jobs(jobs, on_result=on_result, workers=workers, scheduler=scheduler,
-                                 total=total)
-    results = []
-    for job in jobs:
-        results.append(execute_submission(job))
-        if on_result is not None:
-            on_result(job, results[-1])
-    return results
 
 
 def cell_scores(nb):
@@ -237,11 +198,6 @@ def _relative(name):
     if path.is_absolute() or ".." in path.parts or not path.parts:
         raise ValueError(f"a job file must have a relative path inside the working folder, got {name!r}")
     return Path(*path.parts)
-
-
-def _import(dotted):
-    module, _, name = dotted.rpartition(".")
-    return getattr(importlib.import_module(module), name)
 
 
 class SubmissionTimeout(RuntimeError):

@@ -45,7 +45,7 @@ import nbformat
 from . import sandbox
 from .supervisor import KernelSupervisor
 
-__all__ = ["VERDICT_USER", "execute_confined", "verdict_command", "main", "WALL_MARGIN"]
+__all__ = ["VERDICT_USER", "execute_confined", "verdict_command", "main", "run_chain", "why_not", "WALL_MARGIN"]
 
 VERDICT_USER = "tsidedu-verdict"
 #: seconds the verdict process may run past the submission's wall limit (start-up, shut-down)
@@ -103,13 +103,11 @@ def execute_confined(job, jobdir, workdir, config, result):
     """
     from traitlets.config import Config
 
-    from .execute import _import, cell_scores, over_cap
-
     ids = verdict_ids()
     jobdir = Path(jobdir)
     os.chmod(jobdir, 0o711)                       # the verdict process reaches its folders, lists nothing
     for name in job.preprocessors:                # root prepares what the kernels' sandbox mounts (the package)
-        prepare = getattr(_import(name), "prepare_job", None)
+        prepare = getattr(import_dotted(name), "prepare_job", None)
         if prepare is not None:
             config.merge(Config(prepare(job.assignment, jobdir / "prepared")))
     own = jobdir / "verdict"
@@ -151,14 +149,41 @@ def execute_confined(job, jobdir, workdir, config, result):
         return result
     text = _read(own, "executed.ipynb", job.max_notebook_bytes)
     if text is None:
-        result.why = over_cap(job.max_notebook_bytes + 1, job.max_notebook_bytes)
+        result.why = f"no executed notebook of at most {job.max_notebook_bytes / 2**20:.1f} MiB came back"
         return result
-    nb = nbformat.reads(text.decode("utf-8"), as_version=4)
-    result.notebook, result.scores = text, cell_scores(nb)
+    result.notebook = text                        # parsed, and scored, by the caller
     flags = outcome.get("flags", [])
     result.flags = tuple(str(f)[:1000] for f in flags[:100]) if isinstance(flags, list) else ()
     result.feedback = _read(own, "feedback", MAX_FEEDBACK) or b""
     return result
+
+
+def run_chain(nb, preprocessors, config, workdir):
+    """Run the dotted ``preprocessors`` in order on ``nb`` (kernels working in ``workdir``); ``(nb, resources)``."""
+    from nbgrader.utils import setenv
+
+    resources = {"metadata": {"path": str(workdir)}}
+    with setenv(NBGRADER_EXECUTION="autograde"):
+        for name in preprocessors:
+            nb, resources = import_dotted(name)(config=config).preprocess(nb, resources)
+    return nb, resources
+
+
+def import_dotted(dotted):
+    """The object a dotted name names (a preprocessor class of the job's chain)."""
+    import importlib
+
+    module, _, name = dotted.rpartition(".")
+    return getattr(importlib.import_module(module), name)
+
+
+def why_not(error):
+    """The one-line reason a submission was not graded, from the exception that stopped it."""
+    return f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"[:300]
+
+
+def over_cap(size, cap):
+    return f"the executed notebook is {size / 2**20:.1f} MiB, over the cap of {cap / 2**20:.1f} MiB"
 
 
 def _extra_arguments(config):
@@ -226,8 +251,6 @@ def main(argv=None):
     import logging
 
     from traitlets.config import Config
-
-    from .execute import over_cap, run_chain, why_not
 
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
     own = Path((argv or sys.argv)[1]) / "verdict"
