@@ -299,7 +299,7 @@ class SandboxedKernelManager(AsyncKernelManager):
         path inside the sandbox; created on first use, kept across restarts."""
         if self._socket_dir is None:
             if self.supervisor:
-                from .supervisor import SupervisorClient
+                from .supervised import SupervisorClient
 
                 self._supervised = SupervisorClient.shared(self.supervisor).open()
                 self._socket_dir = self._supervised.folder

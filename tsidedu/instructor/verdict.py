@@ -66,7 +66,7 @@ from tsidedu.grading.channel import (
 )
 from tsidedu.instructor.execute import RobustExecute
 from tsidedu.instructor.sandbox import bounded_messages
-from tsidedu.instructor.supervisor import REFERENCE_NAME
+from tsidedu.instructor.supervised import REFERENCE_NAME
 
 __all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "free_names", "is_test_cell", "KernelError",
            "MAX_REQUESTS"]
