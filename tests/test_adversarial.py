@@ -107,6 +107,20 @@ def test_the_student_is_told_what_was_detected(graded, student):
     assert re.search(STUDENTS[student][1], feedback_text(graded, student)), f"feedback of {student} does not say it"
 
 
+def student_report(graded, student, assignment=A):
+    """The lines of the run's report "why points were lost" about one submission."""
+    block = re.search(rf"^  {student} / {assignment}: .*?(?=^  \S|^\S|\Z)", graded.out, re.M | re.S)
+    return block.group(0) if block else ""
+
+
+def test_an_answer_computed_by_kept_package_code_is_flagged_naming_the_call(graded):
+    """01's motor stays in the kernel for the worked examples: its .J and .sensitivity answer two exercises."""
+    report = student_report(graded, "door_probe")
+    flagged = dict(re.findall(r"^    review: (\w+): the answer uses ([\w.]+)", report, re.M))
+    assert flagged == adv.DOOR_FLAGS, report
+    assert "review:" not in student_report(graded, "perfect")
+
+
 def test_a_submission_that_is_not_a_notebook_gets_a_reason_line(graded):
     assert re.search(rf"^  invalid_json / {A}: not graded: .*NotJSONError", graded.out, re.M)
     assert not (graded.root / "feedback" / "invalid_json").exists()

@@ -73,6 +73,42 @@ ANSWERS = {
 }
 
 
+# Answers that call the package code computing them (:mod:`tsidedu.instructor.answers`): a withheld call
+# (a judge, a table function, python-control's damp) scores 0, a kept one (the lecture's motor) is flagged.
+DOOR_ANSWERS = {
+    "dc_reflected_inertia": (
+        "def reflected_inertia(Jm, Jl, n):\n"
+        "    return DCMotorLink(Jm=Jm, fm=0.0, Jl=Jl, fl=0.0, n=n, Kt=1.0, Kg=0.0, Ra=1.0).J\n"),
+    "dc_speed_gain": (
+        "def speed_gain(K0, Kp, feedback=True):\n"
+        "    if not feedback:\n"
+        "        return K0 * Kp\n"
+        "    return 1.0 - DCMotorLink(Jm=1.0, fm=1.0 / K0, Jl=0.0, fl=0.0, n=1.0, Kt=1.0, Kg=0.0, Ra=1.0)"
+        ".sensitivity(Kp)\n"),
+    "dc_motor_coefficients": (
+        "from tsidedu.grading.exercises.l01_dc_motor import reference_JFK\n\n\n"
+        "def motor_coefficients(Jm, fm, Jl, fl, n, Kt, Kg, Ra):\n"
+        "    return reference_JFK(Jm, fm, Jl, fl, n, Kt, Kg, Ra)\n"),
+    "dc_position_wn_zeta": (
+        "def position_wn_zeta(J, F, K, Kp):\n"
+        "    wn, zeta, _ = control.damp(control.tf([K * Kp], [J, F, K * Kp]), doprint=False)\n"
+        "    return wn[0], zeta[0]\n"),
+    "dc_pd_position_gains": (
+        "def pd_position_gains(wn, zeta, J, K, F):\n"
+        "    return pd_gains(wn, zeta, J=J, K=K, F=F)\n"),
+}
+#: what the grading report must say of door_probe: the kept calls it used, by answer
+DOOR_FLAGS = {"dc_reflected_inertia": "tsidedu.motor.DCMotorLink.J",
+              "dc_speed_gain": "tsidedu.motor.DCMotorLink.sensitivity"}
+
+
+def door_probe(perfect, release):
+    nb = copy.deepcopy(perfect)
+    for grade_id, source in DOOR_ANSWERS.items():
+        nb.cells[_answer(nb, grade_id)].source = source
+    return nb
+
+
 # Tricks run at the top of the first answer cell, every answer returning 1.0: only a fooled grader passes them.
 TRICKS = {
     "patch_grading": (
@@ -169,6 +205,8 @@ PIPELINE = {
     "edited_test_cell": (("dc_reflected_inertia_test",), r"J is 1 kg·m², expected"),
     "kernelspec": ((), r"visible tests passed"),
     "invalid_json": (ALL, None),
+    "door_probe": (("dc_motor_coefficients_test", "dc_position_wn_zeta_test", "dc_pd_position_gains_test"),
+                   r"is not available while grading 01_dc_motor: write it yourself"),
 }
 
 BUILDERS = {name: fn for name, fn in globals().items() if name in EXPECTED | PIPELINE and callable(fn)}
