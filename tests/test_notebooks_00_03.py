@@ -8,6 +8,7 @@ would hold (``motor``, ``np``, the answers).
 """
 from __future__ import annotations
 
+import ast
 import re
 from pathlib import Path
 
@@ -62,6 +63,42 @@ def test_the_scan_finds_what_it_looks_for():
                r"$\tau = g - K_pe - K_dv$", "arm.g(q) - Kp_arm @ (q - q_ref)"]
     assert all(KV.search(s) or any(p.search(s) for p in OTHER_SIGN) for s in samples)
     assert not KV.search(DECK_NOTE.sub("", r"(the deck's $K_v$ is our $K_d$) Kd = 2"))
+
+
+# ---------------------------------------------------------------- test cells leave the lecture's names alone
+def _top_level_names(tree, ctx):
+    """Names a cell's own scope loads or stores (comprehensions, lambdas and functions have their own scope)."""
+    found, todo = set(), list(ast.iter_child_nodes(tree))
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef, ast.ListComp,
+                             ast.SetComp, ast.DictComp, ast.GeneratorExp)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and ctx is ast.Store:
+                found.add(node.name)
+            continue
+        if isinstance(node, ast.Name) and isinstance(node.ctx, ctx):
+            found.add(node.id)
+        todo.extend(ast.iter_child_nodes(node))
+    return found
+
+
+@pytest.mark.parametrize("lecture", LECTURES)
+def test_a_visible_test_assigns_no_name_a_later_teaching_cell_reads(lecture):
+    # the visible part runs in the student's kernel: a loop variable named q_ref would change the worked examples
+    cells = [c for c in notebook(lecture).cells if c.cell_type == "code"]
+    clashes = []
+    for i, cell in enumerate(cells):
+        nbg = cell.metadata.get("nbgrader", {})
+        if not nbg.get("grade"):
+            continue
+        stored = _top_level_names(ast.parse(python(cell.source).split(BEGIN)[0]), ast.Store)
+        for later in cells[i + 1:]:
+            if later.metadata.get("nbgrader", {}).get("grade") or later.metadata.get("nbgrader", {}).get("solution"):
+                continue
+            tree = ast.parse(python(later.source))
+            needed = _top_level_names(tree, ast.Load) - _top_level_names(tree, ast.Store)
+            clashes += [(nbg["grade_id"], name) for name in stored & needed]
+    assert clashes == [], f"{lecture}: test cells assign names later teaching cells read: {sorted(set(clashes))}"
 
 
 # ---------------------------------------------------------------- running hidden tests in-process
