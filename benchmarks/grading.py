@@ -178,23 +178,22 @@ def synthetic_benchmark(sizes, workers=2):
 
 def guard_benchmark(sizes):
     """Seconds and entries looked at per :meth:`Guard.writing` on synthetic trees of ``sizes`` submissions,
-    averaged over two full rounds of ``EVERY`` writes (so the comparisons of every tree are included)."""
-    from tsidedu.instructor.integrity import EVERY
-
-    rows, writes = [], 2 * EVERY
+    averaged over two rounds of the Guard's ``every`` writes (each round ends comparing every tree)."""
+    rows = []
     for n in sizes:
         with tempfile.TemporaryDirectory(prefix="tsidedu-guard-") as tmp:
             guard, paths = synthetic_guard(Path(tmp), n)
+            writes = 2 * guard.every
             before, start = guard.stat_calls, time.perf_counter()
             for i in range(writes):
                 with guard.writing("benchmark", paths(i % n)):
                     pass
-            rows.append((n, (time.perf_counter() - start) / writes, (guard.stat_calls - before) / writes))
-    print(f"Guard.writing on synthetic classes, mean of {writes} writes (every {EVERY}th compares every tree), "
+            rows.append((n, guard.every, (time.perf_counter() - start) / writes, (guard.stat_calls - before) / writes))
+    print(f"Guard.writing on synthetic classes, mean of two rounds of K writes (the K-th compares every tree), "
           f"load average {os.getloadavg()[0]:.1f}")
-    print(f"{'submissions':>12}{'s per write':>14}{'entries per write':>19}")
-    for n, seconds, entries in rows:
-        print(f"{n:>12}{seconds:>14.5f}{entries:>19.1f}")
+    print(f"{'submissions':>12}{'K':>6}{'s per write':>14}{'entries per write':>19}")
+    for n, every, seconds, entries in rows:
+        print(f"{n:>12}{every:>6}{seconds:>14.5f}{entries:>19.1f}")
     return rows
 
 
