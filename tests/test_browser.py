@@ -197,6 +197,8 @@ def test_a_replaced_view_says_so_instead_of_showing_the_other_robot(context):
 
 # ---------------------------------------------------------------- (b) the HTML recordings
 REC_WIDTH, REC_HEIGHT = 1280, 720                                 # a projector / a full-screen browser
+#: a wait limit, not a speed check: the 11.5 MB UR5 torque-limits recording took 131 s to load at load 20
+LOAD_MS = 300_000
 _SEEK = ("t => { const a = viewer.animator; a.pause(); a.seek(t); a.mixer.update(0);"
          " viewer.set_dirty(); }")
 _VISIBLE = "([path, on]) => viewer.handle_command({type: 'set_property', path, property: 'visible', value: on})"
@@ -240,10 +242,10 @@ def _open_recording(context, html, empty_html, size, empty_name):
     ``empty_html`` (the same scene without arms and paths) taken in it first."""
     page = blocking_page(context, ("file://",))
     page.set_viewport_size({"width": size[0], "height": size[1]})
-    page.goto(empty_html.as_uri())
+    page.goto(empty_html.as_uri(), timeout=LOAD_MS)
     page.wait_for_selector("canvas", state="attached")
     empty = _shoot(page, empty_name, lambda p: True)
-    page.goto(html.as_uri())
+    page.goto(html.as_uri(), timeout=LOAD_MS)
     page.wait_for_selector("canvas", state="attached")
     return page, empty
 
