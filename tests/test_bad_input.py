@@ -294,6 +294,8 @@ UNCHECKED = {
     "robots.PinRobot.rnea": "robots.PinRobot.inverse_dynamics (the fast tier of per-step loops)",
     "robots.PinRobot.aba": "robots.PinRobot.forward_dynamics (the fast tier of per-step loops)",
     "plants.MassSpring.aba": "plants.MassSpring.forward_dynamics (the simulator's per-step call)",
+    "contact.MassSpringContact.aba": "plants.MassSpring.forward_dynamics (the simulator's per-step call)",
+    "contact.SpringSlot.force": "contact.SpringSlot (called by the simulator every step)",
     "robots.PinRobot.dynamics": "robots.PinRobot.M and .h (the fast tier of per-step loops)",
 }
 
@@ -444,6 +446,8 @@ case("contact.SpringDisc", contact.SpringDisc,
 case("contact.SpringWall", SpringWall,
      ("zero_normal", {"normal": [0.0, 0.0]}, Raises("normal")),
      point=vec([1.0, 0.0], sized=False), normal=vec([-1.0, 0.0]), stiffness=pos(1e4), damping=nonneg(10.0))
+case("contact.SpringSlot", contact.SpringSlot, x_s=real(1.0), y_hole=real(0.0), width=pos(0.004),
+     depth=pos(0.02), stiffness=pos(1e4))
 _WALL = SpringWall([1.9, 0.0], [-1.0, 0.0], 1e4)
 _BIG = lambda t, q, v: -1e9 * q  # noqa: E731  (an unstable closed loop)
 case("sim.simulate", sim.simulate,
@@ -610,6 +614,10 @@ case("plants.MassSpring", plants.MassSpring, m=pos(2.0), K_e=pos(1000.0))
 _PLANT = plants.MassSpring(2.0, 1000.0)
 case("plants.MassSpring.forward_dynamics", _PLANT.forward_dynamics, q=vec([0.01]), v=vec([0.0]), tau=vec([30.0]))
 case("plants.MassSpring.force", _PLANT.force, q=Arg([0.01], {"nan": [NAN], "inf": INF, "str": "abc", "none": None}))
+case("contact.MassSpringContact", contact.MassSpringContact, m=pos(2.0), K_e=pos(1000.0))
+_CONTACT = contact.MassSpringContact(2.0, 1000.0)
+case("contact.MassSpringContact.force", _CONTACT.force,
+     q=Arg([-0.01, 0.02], {"nan": [NAN], "inf": INF, "str": "abc", "none": None}))
 case("control.force.force_control", control.force_control,
      ("Kif_without_e_int", {"Kif": 1.0}, Raises("e_int")),
      ("Kif_negative", {"Kif": -1.0, "e_int": [0.0]}, Raises("Kif")),
@@ -775,6 +783,7 @@ _SERIES = _series("q")
 _QREF = np.tile(Q, (len(LOG), 1))
 _PREF = np.array([ARM.fk(q) for q in LOG.q])
 _REF_BAD = {"nan": np.full_like(_QREF, NAN), "wrong_rows": _QREF[:-1], "str": "abc", "none": None}
+case("viz.plots.use_style", viz.use_style, name=Arg("notebook", {"unknown": "beamer", "int": 3, "list": [1]}))
 case("viz.plots.plot_tracking_error", viz.plot_tracking_error, logs=Arg(LOG, _SERIES), q_ref=Arg(_QREF, _REF_BAD),
      fig=Arg(None, {"str": "abc", "number": 3.0}))
 case("viz.plots.plot_cartesian_error", viz.plot_cartesian_error, logs=Arg(LOG, _SERIES),

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_vector", "as_matrix", "as_array", "as_positive", "as_gain", "as_finite_scalar", "as_bound",
-           "as_inertia"]
+__all__ = ["as_vector", "as_matrix", "as_array", "as_positive", "as_fraction", "as_gain", "as_finite_scalar",
+           "as_bound", "as_inertia"]
 
 
 def as_vector(x, name, size=None):
@@ -125,6 +125,14 @@ def as_positive(x, name, strict=True):
     if (strict and v <= 0.0) or (not strict and v < 0.0):
         bound = "> 0" if strict else ">= 0"
         raise ValueError(f"{name} must be {bound}, got {v}")
+    return v
+
+
+def as_fraction(x, name):
+    """Return ``x`` as a float strictly between 0 and 1 (a tolerance band, a threshold)."""
+    v = as_finite_scalar(x, name)
+    if not 0.0 < v < 1.0:
+        raise ValueError(f"{name} must be in (0, 1), got {v}")
     return v
 
 

@@ -14,7 +14,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ._checks import as_array, as_positive, as_vector
+from ._checks import as_array, as_finite_scalar, as_positive, as_vector
 from .plants import MassSpring
 
 __all__ = ["Environment", "SpringWall", "SpringDisc", "SpringSlot", "MassSpringContact"]
@@ -139,7 +139,7 @@ class SpringSlot:
     dim = 2
 
     def __init__(self, x_s, y_hole, width, depth, stiffness):
-        self.x_s, self.y_hole = float(x_s), float(y_hole)
+        self.x_s, self.y_hole = as_finite_scalar(x_s, "x_s"), as_finite_scalar(y_hole, "y_hole")
         self.width, self.depth = as_positive(width, "width"), as_positive(depth, "depth")
         self.stiffness = as_positive(stiffness, "stiffness")
 

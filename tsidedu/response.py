@@ -14,7 +14,7 @@ import control
 import numpy as np
 from scipy.optimize import brentq
 
-from ._checks import as_finite_scalar, as_positive, as_vector
+from ._checks import as_finite_scalar, as_fraction, as_positive, as_vector
 
 __all__ = ["overshoot", "zeta_from_overshoot", "peak_time", "settling_time", "rise_time",
            "step_response", "pd_gains", "step_metrics"]
@@ -62,13 +62,6 @@ def _as_limits(limits, name):
     if not 0.0 <= lo < hi <= 1.0:
         raise ValueError(f"{name} must satisfy 0 <= low < high <= 1, got {limits!r}")
     return lo, hi
-
-
-def _as_fraction(x, name):
-    v = as_finite_scalar(x, name)
-    if not 0.0 < v < 1.0:
-        raise ValueError(f"{name} must be in (0, 1), got {v}")
-    return v
 
 
 def overshoot(zeta):
@@ -207,7 +200,7 @@ def settling_time(zeta, wn, tol=0.02, exact=False):
     4.038
     """
     zeta, wn = _zeta_wn(zeta, wn)
-    tol = _as_fraction(tol, "tol")
+    tol = as_fraction(tol, "tol")
     if exact:
         return _out(np.vectorize(_settling_exact, otypes=[float])(zeta, wn, tol))
     with np.errstate(divide="ignore"):
@@ -273,5 +266,5 @@ def step_metrics(t, y, yfinal=None, SettlingTimeThreshold=0.02, RiseTimeLimits=(
         yfinal = as_finite_scalar(yfinal, "yfinal")
     return control.step_info(
         y, timepts=t, final_output=yfinal,
-        SettlingTimeThreshold=_as_fraction(SettlingTimeThreshold, "SettlingTimeThreshold"),
+        SettlingTimeThreshold=as_fraction(SettlingTimeThreshold, "SettlingTimeThreshold"),
         RiseTimeLimits=_as_limits(RiseTimeLimits, "RiseTimeLimits"))

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import matplotlib
 import numpy as np
 
-from .._checks import as_array, as_robot, as_vector
+from .._checks import as_array, as_fraction, as_robot, as_vector
 from .server import headless
 
 __all__ = ["plot_tracking_error", "plot_cartesian_error", "plot_torques", "plot_tracking",
@@ -75,7 +75,7 @@ class use_style:
 
     def __init__(self, name):
         if not isinstance(name, str) or name not in STYLES:
-            raise ValueError(f"style must be one of {sorted(STYLES)}, got {name!r}")
+            raise ValueError(f"name must be a style of {sorted(STYLES)}, got {name!r}")
         self.previous = _current[0]
         _current[0] = name
 
@@ -360,9 +360,9 @@ def plot_step_response(t, y, yfinal=None, tol=0.02, fig=None, title="Step respon
     >>> "Overshoot" in fig.axes[0].step_metrics
     True
     """
-    from ..response import _as_fraction, step_metrics
+    from ..response import step_metrics
 
-    t, y, tol = as_vector(t, "t"), as_vector(y, "y"), _as_fraction(tol, "tol")
+    t, y, tol = as_vector(t, "t"), as_vector(y, "y"), as_fraction(tol, "tol")
     m = step_metrics(t, y, yfinal=yfinal, SettlingTimeThreshold=tol)
     final = m["SteadyStateValue"]
     fig, (ax,) = _rows(fig, 1, title)
