@@ -253,8 +253,8 @@ HONEST_05 = {
     "invited": {"os_null_space": ("from tsidedu.control import task_inertia\n"
                                   "def null_space_projector(M, J):\n"
                                   "    return np.eye(M.shape[0]) - np.linalg.solve(M, J.T) @ task_inertia(M, J) @ J\n"),
-                "os_dls": ("def damped_least_squares(J, xdot_des, damping):\n    m, n = J.shape\n"
-                           "    A = np.vstack([J, damping * np.eye(n)])\n"
+                "os_dls": ("def damped_least_squares(J, xdot_des, damping, weights):\n    m, n = J.shape\n"
+                           "    A = np.vstack([J, damping * np.diag(np.sqrt(np.asarray(weights, dtype=float)))])\n"
                            "    return np.linalg.lstsq(A, np.concatenate([xdot_des, np.zeros(n)]), rcond=None)[0]\n"),
                 "os_task_inertia": "def task_inertia(M, J):\n    return np.linalg.inv(J @ np.linalg.solve(M, J.T))\n"
                                    "task_inertia_matrix = task_inertia\n"},
@@ -408,10 +408,20 @@ def _substituted_references():
             exec(compile(ast.Module(body=defs, type_ignores=[]), "<test cell>", "exec"), namespace)  # noqa: S102
             for node in ast.walk(tree):
                 if isinstance(node, ast.Dict):
-                    out += [(lecture, k.value, namespace[v.id]) for k, v in zip(node.keys, node.values)
-                            if isinstance(k, ast.Constant) and isinstance(v, ast.Name)
-                            and callable(namespace.get(v.id))]
+                    out += [(lecture, k.value, value) for k, v in zip(node.keys, node.values)
+                            if isinstance(k, ast.Constant) and callable(value := _named(v, namespace))]
     return out
+
+
+def _named(node, namespace):
+    """What a name or a module attribute (``judge.reference_J``) of a test cell is, or None."""
+    import ast
+
+    if isinstance(node, ast.Name):
+        return namespace.get(node.id)
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        return getattr(namespace.get(node.value.id), node.attr, None)
+    return None
 
 
 def test_every_substituted_reference_takes_keywords_and_defaults():
