@@ -146,6 +146,9 @@ def class_benchmark(args):
           f"serial {serial_wall:.0f} s: speedup {serial_wall / parallel['wall']:.2f}x")
     print(f"grading process: {parent:.3f} s CPU per submission (incl. start-up, Dask's scheduler and "
           f"nbgrader), peak memory {parallel['peak_mib']:.0f} MiB (load average now {os.getloadavg()[0]:.1f})")
+    if n < 100:
+        print(f"(with {n} submissions the grading process's figure is mostly its start-up: its cost per "
+              "submission is --synthetic's marginal figure)")
     print(f"\nprojection for {PROJECTED} submissions of these lectures (mean execution {mean:.1f} s CPU):")
     for cores in CLUSTERS:
         workers_limit, parent_limit = PROJECTED * mean / cores, PROJECTED * parent
