@@ -14,9 +14,10 @@ from PIL import Image
 import tsidedu.viz.server as server_mod
 from tsidedu import demos, viz
 from tsidedu.cli import main
+from tsidedu.contact import SpringWall
 from tsidedu.response import step_response
 from tsidedu.robots import PinRobot, Planar2R
-from tsidedu.sim import SimLog, SpringWall, simulate
+from tsidedu.sim import SimLog, simulate
 from tsidedu.viz import NullViewer, RecordingWindow, Viewer, recording
 
 find_node = server_mod.meshcat_package().servers.tree.find_node

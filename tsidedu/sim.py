@@ -3,8 +3,8 @@
 The controller is digital: ``policy(t, q, v) -> tau`` is sampled once per step and
 held over it (zero-order hold). The plant is integrated with semi-implicit
 (symplectic) Euler, ``v += dt a; q += dt v``, or with classical RK4 on the held torque.
-An optional contact environment (:mod:`tsidedu.contact`: a :class:`SpringWall` or a
-:class:`SpringDisc`) adds the joint torque J^T f of its force on the tip.
+An optional contact environment (:mod:`tsidedu.contact`: a :class:`~tsidedu.contact.SpringWall` or a
+:class:`~tsidedu.contact.SpringDisc`) adds the joint torque J^T f of its force on the tip.
 """
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import as_positive, as_robot, as_vector
-from .contact import Environment, SpringDisc, SpringWall
+from .contact import Environment
 
-__all__ = ["SimLog", "SpringWall", "SpringDisc", "SimulationDiverged", "simulate", "torque_limits"]
+__all__ = ["SimLog", "SimulationDiverged", "simulate", "torque_limits"]
 
 
 class SimulationDiverged(ValueError):
@@ -102,7 +102,8 @@ def simulate(robot, policy, q0, v0, T, dt=1e-3, method="euler", tau_limits=None,
         the commanded torque is clipped to it, the log records the clipped torque.
     disturbance : None, a constant torque vector, or ``d(t, q, v) -> tau`` added to tau.
     environment : a contact environment (:class:`~tsidedu.contact.Environment`: a
-        :class:`SpringWall`, a :class:`SpringDisc`) acting on the tip position ``robot.fk``.
+        :class:`~tsidedu.contact.SpringWall`, a :class:`~tsidedu.contact.SpringDisc`) acting on the
+        tip position ``robot.fk``.
 
     Returns
     -------

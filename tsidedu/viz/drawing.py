@@ -57,12 +57,12 @@ def draw_frame(vis, pose, name, scale):
 
 
 def draw_wall(vis, wall, name, size, reach):
-    """A :class:`tsidedu.sim.SpringWall` (a line for the 2R, a plane for the 6R) as a translucent
+    """A :class:`tsidedu.contact.SpringWall` (a line for the 2R, a plane for the 6R) as a translucent
     slab ``size`` wide and 1 % of the reach thick at ``tsidedu/env/NAME``, its face on the wall."""
     import meshcat.geometry as mg
 
     if not (hasattr(wall, "normal") and hasattr(wall, "point")):
-        raise ValueError(f"wall must be a tsidedu.sim.SpringWall (with normal and point), "
+        raise ValueError(f"wall must be a tsidedu.contact.SpringWall (with normal and point), "
                          f"got {type(wall).__name__}")
     size = as_positive(size, "size")
     n, p = pad3(wall.normal), pad3(wall.point)

@@ -253,7 +253,7 @@ class Viewer:
         self.marks[name] = draw_frame(self.vis, pose, name, scale)
 
     def show_wall(self, wall, name="wall", size=None):
-        """Draw a :class:`tsidedu.sim.SpringWall` (a line for the 2R, a plane for the 6R) as a thin slab."""
+        """Draw a :class:`tsidedu.contact.SpringWall` (a line for the 2R, a plane for the 6R) as a thin slab."""
         reach = self._skeleton.reach
         draw_wall(self.vis, wall, name, 1.5 * reach if size is None else size, reach)
 
