@@ -111,7 +111,7 @@ def test_formgrader_lists_every_lecture_of_the_course(lab, page):
     base, *_ = lab
     names = [row[0].strip() for row in _rows(page, f"{base}/formgrader/manage_assignments")]
     lectures = sorted(p.parent.name for p in REPO.glob("solutions/[0-9][0-9]_*/*.ipynb"))
-    assert sorted(n for n in names if n != "_template") == lectures, names   # the template: a draft, never released
+    assert sorted(names) == lectures, names   # never the template (lecture_template/, outside the source tree)
 
 
 def test_formgrader_sees_the_submitted_class_and_writes_its_gradebook_in_the_course(lab, page):
