@@ -13,8 +13,6 @@ import ast
 import re
 from pathlib import Path
 
-import pytest
-
 import tsidedu
 
 PACKAGE = Path(tsidedu.__file__).resolve().parent
@@ -121,21 +119,12 @@ def test_the_graph_sees_imports_inside_functions():
     assert _resolve("tsidedu.qp.controllers", "control._feedback", 2, PACKAGES) == "tsidedu.control._feedback"
 
 
-#: a cycle inside these packages is reported as an expected failure while its owners remove it
-#: (tsidedu.instructor: execute.run_jobs imports jobs inside the function, jobs imports execute)
-PENDING = ("tsidedu.instructor.",)
-
-
 def test_no_import_cycles():
     graph = import_graph()
     assert "tsidedu.qp.controllers" in graph["tsidedu.qp"]          # the graph is not empty
     found = cycles(graph)
-    ours = [c for c in found if not all(m.startswith(PENDING) for m in c)]
-    assert not ours, "import cycles in tsidedu/ (module -> module it imports, with the line):\n" + \
-        "\n".join(_describe(c, graph) for c in ours)
-    if found:
-        pytest.xfail("import cycles still open in tsidedu.instructor: " +
-                     " | ".join(_describe(c, graph) for c in found))
+    assert not found, "import cycles in tsidedu/ (module -> module it imports, with the line):\n" + \
+        "\n".join(_describe(c, graph) for c in found)
 
 
 def _private(name):
@@ -166,11 +155,6 @@ def private_imports(name, tree, known=MODULES, packages=PACKAGES):
     return sorted(found)
 
 
-#: modules of other owners: what they still break is listed (the test xfails) until they are changed
-OTHER_OWNERS = ("tsidedu.viz", "tsidedu.demos", "tsidedu.instructor", "tsidedu.grading.channel",
-                "tsidedu.grading.exercises", "tsidedu.cli")
-
-
 def test_the_private_name_check_finds_both_forms():
     fake = {"tsidedu.a": "", "tsidedu.b": "from .a import _hidden, public\nfrom . import a\nx = a._secret\n"}
     assert private_imports("tsidedu.b", ast.parse(fake["tsidedu.b"]), fake, ()) == [
@@ -181,10 +165,7 @@ def test_the_private_name_check_finds_both_forms():
 def test_no_private_name_crosses_a_module_boundary():
     found = {name: hits for name, path in MODULES.items()
              if (hits := private_imports(name, ast.parse(path.read_text(encoding="utf-8"))))}
-    ours = {name: hits for name, hits in found.items() if not name.startswith(OTHER_OWNERS)}
-    assert not ours, f"private names imported across modules: {ours}"
-    if found:
-        pytest.xfail(f"private names still imported by other owners' modules: {found}")
+    assert not found, f"private names imported across modules: {found}"
 
 
 # ------------------------------------------------------------------ the vocabulary (docs/conventions.md)
@@ -213,7 +194,4 @@ def test_one_error_sign_and_kd_in_the_package():
     right = {name: hits for name, hits in _lines(RIGHT_SIGN).items() if hits}
     assert "tsidedu.control._feedback" in right                           # the sign the laws share
     found = {name: hits for pattern in (KV, WRONG_SIGN) for name, hits in _lines(pattern).items() if hits}
-    ours = {name: hits for name, hits in found.items() if not name.startswith(OTHER_OWNERS)}
-    assert not ours, f"Kv or an error written actual - reference (docs/conventions.md): {ours}"
-    if found:
-        pytest.xfail(f"still in other owners' modules: {found}")
+    assert not found, f"Kv or an error written actual - reference (docs/conventions.md): {found}"

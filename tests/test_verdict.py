@@ -22,7 +22,7 @@ from nbgrader.utils import determine_grade
 
 from tsidedu.grading import channel
 from tsidedu.instructor import withhold
-from tsidedu.instructor.verdict import free_names
+from tsidedu.instructor.source import free_names
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -397,7 +397,7 @@ class _Kernel:
         except _End:
             raise
         except BaseException as exc:            # the student's code: report any failure as data
-            return {"error": _error(exc)}
+            return {"error": error_data(exc)}
 
     def run(self, r):
         op = r["op"]
@@ -455,7 +455,7 @@ class _Kernel:
         return decode(answer["ok"], self.handle, rebuild=True)
 
 
-def _error(exc):
+def error_data(exc):
     """An exception as data: its type, message, and whether it says 'not implemented'."""
     frames = traceback.extract_tb(exc.__traceback__)
     student = [f for f in frames if not f.filename.endswith(("channel.py",))]

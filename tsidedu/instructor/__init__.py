@@ -2,13 +2,24 @@
 
 - :mod:`~tsidedu.instructor.course` -- the course layout, ``release``, ``validate``, ``run_notebook``;
 - :mod:`~tsidedu.instructor.grade` -- ``grade``: sanitize, execute, record, feedback, export, checks;
-- :mod:`~tsidedu.instructor.execute` -- ``Job``, ``Result``, ``execute_submission``, ``run_jobs``,
-  ``RobustExecute``, ``CapOutput``;
+- :mod:`~tsidedu.instructor.jobs` -- ``run_jobs``: a grading run's jobs, serially, on local workers or Dask;
+- :mod:`~tsidedu.instructor.execute` -- ``Job``, ``Result``, ``execute_submission``, ``RobustExecute``,
+  ``CapOutput``;
+- :mod:`~tsidedu.instructor.runner` -- as root, the job's chain in the unprivileged verdict process;
+- :mod:`~tsidedu.instructor.supervisor` / :mod:`~tsidedu.instructor.supervised` -- the root kernel
+  supervisor (plain bounded commands) and the verdict process's end of it;
+- :mod:`~tsidedu.instructor.verdict` -- test cells judged outside the kernel, worked examples served;
 - :mod:`~tsidedu.instructor.sandbox` -- ``SandboxedKernelManager`` (bubblewrap, hard limits);
+- :mod:`~tsidedu.instructor.withhold` / :mod:`~tsidedu.instructor.answers` -- what a grading kernel lacks,
+  per exercise; :mod:`~tsidedu.instructor.review` -- answers flagged for review;
 - :mod:`~tsidedu.instructor.integrity` -- digests around each submission, grades cross-checked;
+- :mod:`~tsidedu.instructor.record` / :mod:`~tsidedu.instructor.incremental` -- one gradebook session,
+  the digests that make a regrade incremental;
 - :mod:`~tsidedu.instructor.submission_files` -- a submission folder is data: links, FIFOs, devices refused;
 - :mod:`~tsidedu.instructor.sanitize` -- executed notebooks made inert (nh3) before anyone opens them;
 - :mod:`~tsidedu.instructor.feedback` -- feedback pages: exercise titles, hidden tests as outcomes, MathML;
+- :mod:`~tsidedu.instructor.similarity`, :mod:`~tsidedu.instructor.item_report`,
+  :mod:`~tsidedu.instructor.lms`, :mod:`~tsidedu.instructor.draws` -- after grading;
 - :mod:`~tsidedu.instructor.lab` -- ``make lab``: the instructor's JupyterLab, not as root;
 - :mod:`~tsidedu.instructor.edition` -- the student edition and the package kernels import;
 - :mod:`~tsidedu.instructor.samples` -- the generated sample class.

@@ -5,7 +5,7 @@ Hidden test cells draw fresh random inputs at every run (``random_state()``), so
 each solution notebook runs in one kernel, once, and each test cell is judged ``N`` times
 right where it stands, each time with new draws, the way ``tsidedu grade`` judges it
 (:mod:`tsidedu.instructor.verdict`): in a fresh namespace holding only the names the cell
-reads without binding them (:func:`~tsidedu.instructor.verdict.free_names`) -- the values
+reads without binding them (:func:`~tsidedu.instructor.source.free_names`) -- the values
 the lecture's own cells assign rebuilt by that assignment
 (:func:`~tsidedu.instructor.source.instructor_values`), plain data copied, the rest (the
 answers) the notebook's own objects -- executed by the grader's own ``_execute``, the
@@ -319,7 +319,7 @@ def run_draws(path, draws, seed=None):
     from jupyter_client.manager import start_new_kernel
 
     from .execute import is_test
-    from .verdict import free_names
+    from .source import free_names
 
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ValueError(f"draws must be a positive integer, got {draws!r}")

@@ -289,7 +289,7 @@ class SandboxedKernelManager(AsyncKernelManager):
         self._socket_dir = self._ids = self._group = self._supervised = None
         bounded_messages(self.context)            # the control socket's replies, unread, queue here
 
-    def _limits(self):
+    def limits(self):
         return dict(memory=self.memory, processes=self.processes, file_size=self.file_size,
                     cpu_seconds=self.cpu_seconds)
 
@@ -334,10 +334,10 @@ class SandboxedKernelManager(AsyncKernelManager):
             os.chown(self.connection_file, *ids)
             give(cwd, ids)
         if self.sandbox:
-            cmd = sandbox_command(cmd, cwd, [self._socket_dir], self.package or _installed_package(), ids,
-                                  self._limits(), self.tmp_size)
+            cmd = sandbox_command(cmd, cwd, [self._socket_dir], self.package or installed_package(), ids,
+                                  self.limits(), self.tmp_size)
         else:
-            cmd = limits_command(cmd, self._limits())
+            cmd = limits_command(cmd, self.limits())
         if self.cpu_share and self._group is None:
             self._group = cpu_group(f"tsidedu-kernel-{os.getpid()}-{secrets.token_hex(6)}")
         return in_group(cmd, self._group), kw
@@ -395,7 +395,7 @@ def kernel_environment(env, sandbox, package, user, extra):
             **extra}
 
 
-def _installed_package():
+def installed_package():
     """The folder of the installed ``tsidedu`` package (bound read-only when no copy is given)."""
     import tsidedu
 

@@ -183,7 +183,7 @@ class KernelSupervisor:
             kernel.group = sandbox.cpu_group(f"tsidedu-kernel-{os.getpid()}-{name}-{os.urandom(4).hex()}")
         cmd = [sys.executable, "-m", "ipykernel_launcher", "-f", connection, *self.extra_arguments]
         cmd = sandbox.sandbox_command(cmd, self.workdir, [kernel.folder], settings.package or
-                                      sandbox._installed_package(), kernel.ids, settings._limits(),
+                                      sandbox.installed_package(), kernel.ids, settings.limits(),
                                       settings.tmp_size)
         env = sandbox.kernel_environment({**os.environ, "NBGRADER_EXECUTION": "autograde"}, True, settings.package,
                                          settings.user, {REFERENCE_SOCKET: os.path.join(kernel.folder, REFERENCE_NAME)})

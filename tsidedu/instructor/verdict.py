@@ -41,7 +41,6 @@ import io
 import json
 import os
 import select
-import symtable
 import sys
 import tempfile
 import threading
@@ -57,18 +56,20 @@ from tsidedu.grading.channel import (
     REFERENCE_SOCKET,
     ChannelError,
     Handle,
-    _error,
     decode,
     encode,
+    error_data,
     loads,
     recv_frame,
     send_frame,
 )
+from tsidedu.grading.display import not_implemented
 from tsidedu.instructor.execute import RobustExecute
 from tsidedu.instructor.sandbox import bounded_messages
+from tsidedu.instructor.source import free_names
 from tsidedu.instructor.supervised import REFERENCE_NAME
 
-__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "free_names", "is_test_cell", "KernelError",
+__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "is_test_cell", "KernelError",
            "MAX_REQUESTS"]
 
 #: messages of one conversation with the kernel (a test cell, or a worked example's cell)
@@ -86,27 +87,6 @@ def is_test_cell(cell):
     return cell.get("cell_type") == "code" and bool(meta.get("grade")) and not meta.get("solution")
 
 
-def free_names(source):
-    """Global names ``source`` reads but never binds at module level (nor are builtins)."""
-    table = symtable.symtable(source, "<test cell>", "exec")
-    bound, used = set(), set()
-    for sym in table.get_symbols():
-        if sym.is_assigned() or sym.is_imported() or sym.is_namespace():
-            bound.add(sym.get_name())
-        if sym.is_referenced():
-            used.add(sym.get_name())
-    stack = list(table.get_children())
-    while stack:
-        child = stack.pop()
-        stack += child.get_children()
-        for sym in child.get_symbols():
-            if sym.is_global() and not sym.is_declared_global():
-                used.add(sym.get_name())
-            elif sym.is_declared_global() and sym.is_assigned():
-                bound.add(sym.get_name())
-    return sorted(n for n in used - bound if not hasattr(builtins, n))
-
-
 class KernelError(Exception):
     """An exception raised by the student's code in the kernel (its type name and message)."""
 
@@ -115,7 +95,7 @@ def _kernel_exception(error):
     """An exception instance of the kernel's type name, a subclass of the builtin of that name."""
     ename, evalue = str(error.get("ename", "Exception")), str(error.get("evalue", ""))
     if error.get("not_implemented"):
-        return NotImplementedError(evalue)
+        return NotImplementedError(evalue or not_implemented(str(error.get("where", "")).partition(",")[0]))
     base = getattr(builtins, ename, None)
     bases = (KernelError,)
     if isinstance(base, type) and issubclass(base, Exception) and base.__init__ is Exception.__init__:
@@ -315,7 +295,7 @@ class KernelPeer:
                 raise ValueError(f"unknown callback {request['op']!r}")
             return {"ok": self.send(value)}
         except Exception as exc:                  # noqa: BLE001 - goes back to the student's code
-            return {"error": _error(exc)}
+            return {"error": error_data(exc)}
 
     def reference(self, name, arguments):
         """A withheld reference computed here, if this conversation may have it (its name was granted).
@@ -740,16 +720,14 @@ def _instructor_values(lecture, names):
 
 
 def _grantable(lecture, source, grade_id=""):
-    """Dotted names of ``lecture``'s withheld references that the test ``source`` is not graded against
-    (or that its exercise invites, :data:`tsidedu.instructor.withhold.INVITED`)."""
+    """Dotted names of ``lecture``'s withheld references the grader may compute while the test ``source``
+    runs (:func:`tsidedu.instructor.withhold.granted`; none when the lecture has no source)."""
     from tsidedu.instructor import withhold
 
     try:
-        names = withhold.withheld_names(lecture)
+        return withhold.granted(lecture, source, grade_id)
     except (OSError, ValueError):
         return set()
-    invited = set(withhold.INVITED.get(lecture, {}).get(grade_id, ()))
-    return (names - {f"{m}.{n}" for m, n in withhold._cell_references(source)}) | (names & invited)
 
 
 def _execute(source, namespace):
