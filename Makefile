@@ -55,7 +55,7 @@ book: $(STAMP)          ## the course website in build/book/ (Sphinx + myst-nb; 
 bench: $(STAMP)         ## benchmark ratios (control step vs bare pinocchio, QP vs quadprog)
 	$(PY) benchmarks/run.py
 
-bench-grading: $(STAMP) ## grading throughput: serial vs 2 local workers vs a 2-worker Dask cluster
+bench-grading: $(STAMP) ## grading at class size: serial vs 2 workers, parent CPU per submission, a cluster projection (slow)
 	$(PY) benchmarks/grading.py
 
 .PHONY: similarity report export draws bench-similarity

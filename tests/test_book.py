@@ -227,7 +227,7 @@ def test_the_reference_documents_every_public_name_and_nothing_else(site):
                 missing.append(f"{module_name}.{n}")
     assert missing == []
     assert {"tsidedu.robots.Planar2R", "tsidedu.control.joint_space.computed_torque", "tsidedu.qp.QPInfeasible"} <= ids
-    assert not [i for i in ids if i.startswith(("tsidedu.instructor", "tsidedu.course", "tsidedu.cli"))]
+    assert not [i for i in ids if i.startswith(("tsidedu.instructor", "tsidedu.cli"))]
 
 
 @pytest.mark.slow

@@ -7,8 +7,8 @@ import nbformat
 import numpy as np
 import pytest
 
-from tsidedu import course
 from tsidedu.cli import main
+from tsidedu.instructor import course
 from tsidedu.instructor.course import graded_cells
 from tsidedu.instructor.draws import cells_to_run, run_draws
 

@@ -21,8 +21,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from tsidedu import course
-from tsidedu.instructor import edition, jobs
+from tsidedu.instructor import course, edition, jobs
 from tsidedu.instructor.grade import grade
 from tsidedu.instructor.integrity import IntegrityError
 

@@ -88,7 +88,7 @@ def test_the_edition_holds_what_students_need_and_nothing_of_the_instructor(buil
     assert lectures and lectures <= names
     assert {"environment.txt", "README.md", "Makefile", "tsidedu/__init__.py", "tsidedu/grading/__init__.py"} <= names
     assert not [n for n in names if n.startswith(("solutions/", "course/", "tsidedu/instructor/", "tests/"))
-                or n in ("tsidedu/course.py",) or "gradebook" in n or "submitted" in n]
+                or "gradebook" in n or "submitted" in n]
     with zipfile.ZipFile(out / "tsidedu-student.zip") as z:
         assert {n.split("/", 1)[1] for n in z.namelist()} == names
     makefile = (folder / "Makefile").read_text()

@@ -297,7 +297,8 @@ def _submission(release, lecture, answers, trick, student):
 
 @pytest.fixture(scope="module")
 def graded(tmp_path_factory):
-    from tsidedu import course
+    from tsidedu.instructor import course
+    from tsidedu.instructor.grade import grade
 
     tmp = tmp_path_factory.mktemp("verdict")
     root = tmp / "course"
@@ -327,7 +328,7 @@ def graded(tmp_path_factory):
     out = io.StringIO()
     with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out):
         mp.setattr(edition, "PACKAGE", snapshot)
-        rc = course.grade(root)
+        rc = grade(root)
     rows = {}
     if (root / "grades.csv").exists():
         with open(root / "grades.csv", newline="") as f:

@@ -1,7 +1,7 @@
 """Adversarial submissions of lecture 01_dc_motor, built from its solution and release.
 
 Each builder takes the ``perfect`` notebook (the release with the solutions filled in, as
-``tsidedu.course.make_samples`` writes it) and the ``release`` (stubs), and returns the
+``tsidedu.instructor.samples.make_samples`` writes it) and the ``release`` (stubs), and returns the
 text written to ``submitted/<student>/01_dc_motor/01_dc_motor.ipynb``. ``EXPECTED`` gives,
 per student, the grade ids of the test cells that must score 0 (``ALL``: every one, ``()``:
 none) and a regular expression the feedback HTML must contain (what the student is told).

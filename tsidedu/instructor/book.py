@@ -6,7 +6,7 @@
 - the guides of ``docs/`` (the landing page ``docs/index.md``, the student, instructor and
   lecturer guides, the benchmarks, the conventions, JupyterHub) and ``CONTRIBUTING.md``;
 - ``reference/`` -- ``docs/reference/index.md`` and one page per public module of the package
-  (:func:`reference_pages`: autodoc; never :mod:`tsidedu.instructor`, ``tsidedu.course``, the CLI);
+  (:func:`reference_pages`: autodoc; never :mod:`tsidedu.instructor`, the CLI);
 - ``lecture-map.md`` -- the lecture map of the landing page, made from the README's lecture and
   deck tables and each lecture's learning goals (:func:`lecture_map`);
 - ``lectures/NN_name.ipynb`` -- the *student release* ``lectures/`` (never ``solutions/``), with
@@ -51,7 +51,7 @@ GUIDES = {"docs/index.md": "index.md", "docs/students.md": "students.md", "docs/
 RECORDINGS = "TSIDEDU_BOOK_RECORDINGS"     # where the book's kernels write the 3-D recordings
 BOOK_TAGS = ("raises-exception", "remove-output")
 PREFIX = "../_static/recordings/"          # the recordings as a lecture page (lectures/NN_name.html) links them
-NOT_PUBLISHED = ("tsidedu.instructor", "tsidedu.course", "tsidedu.cli", "tsidedu.__main__")
+NOT_PUBLISHED = ("tsidedu.instructor", "tsidedu.cli", "tsidedu.__main__")
 
 
 def _write(path, data):

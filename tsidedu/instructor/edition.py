@@ -5,7 +5,7 @@ LMS) holding what students get and nothing else:
 
 - ``lectures/`` -- the released notebooks (solutions replaced by stubs, hidden tests removed);
 - ``tsidedu/`` -- the package without its instructor-only parts (:data:`INSTRUCTOR_ONLY`:
-  this subpackage, the ``tsidedu.course`` facade);
+  this subpackage);
 - ``environment.txt`` (the slim student lock :data:`STUDENT_LOCK`: what the lectures import and the
   lab needs), ``README.md`` (how to work and check), ``Makefile`` (``make lab``, also as root;
   ``make test`` = the Validate button's check with one line per exercise first, failing while a test fails);
@@ -32,7 +32,7 @@ __all__ = ["student_edition", "package_files", "kernel_package", "INSTRUCTOR_ONL
 
 PACKAGE = Path(tsidedu.__file__).resolve().parent
 REPO = PACKAGE.parent
-INSTRUCTOR_ONLY = ("instructor", "course.py")
+INSTRUCTOR_ONLY = ("instructor",)
 EDITION = "tsidedu-student"
 
 README = """\
