@@ -145,7 +145,7 @@ def test_the_unsafe_mode_is_said_in_the_report(graded, tmp_path):
     assert rc == 0 and "3/3" in out, out
     assert out.rstrip().endswith("UNSAFE: --unsafe-no-sandbox, kernels run with the grader's rights and files "
                                  "in reach")
-    assert re.search(r"^grading 1 submissions .*UNSAFE", out, re.M)
+    assert re.search(r"^grading 1 submission .*UNSAFE", out, re.M)
 
 
 def test_every_failing_exercise_is_listed_with_its_whole_first_line(graded):

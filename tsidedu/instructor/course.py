@@ -219,6 +219,15 @@ def graded_cells(nb):
             for cell in nb.cells if is_test(cell)]
 
 
+def counted(n, noun):
+    """``n`` and ``noun``, plural unless ``n`` is 1 (the run's report lines).
+
+    >>> counted(1, "lecture"), counted(3, "student")
+    ('1 lecture', '3 students')
+    """
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def rel(path):
     """``path`` relative to the current folder when it is below it."""
     try:

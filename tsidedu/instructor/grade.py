@@ -57,6 +57,7 @@ from tqdm import tqdm
 
 from . import incremental
 from .course import (
+    counted,
     execute_preprocessors,
     execution_config,
     first_error,
@@ -132,8 +133,8 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
         w = working_copy(c, Path(tmp).resolve())
         if skipped:
             incremental.carry(c, w)
-        print(f"grading {len(todo)} submissions ({len({s for s, _ in todo})} students, "
-              f"{len({a for _, a in todo})} lectures) from {rel(c.submitted)}; {mode}"
+        print(f"grading {counted(len(todo), 'submission')} ({counted(len({s for s, _ in todo}), 'student')}, "
+              f"{counted(len({a for _, a in todo}), 'lecture')}) from {rel(c.submitted)}; {mode}"
               + (f"; {len(skipped)} unchanged since graded, skipped (--force grades them again)" if skipped else ""))
         try:
             results, failures = _grade(w, todo, refused, kernel_package(), not unsafe_no_sandbox, workers,

@@ -167,7 +167,7 @@ FORMATS = {"canvas": CanvasExportPlugin, "moodle": MoodleExportPlugin, "csv": Wi
 
 def export(course="course", fmt="csv", mapping=None, out=None, key="email", lectures=()):
     """Write the gradebook of ``course`` in the layout ``fmt``; print where and what. Returns 0."""
-    from .course import load, rel
+    from .course import counted, load, rel
     from .scores import read
 
     if fmt not in FORMATS:
@@ -179,8 +179,8 @@ def export(course="course", fmt="csv", mapping=None, out=None, key="email", lect
         plugin.key = key
     dest = plugin.write(t, *read_map(mapping))
     ungraded = sum(1 for e in t.entries.values() if not e.graded)
-    print(f"{fmt}: {rel(dest)} ({len(t.students)} students, {len(t.lectures)} lectures: {', '.join(t.lectures)}; "
-          f"{ungraded} ungraded submission(s) left empty)")
+    print(f"{fmt}: {rel(dest)} ({counted(len(t.students), 'student')}, {counted(len(t.lectures), 'lecture')}: "
+          f"{', '.join(t.lectures)}; {counted(ungraded, 'ungraded submission')} left empty)")
     if plugin.unmapped:
         print(f"not in the map file (exported with the gradebook's identity): {', '.join(plugin.unmapped)}")
     return 0
