@@ -221,12 +221,14 @@ def test_grading_again_gives_the_same_results(graded, tmp_path):
     copy_class(graded.root.parent, tmp, "package")
     for student in {p.name for p in (tmp / "course" / "submitted").iterdir()} - set(RERUN):
         shutil.rmtree(tmp / "course" / "submitted" / student)
-    rc, out = run_grade(tmp / "course", graded.package, lectures=[A])
+    rc, out = run_grade(tmp / "course", graded.package, lectures=[A], force=True)   # unchanged: graded anyway
     assert rc == 0, out
+    assert f"grading {len(RERUN)} submissions" in out, out
     assert "no submissions for" not in out          # 90_probe has submissions: it was not asked for
     with open(tmp / "course" / "grades.csv", newline="") as f:
         again = {r["student_id"]: r["score"] for r in csv.DictReader(f) if r["assignment"] == A}
-    assert again == {s: graded.rows[(s, A)]["score"] for s in RERUN}
+    assert set(RERUN) <= set(again)                 # the others: their first grades, kept in the gradebook
+    assert again == {s: graded.rows[(s, A)]["score"] for s in again}
 
 
 # --- 90_probe: the submission folder is data, one bad submission fails alone, nothing runs in a browser ---

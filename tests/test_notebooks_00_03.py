@@ -111,10 +111,11 @@ def kernel(lecture):
         nb = notebook(lecture)
         ns = {"__name__": "__main__", "display": lambda *a, **k: None}
         setup = next(c for c in nb.cells if c.cell_type == "code")
-        exec(compile(python(setup.source), f"{lecture}:setup", "exec"), ns)
-        for cell in nb.cells:
-            if cell.metadata.get("nbgrader", {}).get("solution"):
-                exec(compile(python(cell.source), f"{lecture}:{grade_id(cell)}", "exec"), ns)
+        with np.printoptions():                  # the setup cell's print options stay in this kernel's cells
+            exec(compile(python(setup.source), f"{lecture}:setup", "exec"), ns)
+            for cell in nb.cells:
+                if cell.metadata.get("nbgrader", {}).get("solution"):
+                    exec(compile(python(cell.source), f"{lecture}:{grade_id(cell)}", "exec"), ns)
         _KERNELS[lecture] = ns
     return _KERNELS[lecture]
 

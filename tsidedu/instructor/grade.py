@@ -145,11 +145,12 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
             print(f"\nINTEGRITY CHECK FAILED: {error}")
             return 2
         _copy_outputs(w, c)
-    _print_table(c, results + kept, mode, missing)
+    _print_table(c, results + kept, missing)
     _print_similarity(c, [a for a in assignments if a not in missing])
     if skipped:
-        print(f"unchanged since graded, skipped: {len(skipped)} submission(s) (their scores above are those "
-              "recorded; --force grades them again)")
+        print(f"unchanged since graded, skipped: {counted(len(skipped), 'submission')} (their scores above are "
+              "those recorded; --force grades them again)")
+    print(mode)
     for why in failures:
         print(f"FAILED: {why}")
     return 1 if failures or not any(r.graded for r in results + kept) else 0
@@ -456,7 +457,7 @@ def _copy_outputs(w, c):
             shutil.copy2(w.root / name, c.root / name)
 
 
-def _print_table(c, results, mode, missing):
+def _print_table(c, results, missing):
     """Scores per student and lecture ("not graded" where not), why points were lost, lectures with none."""
     by_key = {(r.student, r.assignment): r for r in results}
     students = sorted({r.student for r in results})
@@ -482,7 +483,6 @@ def _print_table(c, results, mode, missing):
     print(f"\ngrades: {rel(c.root / 'grades.csv')} (status column: graded / not graded: reason); feedback: "
           f"{len(html)} HTML files in {rel(c.feedback)}/<student>/<assignment>/; autograded notebooks: "
           f"{rel(c.autograded)}/; log of the grading tools: {rel(c.root / LOG)}")
-    print(mode)
 
 
 def _why_lost(r):
