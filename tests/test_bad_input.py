@@ -995,3 +995,20 @@ def test_pinrobot_wrong_sizes_never_abort_the_interpreter():
     out = subprocess.run([sys.executable, "-c", _PIN_SCRIPT], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, f"exit code {out.returncode}\n{out.stdout}\n{out.stderr[-3000:]}"
     assert "survived" in out.stdout
+
+
+def test_substituted_names_what_it_expects():
+    """The judges' substitution of reused answers (not in grading's cell API, so not in the table)."""
+    from tsidedu.grading.checks import substituted
+
+    def answer(x):
+        return x
+
+    for bad, what in (({"helper": 3.0}, "substitute must map helper names"), ("helper", "substitute must map"),
+                      ({"not a name": abs}, "substitute must map")):
+        with pytest.raises(ValueError, match=what):
+            substituted(answer, bad)
+    with pytest.raises(ValueError, match="calls must map each substituted helper name to a list"):
+        substituted(answer, {"helper": abs}, {"helper": None})
+    with pytest.raises(ValueError, match="a function defined in the notebook"), substituted(3.0, {"helper": abs}):
+        pass

@@ -64,7 +64,7 @@ def check_function(student_fn, reference_fn, inputs, *, names=None, rtol=1e-6, a
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             expected = reference_fn(*_copied(values))
-            with _substituted(student_fn, substitute, calls):
+            with substituted(student_fn, substitute, calls):
                 got = _call_student(student_fn, _copied(values), where)
         try:
             compare(got, expected, rtol, atol, units, label, where)
@@ -126,11 +126,38 @@ class _Recorder:
         return self.fn(*args, **kwargs)
 
 
-class _substituted:
-    """While the answer runs, its globals ``substitute`` are the reference helpers (then restored)."""
+class substituted:
+    """While the answer ``student_fn`` runs inside the ``with`` block, the notebook's globals named in
+    ``substitute`` are the reference helpers; on leaving they are the notebook's own again.
 
-    def __init__(self, student_fn, substitute, calls):
-        self.student_fn, self.substitute, self.calls = student_fn, substitute, calls
+    Grades an answer that reuses an earlier exercise without the cascade of a wrong earlier
+    answer (:func:`check_function` does it with ``substitute=``; a judge that calls the answer
+    itself uses this). ``student_fn``: a function defined in the notebook, or the grader's proxy of
+    one; ``substitute``: ``{"helper_name": reference_helper}``; ``calls``: ``{"helper_name": list}``
+    that records the arguments of each call of a helper (first 20), None to record nothing.
+
+    >>> def double(x):
+    ...     return 2 * x
+    >>> def answer(x):
+    ...     return double(x) + 1
+    >>> with substituted(answer, {"double": lambda x: 3 * x}):
+    ...     answer(1.0)
+    4.0
+    >>> answer(1.0)
+    3.0
+    >>> substituted(answer, {"double": 3})
+    Traceback (most recent call last):
+    ...
+    ValueError: substitute must map helper names to reference callables, got {'double': 3}
+    """
+
+    def __init__(self, student_fn, substitute, calls=None):
+        self.student_fn, self.substitute = student_fn, _substitutions(substitute)
+        if calls is None:
+            calls = {name: [] for name in self.substitute}
+        if not (isinstance(calls, dict) and all(isinstance(calls.get(name), list) for name in self.substitute)):
+            raise ValueError(f"calls must map each substituted helper name to a list (or be None), got {calls!r}")
+        self.calls = calls
 
     def __enter__(self):
         if not self.substitute:

@@ -8,7 +8,7 @@ import math
 import control
 import numpy as np
 
-from tsidedu.grading.checks import check_value
+from tsidedu.grading.checks import check_value, substituted
 from tsidedu.response import pd_gains, settling_time, step_metrics, step_response, zeta_from_overshoot
 from tsidedu.trajectory import cubic
 
@@ -96,6 +96,21 @@ def check_pd_design(gains, Mp, ts, Vmax, J, K, F):
     if info["SettlingTime"] > 1.005 * ts:
         raise AssertionError(f"the step response settles (2 %) at {info['SettlingTime']:.4g} s, the specification "
                              f"asks {ts:.4g} s: {said} {where}")
+
+
+#: exercises 2 and 3, which pd_design may reuse: exercise 4 is graded with the reference ones in their place
+PD_DESIGN_REUSES = {"zeta_from_overshoot": zeta_from_overshoot, "settling_time": settling_time}
+
+
+def check_pd_design_answer(pd_design, Mp, ts, J, K, F):
+    """Exercise 4 on one specification, within the budget Vmax of :func:`voltage_budget`: the gains of ``pd_design``,
+    run with the reference exercises 2 and 3 in place of the notebook's, pass :func:`check_pd_design`; then
+    :func:`note_own_helpers`."""
+    Vmax = voltage_budget(Mp, ts, J, K)
+    with substituted(pd_design, PD_DESIGN_REUSES):
+        gains = pd_design(Mp, ts, Vmax, J, K, F)
+    check_pd_design(gains, Mp, ts, Vmax, J, K, F)
+    note_own_helpers(pd_design, Mp, ts, Vmax, J, K, F)
 
 
 def note_own_helpers(pd_design, Mp, ts, Vmax, J, K, F):

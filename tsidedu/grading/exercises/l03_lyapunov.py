@@ -9,8 +9,8 @@ from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import brentq
 
 from tsidedu.control import pd_gravity
-from tsidedu.grading.checks import check_function, check_threshold, check_value
-from tsidedu.lyapunov import pd_lyapunov, pendulum_energy
+from tsidedu.grading.checks import check_function, check_threshold, check_value, substituted
+from tsidedu.lyapunov import pd_equilibrium, pd_lyapunov, pendulum_energy
 from tsidedu.sim import simulate
 from tsidedu.trajectory import quintic
 
@@ -70,6 +70,14 @@ def check_rest_gain(k, rest_point, robot, q_ref, eps, rtol=1e-6, waste=0.25):
                                           f"than eps {where} (the smallest k that meets eps is {k_min:.5g} N·m/rad)")
     assert k <= (1 + waste) * k_min, (f"k = {k:.5g} N·m/rad meets eps but is more than {waste:.0%} above the smallest "
                                       f"gain that does, {k_min:.5g} N·m/rad {where}")
+
+
+def check_rest_gain_answer(kp_for_rest_error, robot, q_ref, eps):
+    """Exercise 6 on one arm: the gain of ``kp_for_rest_error``, run with the reference ``pd_equilibrium`` in place of
+    the notebook's ``pd_rest_point`` (exercise 5), passes :func:`check_rest_gain` (relative 1e-6, 25 % waste)."""
+    with substituted(kp_for_rest_error, {"pd_rest_point": pd_equilibrium}):
+        k = kp_for_rest_error(robot, q_ref.copy(), eps)
+    check_rest_gain(k, pd_equilibrium, robot, q_ref, eps, rtol=1e-6, waste=0.25)
 
 
 def pendulum_rest_points(Kp, m, l, g, theta_d):
