@@ -794,3 +794,63 @@ def test_each_limit_kind_admits_exactly_its_inequality(kind, rng):
         outcomes.append(inside)
     assert len(outcomes) > 250 and 0 < sum(outcomes) < len(outcomes)      # both sides of the bounds met
     assert prog.m == 2 * n and prog.kinds() == [name]
+
+
+# -- quadprog's routine on preallocated arrays (tsidedu._quadprog.Workspace) -----------------------------------
+def _random_program(rng, n, m, meq, factorized):
+    """A strictly convex program in quadprog's form; G passed as R^-1 (G = R^T R) if ``factorized``."""
+    R = np.triu(rng.normal(size=(n, n))) + np.diag(rng.uniform(1.0, 2.0, n))
+    G = R.T @ R
+    CT, b = rng.normal(size=(m, n)), rng.normal(size=m) - 1.0
+    return (np.linalg.inv(R) if factorized else G), G, rng.normal(size=n), CT, b
+
+
+@pytest.mark.parametrize("routine", ["ctypes", "wrapper"])
+def test_workspace_is_quadprog_to_the_bit_and_meets_the_kkt_conditions(routine, rng, monkeypatch):
+    """Workspace.solve returns what quadprog.solve_qp returns on the same program (x, f, multipliers,
+    active set, iterations, the same errors), through the C routine and through the wrapper it
+    falls back to; and x meets the KKT conditions of the program (checked here with numpy)."""
+    from tsidedu import _quadprog
+
+    if routine == "wrapper":
+        monkeypatch.setattr(_quadprog, "_QPGEN2", None)
+    assert (_quadprog._QPGEN2 is None) == (routine == "wrapper")
+    solved = failed = 0
+    for _ in range(300):
+        n, m = int(rng.integers(1, 8)), int(rng.integers(0, 14))
+        meq, factorized = int(rng.integers(0, min(m, n) + 1)), bool(rng.integers(2))
+        G_arg, G, a, CT, b = _random_program(rng, n, m, meq, factorized)
+        CT_ws, b_ws = np.zeros((m, n)), np.zeros(m)
+        ws = _quadprog.Workspace(n, CT_ws.T if m else None, b_ws, meq, factorized)
+        CT_ws[...], b_ws[...] = CT, b                        # refilled in place after construction
+        C, bq = (CT.T, b) if m else (None, None)
+        try:
+            x_ref, f_ref, _, iters_ref, lam_ref, iact_ref = quadprog.solve_qp(G_arg, a, C, bq, meq, factorized)
+        except ValueError as exc:
+            with pytest.raises(ValueError, match=str(exc)):
+                ws.solve(G_arg, a)
+            failed += 1
+            continue
+        x = ws.solve(G_arg, a)
+        np.testing.assert_array_equal(x, x_ref)
+        assert ws.f == f_ref
+        np.testing.assert_array_equal(ws.iters, iters_ref)
+        np.testing.assert_array_equal(ws.lagr[:m], lam_ref[:m])
+        np.testing.assert_array_equal(ws.iact[: ws.nact], iact_ref)
+        lam, slack = ws.lagr[:m], CT @ x - b
+        np.testing.assert_allclose(G @ x - a - CT.T @ lam, 0.0, atol=1e-8)
+        np.testing.assert_allclose(slack[:meq], 0.0, atol=1e-8)
+        assert np.all(slack[meq:] >= -1e-8) and np.all(lam[meq:] >= -1e-10)
+        np.testing.assert_allclose(lam[meq:] * slack[meq:], 0.0, atol=1e-8)
+        solved += 1
+    assert solved > 150 and failed > 5          # both outcomes met
+
+
+def test_workspace_takes_only_the_layout_its_routine_reads():
+    from tsidedu._quadprog import Workspace
+
+    CT = np.zeros((4, 3))
+    with pytest.raises(ValueError, match="column-major"):
+        Workspace(3, CT, np.zeros(3), 0, False)             # C-ordered 3 x 4: not C^T's transpose view
+    with pytest.raises(ValueError, match="float64"):
+        Workspace(3, CT.T, np.zeros(4, dtype=np.float32), 0, False)

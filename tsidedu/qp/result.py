@@ -32,10 +32,10 @@ class IDQPResult:
     __slots__ = ("status", "tau", "dv", "_program", "_iact", "_iters", "_qp", "_f", "_offset",
                  "_active", "_cost", "_kkt", "__weakref__")
 
-    def __init__(self, status, program, tau=None, dv=None, iters=None, iact=None, qp=None, f=None,
+    def __init__(self, status, program, tau=None, dv=None, iters=0, iact=None, qp=None, f=None,
                  offset=None):
         self.status, self.tau, self.dv, self._program = status, tau, dv, program
-        self._iters, self._iact = iters, iact       # quadprog's counts; active columns, 1-based
+        self._iters, self._iact = iters, iact       # quadprog's iterations; active columns, 1-based
         self._qp = qp                               # (G, g, C^T, b, lambda) as solved, or None
         self._f, self._offset = f, offset           # cost = 2 f + offset (f None: from G, g; offset None: g.g)
         self._active = self._cost = self._kkt = None
@@ -52,7 +52,7 @@ class IDQPResult:
 
     @property
     def iterations(self):
-        return 0 if self._iters is None else int(self._iters[0])
+        return self._iters
 
     @property
     def active(self):

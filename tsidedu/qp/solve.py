@@ -5,10 +5,11 @@ TSID (MEE5114 Lecture 12, eq. (8), "SID" form):        min w_t ||J a + J'v - xdd
                                                         G = w_t J^T J + w_p I,  g = w_t J^T (xdd - J'v) + w_p a_post
 
 both subject to the limits of :class:`tsidedu.qp.program.Program`.  A solver keeps G, g,
-C and b and refills them per call; the controllers of :mod:`tsidedu.qp.controllers` reuse
-one, :func:`id_qp`/:func:`tsid_qp` build one per call.  Every call takes the fast path
-first (no checks); a shape, type or NaN problem makes it fail and the checked path name
-the argument.
+C and b, refills them per call and hands them to quadprog's routine through a
+:class:`tsidedu._quadprog.Workspace` (no per-call copies); the controllers of
+:mod:`tsidedu.qp.controllers` reuse one, :func:`id_qp`/:func:`tsid_qp` build one per call.
+Every call takes the fast path first (no checks); a shape, type or NaN problem makes it
+fail and the checked path name the argument.
 """
 from __future__ import annotations
 
@@ -16,10 +17,9 @@ import weakref
 from math import isfinite
 
 import numpy as np
-from quadprog import solve_qp as _quadprog_solve
 
 from .._checks import as_inertia, as_matrix, as_positive, as_vector
-from .._quadprog import RELAX, Inconsistent, NotPositiveDefinite, QPInfeasible, solve_qp
+from .._quadprog import RELAX, Inconsistent, NotPositiveDefinite, QPInfeasible, Workspace, solve_qp
 from .limits import limits
 from .program import Program
 from .result import IDQPResult
@@ -62,6 +62,7 @@ class Solver:
         self.G = np.eye(n)
         prog = self.program
         self._qp_args = (prog.qp_C, prog.qp_b, prog.meq, self.factorized)    # quadprog's arguments after G, g
+        self._workspace = Workspace(n, prog.qp_C, prog.qp_b, prog.meq, self.factorized)
         self._b_finite = prog.b if prog.needs_v else None                   # b holds v, q: checked finite too
 
     def _release(self, v, q):
@@ -89,12 +90,14 @@ class Solver:
             if self._test_in:
                 self._test_in -= 1
             elif prog.admits(g):
-                x, f, iters, lam, iact = g, None, None, prog.lam0, None
+                x, f, iters, lam, iact = g, None, 0, prog.lam0, None
             else:
                 self._test_in = SHORTCUT_EVERY - 1
         if x is None:
+            ws = self._workspace
             try:
-                x, f, _, iters, lam, iact = _quadprog_solve(G, g, *self._qp_args)
+                x = ws.solve(G, g).copy()
+                f, iters, lam, iact = ws.f, int(ws.iters[0]), ws.lagr.copy(), ws.iact[: ws.nact].copy()
             except ValueError:
                 sol = self._relaxed(G, g)
                 if sol is None:
@@ -117,7 +120,7 @@ class Solver:
             x, f, _, iters, lam, iact = solve_qp(G, g, *self._qp_args)
         except (Inconsistent, NotPositiveDefinite) as exc:
             return self._failure(exc, G, g)
-        return x, f, iters, lam, iact
+        return x, f, int(iters[0]), lam, iact
 
     def _failure(self, exc, G, g):
         if not (self.program.finite() and np.isfinite(G).all() and np.isfinite(g).all()):
@@ -185,19 +188,19 @@ class IDSolver(Solver):
         reported inconsistency, a bad dtype) and :class:`NotFinite` go to the caller, whose checked
         path re-solves the step through :meth:`solve` (the relaxed re-check, or the argument named).
         """
-        prog, G, (C, b, meq, factorized), b_finite = self.program, self.G, self._qp_args, self._b_finite
+        prog, G, b_finite, solve = self.program, self.G, self._b_finite, self._workspace.solve
         update, admits = prog.update, prog.admits
 
         def step(M, h, a_des, v=None, q=None):
             update(M, h, v, q)
             if self._test_in:
                 self._test_in -= 1
-                x = _quadprog_solve(G, a_des, C, b, meq, factorized)[0]
+                x = solve(G, a_des)
             elif admits(a_des):
                 x = a_des
             else:
                 self._test_in = SHORTCUT_EVERY - 1
-                x = _quadprog_solve(G, a_des, C, b, meq, factorized)[0]
+                x = solve(G, a_des)
             tau = M.dot(x)
             tau += h
             if not (isfinite(tau.dot(tau)) and (b_finite is None or isfinite(b_finite.dot(b_finite)))):
