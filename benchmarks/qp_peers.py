@@ -8,8 +8,11 @@ in the form its Python API takes, built before the clock starts, so that a row t
 solver call alone:
 
 * quadprog (Goldfarb-Idnani dual active set, C): one-sided columns C = [M; -M]^T,
-  b = [lo; -hi], G = I passed as its own Cholesky factor (``factorized=True``), exactly
-  the call IDQPController makes;
+  b = [lo; -hi], G = I passed as its own Cholesky factor (``factorized=True``), the call a
+  user of quadprog's Python API makes;
+* quadprog's routine alone (``qpgen2_``, which ``solve_qp`` wraps) on arrays allocated once,
+  through :class:`tsidedu._quadprog.Workspace`, as IDQPController calls it: the same
+  numbers without the wrapper's per-call copies;
 * daqp (dual active set, C; https://github.com/darnstrom/daqp): two-sided rows
   ``blower <= M a <= bupper``, ``daqp.solve(H, f, A, bupper, blower, sense)``;
 * proxsuite (ProxQP, proximal augmented Lagrangian, C++): a ``proxqp.dense.QP`` built once,
@@ -28,10 +31,18 @@ from importlib.metadata import PackageNotFoundError, version
 import numpy as np
 import quadprog
 
+from tsidedu._quadprog import Workspace
+
 
 def _quadprog(M, lo, hi):
     G, C, b = np.eye(M.shape[0]), np.vstack([M, -M]).T.copy(order="F"), np.concatenate([lo, -hi])
     return lambda a: quadprog.solve_qp(G, a, C, b, 0, True)[0]
+
+
+def _routine(M, lo, hi):
+    CT, G = np.vstack([M, -M]), np.eye(M.shape[0])
+    ws = Workspace(M.shape[0], CT.T, np.concatenate([lo, -hi]), 0, True)
+    return lambda a: ws.solve(G, a)
 
 
 def _daqp(M, lo, hi):
@@ -63,7 +74,8 @@ def _proxsuite():
 
 def solvers():
     """[(name, version or None if not installed, build(M, lo, hi) -> (a_des -> a))], quadprog first."""
-    out = [("quadprog.solve_qp", version("quadprog"), _quadprog)]
+    out = [("quadprog.solve_qp", version("quadprog"), _quadprog),
+           ("quadprog qpgen2_ (Workspace)", version("quadprog"), _routine)]
     for name, dist, build in (("daqp.solve", "daqp", lambda: _daqp),
                               ("proxsuite proxqp.dense.QP", "proxsuite", _proxsuite)):
         try:

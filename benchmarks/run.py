@@ -5,14 +5,18 @@
 (1) UR5 computed torque (control.ComputedTorqueController) inside tsidedu.sim.simulate,
     per step, vs the bare pin.rnea + pin.aba calls in a Python loop      target <= 2.5x
 (2) IDQPController.solve with active torque limits vs quadprog.solve_qp alone on the
-    same arrays, called as the controller calls it (G, a_des, C, b, meq, factorized),
-    per call                                                             target <= 1.3x
+    same arrays, the call a user of quadprog's Python API makes for this program (G = I
+    as its own Cholesky factor, a_des, C, b, meq, factorized=True), per call
+                                                                         target <= 1.3x
+    and, without a target, vs quadprog's routine alone on those arrays (qpgen2_, which
+    solve_qp wraps, through tsidedu._quadprog.Workspace: what the controller calls)
 (3) the ID-QP-controlled simulation loop vs the computed-torque loop    target <= 2.3x
-    (quadprog's own floor: computed torque plus the bare quadprog calls, about 1.93x)
+    (the floor with solve_qp: computed torque plus the bare solve_qp calls, about 1.93x;
+    with the routine alone it is printed after the table)
 
-(2) and (3) are also measured for the qp package as it was at commit BEFORE (loaded from
-git as a package of this run): an in-process A/B, old and new controller taking turns in
-one process, so that machine load hits both alike.
+(2) and (3) are also measured for the qp package as it was at commit --before (default
+BEFORE; loaded from git as a package of this run): an in-process A/B, old and new
+controller taking turns in one process, so that machine load hits both alike.
 
 Each timing is the median of several repeats of this process's CPU time
 (time.process_time: the time other processes hold the cores does not count, their
@@ -45,6 +49,7 @@ import pinocchio as pin
 import qp_peers
 import quadprog
 
+from tsidedu._quadprog import Workspace
 from tsidedu.control import ComputedTorqueController
 from tsidedu.qp import IDQPController
 from tsidedu.robots import PinRobot
@@ -55,8 +60,8 @@ DT, KP, KD, TF = 1e-3, 400.0, 40.0, 1.0
 ROOT = Path(__file__).resolve().parents[1]
 
 
-#: the qp package before the per-step overhead cut (flat policy step, sampled a_des, fewer numpy calls)
-BEFORE = "0f16413"
+#: the qp package before it called quadprog's routine on preallocated arrays (tsidedu._quadprog.Workspace)
+BEFORE = "c2b6faa"
 #: its modules in import order (each imports only those before it)
 BEFORE_MODULES = ("limits", "result", "program", "solve", "controllers")
 
@@ -151,7 +156,8 @@ def qp_problems(robot, count, rng):
 
 
 def bench_qp(robot, repeats, count, rng, before):
-    """(2): IDQPController.solve vs quadprog.solve_qp on the arrays the controller built (and the old one)."""
+    """(2): IDQPController.solve vs quadprog.solve_qp and vs quadprog's routine alone on the arrays the
+    controller built (and the old controller)."""
     ctrl = IDQPController(robot, -robot.tau_max, robot.tau_max)
     meq = ctrl._solver.program.meq
     problems = qp_problems(robot, count, rng)
@@ -160,7 +166,7 @@ def bench_qp(robot, repeats, count, rng, before):
         res = ctrl.solve(M, h, a)
         active += any(res.active[name].any() for name in ("tau_min", "tau_max"))
         needed += res.iterations > 0
-        arrays.append((ctrl.G, a, ctrl.C.copy(), ctrl.b.copy()))
+        arrays.append((ctrl.G, a, ctrl.C.copy(order="F"), ctrl.b.copy()))   # the layout the controller has
 
     def controller(c):
         def run():
@@ -171,12 +177,17 @@ def bench_qp(robot, repeats, count, rng, before):
     def bare():
         for G, a, C, b in arrays:
             quadprog.solve_qp(G, a, C, b, meq, True)
-    runs = [timed(controller(ctrl), count), timed(bare, count)]
+    spaces = [(Workspace(6, C, b, meq, True), G, a) for G, a, C, b in arrays]
+
+    def routine():
+        for ws, G, a in spaces:
+            ws.solve(G, a)
+    runs = [timed(controller(ctrl), count), timed(bare, count), timed(routine, count)]
     if before is not None:
         runs.append(timed(controller(before.IDQPController(robot, -robot.tau_max, robot.tau_max)), count))
     times = alternate(*runs, repeats=repeats) + [None]
     peers = [(M, -robot.tau_max - h, robot.tau_max - h, a) for M, h, a in problems]
-    return times[0], times[1], times[2], active / count, needed / count, peers
+    return times[:4], active / count, needed / count, peers
 
 
 def qp_limits(robot, ref, ct_policy, q0):
@@ -235,35 +246,39 @@ def print_peers(title, problems, repeats):
     base = rows[0][2]
     for name, ver, us, dev in rows:
         if us is None:
-            print(f"  {name:<30} not installed")
+            print(f"  {name:<36} not installed")
         else:
-            print(f"  {name + ' ' + ver:<30} {us:8.2f} us  {us / base:5.2f}x quadprog  "
+            print(f"  {name + ' ' + ver:<36} {us:8.2f} us  {us / base:5.2f}x quadprog  "
                   f"max |a - a_quadprog| {dev:.1e}")
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="few repeats, short runs (for tests)")
+    parser.add_argument("--before", default=BEFORE, help=f"git revision of the old qp package (default {BEFORE})")
     args = parser.parse_args(argv)
     repeats, T, count = (3, 0.2, 50) if args.quick else (15, TF, 400)
     rng = np.random.default_rng(5114)
     robot, q0, ref = setup()
 
-    before = before_qp()
+    before = before_qp(args.before)
     t_sim, t_bare, ct_policy = bench_ct_sim(robot, q0, ref, T, repeats)
-    t_ctrl, t_qp, t_ctrl_before, active, needed, problems2 = bench_qp(robot, repeats, count, rng, before)
+    (t_ctrl, t_qp, t_routine, t_ctrl_before), active, needed, problems2 = bench_qp(robot, repeats, count, rng,
+                                                                                  before)
     (t_qpsim, t_ctsim, t_before_sim, t_daqpsim), share, needed3, problems3 = bench_qp_sim(
         robot, q0, ref, T, repeats, ct_policy, before)
     rows = [
         ("(1) UR5 computed torque + simulate, per step", t_sim, "bare pin.rnea + pin.aba loop", t_bare, 2.5, ""),
         ("(2) IDQPController.solve, active torque limits", t_ctrl, "quadprog.solve_qp, same arrays", t_qp, 1.3,
          f"limits active in {active:.0%} of the problems, quadprog needed in {needed:.0%}"),
+        ("    the same calls", t_ctrl, "quadprog's routine alone, same", t_routine, None,
+         "qpgen2_ on preallocated arrays (tsidedu._quadprog.Workspace)"),
         ("(3) ID-QP policy + simulate, per step", t_qpsim, "computed torque + simulate", t_ctsim, 2.3,
          f"limits active in {share:.0%} of the steps, quadprog needed in {needed3:.0%}"),
     ]
     if before is not None:
-        label = f"    the qp package at {BEFORE} (in-process A/B)"
-        rows.insert(2, (label, t_ctrl_before, "quadprog.solve_qp, same arrays", t_qp, 1.3, "loaded from git"))
+        label = f"    the qp package at {args.before} (in-process A/B)"
+        rows.insert(3, (label, t_ctrl_before, "quadprog.solve_qp, same arrays", t_qp, 1.3, "loaded from git"))
         rows.append((label, t_before_sim, "computed torque + simulate", t_ctsim, 2.3, "loaded from git"))
     if t_daqpsim is not None:
         rows.append(("    the same loop, daqp instead of quadprog", t_daqpsim, "computed torque + simulate",
@@ -278,9 +293,11 @@ def main(argv=None):
     print("  ".join(h.ljust(w) for h, w in zip(head, widths)))
     for name, t, base, tb, target, note in rows:
         ratio = t / tb
-        cells = (name, f"{t:.2f}", base, f"{tb:.2f}", f"{ratio:.2f}x", f"<={target}x",
-                 "yes" if ratio <= target else "no")
+        cells = (name, f"{t:.2f}", base, f"{tb:.2f}", f"{ratio:.2f}x", "-" if target is None else f"<={target}x",
+                 "-" if target is None else "yes" if ratio <= target else "no")
         print("  ".join(c.ljust(w) for c, w in zip(cells, widths)) + (f"  {note}" if note else ""))
+    print(f"\nfloor of (3): computed torque plus quadprog's routine alone per step, "
+          f"{(t_ctsim + t_routine) / t_ctsim:.2f}x (with quadprog.solve_qp: {(t_ctsim + t_qp) / t_ctsim:.2f}x)")
     print("\nbreakdown of (1), microseconds per step")
     for name, t in breakdown(robot, q0, ref, T, repeats, ct_policy):
         print(f"  {name:<64} {t:8.2f}")
