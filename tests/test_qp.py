@@ -833,10 +833,10 @@ def test_workspace_is_quadprog_to_the_bit_and_meets_the_kkt_conditions(routine, 
             continue
         x = ws.solve(G_arg, a)
         np.testing.assert_array_equal(x, x_ref)
-        assert ws.f == f_ref
+        assert ws.obj[0] == f_ref
         np.testing.assert_array_equal(ws.iters, iters_ref)
         np.testing.assert_array_equal(ws.lagr[:m], lam_ref[:m])
-        np.testing.assert_array_equal(ws.iact[: ws.nact], iact_ref)
+        np.testing.assert_array_equal(ws.iact[: ws.nact[0]], iact_ref)
         lam, slack = ws.lagr[:m], CT @ x - b
         np.testing.assert_allclose(G @ x - a - CT.T @ lam, 0.0, atol=1e-8)
         np.testing.assert_allclose(slack[:meq], 0.0, atol=1e-8)

@@ -91,9 +91,7 @@ def _routine():
     if (major, minor) != ("0", "1") or not patch.isdigit() or not 12 <= int(patch) <= 14:
         return None
     routine = ctypes.CDLL(quadprog.__file__).qpgen2_
-    p, i = ctypes.c_void_p, ctypes.c_int
-    routine.argtypes = [p, p, i, p, p, p, p, p, i, i, p, p, p, p, i]
-    routine.restype = i
+    routine.restype = ctypes.c_int          # the arguments go as ctypes objects built once (Workspace)
     return routine
 
 
@@ -105,10 +103,10 @@ class Workspace:
     the caller's arrays, refilled in place between calls; m = 0 gets quadprog's own stand-in
     constraint 0 >= -1.
 
-    :meth:`solve` returns quadprog's ``x`` and leaves f, the multipliers and the active set in
-    :attr:`f`, :attr:`lagr`, :attr:`iact` and :attr:`nact` (all overwritten by the next call).
-    Without a quadprog routine :func:`_routine` knows, it calls ``quadprog.solve_qp`` (the
-    same numbers, at the wrapper's cost).
+    :meth:`solve` returns quadprog's ``x`` and leaves the routine's other outputs in ``obj[0]``
+    (f), ``lagr`` (the multipliers), ``iact[:nact[0]]`` (the active columns, 1-based) and
+    ``iters``; the next call overwrites them all.  Without a quadprog routine :func:`_routine`
+    knows, it calls ``quadprog.solve_qp`` (the same numbers, at the wrapper's cost).
     """
 
     def __init__(self, n, C, b, meq, factorized):
@@ -119,20 +117,12 @@ class Workspace:
         m, r = C.shape[1], min(n, C.shape[1])
         self.C, self.b, self.meq, self.factorized = C, b, meq, factorized
         self.G, self.a = np.zeros((n, n), order="F"), np.zeros(n)      # both overwritten by the routine
-        self.x, self.lagr, self._obj = np.zeros(n), np.zeros(m), np.zeros(1)
-        self.iact, self._nact, self.iters = np.zeros(m, np.intc), np.zeros(1, np.intc), np.zeros(2, np.intc)
+        self.x, self.lagr, self.obj = np.zeros(n), np.zeros(m), np.zeros(1)
+        self.iact, self.nact, self.iters = np.zeros(m, np.intc), np.zeros(1, np.intc), np.zeros(2, np.intc)
         self._work = work = np.zeros(2 * n + 2 * m + r * (r + 5) // 2)
-        self._args = tuple(x.ctypes.data if isinstance(x, np.ndarray) else x for x in (
-            self.G, self.a, n, self.x, self.lagr, self._obj, C, b, m, meq, self.iact, self._nact, self.iters,
+        self._args = tuple(ctypes.c_void_p(x.ctypes.data) if isinstance(x, np.ndarray) else ctypes.c_int(x) for x in (
+            self.G, self.a, n, self.x, self.lagr, self.obj, C, b, m, meq, self.iact, self.nact, self.iters,
             work, int(bool(factorized))))
-
-    @property
-    def f(self):
-        return float(self._obj[0])
-
-    @property
-    def nact(self):
-        return int(self._nact[0])
 
     def solve(self, G, a):
         """x of min 1/2 x^T G x - a^T x s.t. C^T x (=, >=) b (G as R^-1 if ``factorized``); raises
@@ -141,8 +131,8 @@ class Workspace:
         self.a[...] = a
         if _QPGEN2 is None:
             x, f, _, iters, lagr, iact = quadprog.solve_qp(self.G, self.a, self.C, self.b, self.meq, self.factorized)
-            self.x[...], self._obj[0], self.iters[...], self.lagr[...] = x, f, iters, lagr
-            self.iact[: iact.size], self._nact[0] = iact, iact.size
+            self.x[...], self.obj[0], self.iters[...], self.lagr[...] = x, f, iters, lagr
+            self.iact[: iact.size], self.nact[0] = iact, iact.size
             return self.x
         result = _QPGEN2(*self._args)
         if result == 1:

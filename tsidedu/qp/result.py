@@ -49,10 +49,12 @@ class IDQPResult:
         """Keep copies of the arrays a controller is about to overwrite (called by it)."""
         if self._qp is not None and (self._kkt is None or self._cost is None):
             self._qp = tuple(a.copy() for a in self._qp)
+        if self._iact is not None and self._active is None:
+            self._iact = self._iact.copy()
 
     @property
     def iterations(self):
-        return self._iters
+        return int(self._iters)
 
     @property
     def active(self):

@@ -66,7 +66,8 @@ class Solver:
         self._b_finite = prog.b if prog.needs_v else None                   # b holds v, q: checked finite too
 
     def _release(self, v, q):
-        """Check v, q shapes; the previous result gets its own copies before G, g, C, b are overwritten."""
+        """Check v, q shapes; the previous result gets its own copies before G, g, C, b and the
+        workspace's multipliers and active set are overwritten."""
         prog = self.program
         if (prog.needs_v and v.shape != self._n1) or (prog.needs_q and q.shape != self._n1):
             raise ValueError("shape")
@@ -97,19 +98,19 @@ class Solver:
             ws = self._workspace
             try:
                 x = ws.solve(G, g).copy()
-                f, iters, lam, iact = ws.f, int(ws.iters[0]), ws.lagr.copy(), ws.iact[: ws.nact].copy()
             except ValueError:
                 sol = self._relaxed(G, g)
                 if sol is None:
                     return IDQPResult("infeasible", prog)
                 x, f, iters, lam, iact = sol
+            else:                             # lam, iact: the workspace's, copied by the result if kept (_freeze)
+                f, iters, lam, iact = ws.obj[0], ws.iters[0], ws.lagr, ws.iact[: ws.nact[0]]
         tau = M.dot(x)
         tau += h
         b = self._b_finite
         if not (isfinite(tau.dot(tau)) and (f is None or isfinite(f)) and (b is None or isfinite(b.dot(b)))):
             raise NotFinite
-        res = IDQPResult("optimal", prog, tau, x, iters, iact, (G, g, prog.CT, prog.b, lam if prog.m else lam[:0]),
-                         f, offset)
+        res = IDQPResult("optimal", prog, tau, x, iters, iact, (G, g, prog.CT, prog.b, lam[: prog.m]), f, offset)
         if self._keep:
             self._last = weakref.ref(res)
         return res
@@ -120,7 +121,7 @@ class Solver:
             x, f, _, iters, lam, iact = solve_qp(G, g, *self._qp_args)
         except (Inconsistent, NotPositiveDefinite) as exc:
             return self._failure(exc, G, g)
-        return x, f, int(iters[0]), lam, iact
+        return x, f, iters[0], lam, iact
 
     def _failure(self, exc, G, g):
         if not (self.program.finite() and np.isfinite(G).all() and np.isfinite(g).all()):
