@@ -854,3 +854,16 @@ def test_workspace_takes_only_the_layout_its_routine_reads():
         Workspace(3, CT, np.zeros(3), 0, False)             # C-ordered 3 x 4: not C^T's transpose view
     with pytest.raises(ValueError, match="float64"):
         Workspace(3, CT.T, np.zeros(4, dtype=np.float32), 0, False)
+
+
+def test_a_controller_is_not_copied_into_one_that_solves_another_program(arm2r):
+    """A copy of a controller would solve on the original's arrays: copying one raises instead."""
+    import copy
+    import pickle
+
+    ctrl = IDQPController(arm2r, -50.0, 50.0)
+    for duplicate in (copy.deepcopy, pickle.dumps):
+        with pytest.raises(TypeError, match="build a new controller"):
+            duplicate(ctrl)
+    res = ctrl(np.array([0.3, 0.1]), np.zeros(2), np.full(2, 50.0))
+    assert np.all(np.abs(res.tau) <= 50.0 + 1e-9) and res.active["tau_max"].any()

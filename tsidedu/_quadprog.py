@@ -124,6 +124,10 @@ class Workspace:
             self.G, self.a, n, self.x, self.lagr, self.obj, C, b, m, meq, self.iact, self.nact, self.iters,
             work, int(bool(factorized))))
 
+    def __reduce__(self):
+        raise TypeError("a quadprog Workspace points into its own arrays: it cannot be copied or pickled "
+                        "(build a new controller instead of copying one)")
+
     def solve(self, G, a):
         """x of min 1/2 x^T G x - a^T x s.t. C^T x (=, >=) b (G as R^-1 if ``factorized``); raises
         quadprog's ValueError ("constraints are inconsistent", "not positive definite")."""
