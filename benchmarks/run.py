@@ -12,7 +12,7 @@
     solve_qp wraps, through tsidedu._quadprog.Workspace: what the controller calls)
 (3) the ID-QP-controlled simulation loop vs the computed-torque loop    target <= 2.3x
     (the floor with solve_qp: computed torque plus the bare solve_qp calls, about 1.93x;
-    with the routine alone it is printed after the table)
+    with the routine alone it is printed after the peer tables)
 
 (2) and (3) are also measured for the qp package as it was at commit --before (default
 BEFORE; loaded from git as a package of this run): an in-process A/B, old and new
@@ -241,6 +241,7 @@ def breakdown(robot, q0, ref, T, repeats, ct_policy):
 
 
 def print_peers(title, problems, repeats):
+    """Print qp_peers.compare's table; returns its rows."""
     print(f"\n{title}")
     rows = qp_peers.compare(problems, repeats)
     base = rows[0][2]
@@ -250,6 +251,7 @@ def print_peers(title, problems, repeats):
         else:
             print(f"  {name + ' ' + ver:<36} {us:8.2f} us  {us / base:5.2f}x quadprog  "
                   f"max |a - a_quadprog| {dev:.1e}")
+    return rows
 
 
 def main(argv=None):
@@ -296,13 +298,14 @@ def main(argv=None):
         cells = (name, f"{t:.2f}", base, f"{tb:.2f}", f"{ratio:.2f}x", "-" if target is None else f"<={target}x",
                  "-" if target is None else "yes" if ratio <= target else "no")
         print("  ".join(c.ljust(w) for c, w in zip(cells, widths)) + (f"  {note}" if note else ""))
-    print(f"\nfloor of (3): computed torque plus quadprog's routine alone per step, "
-          f"{(t_ctsim + t_routine) / t_ctsim:.2f}x (with quadprog.solve_qp: {(t_ctsim + t_qp) / t_ctsim:.2f}x)")
     print("\nbreakdown of (1), microseconds per step")
     for name, t in breakdown(robot, q0, ref, T, repeats, ct_policy):
         print(f"  {name:<64} {t:8.2f}")
     print_peers("peer QP solvers on the programs of (2), per QP (benchmarks/qp_peers.py)", problems2, repeats)
-    print_peers("peer QP solvers on the programs of (3), per QP", problems3, repeats)
+    rows3 = print_peers("peer QP solvers on the programs of (3), per QP", problems3, repeats)
+    print(f"\nfloor of (3), computed torque plus one QP a step on the programs of (3): quadprog's routine alone "
+          f"{(t_ctsim + rows3[1][2]) / t_ctsim:.2f}x, quadprog.solve_qp {(t_ctsim + rows3[0][2]) / t_ctsim:.2f}x "
+          f"(indicative: timed apart from the loop)")
 
 
 if __name__ == "__main__":
