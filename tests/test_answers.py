@@ -1,5 +1,6 @@
-"""Every exercise's answer is withheld from the grading kernel, or flagged for review: the tables of
-tsidedu/instructor/answers.py against the solution notebooks, the kernel's package copy and the guide.
+"""Every exercise's answer is withheld from the grading kernel, or flagged for review: the tables (``ANSWERS`` of
+tsidedu/instructor/hidden/lNN_name.py, gathered by tsidedu/instructor/answers.py) against the solution notebooks,
+the kernel's package copy and the guide.
 
 No kernel runs here: the package copy (``withhold.prepare_package``) is read as source, the
 review flags are computed on notebooks built from the solutions. The same calls through the real
@@ -219,3 +220,17 @@ def test_calling_a_withheld_call_in_the_kernels_package_says_it_is_not_available
     assert report["package"] == str(copy / "__init__.py")
     assert {c: why for c, why in report["calls"].items()
             if f"is not available while grading {lecture}: write it yourself" not in why} == {}
+
+
+@pytest.mark.slow
+def test_a_worker_importing_withhold_loads_no_table():
+    """The tables are read on first use: a grading worker (execute -> bundle -> withhold -> answers) never
+    imports the lectures' hidden grader modules nor python-control, which they import."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import tsidedu.instructor.withhold; "
+            "print(sorted(m for m in sys.modules if m.startswith('tsidedu.instructor.hidden.') or m == 'control'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
+    assert answers.LECTURES["01_dc_motor"].kept                     # and the first use reads them

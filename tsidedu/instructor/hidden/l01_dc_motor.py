@@ -5,6 +5,37 @@ from __future__ import annotations
 from tsidedu.grading.exercises.l01_dc_motor import loop_damping
 from tsidedu.motor import DCMotorLink
 
+#: which package calls compute each exercise's answer (by the grade id of its answer cell), those the worked
+#: examples keep in the grading kernel and why: a :class:`tsidedu.instructor.answers.Lecture`
+ANSWERS = dict(
+    exercises={
+        "dc_reflected_inertia": ("tsidedu.motor.DCMotorLink",),
+        "dc_best_gear_ratio": (),
+        "dc_motor_coefficients": ("tsidedu.motor.DCMotorLink",),
+        "dc_speed_gain": ("tsidedu.motor.DCMotorLink",),
+        "dc_kp_for_robustness": (),
+        "dc_speed_error": ("tsidedu.motor.DCMotorLink",),
+        "dc_speed_loop_gain": (),
+        "dc_position_wn_zeta": ("tsidedu.motor.DCMotorLink", "control.damp", "control.LTI.damp"),
+        "dc_pd_position_gains": ("tsidedu.response.pd_gains",),
+        "dc_zoh": ("control.c2d", "control.sample_system", "control.dtime.c2d", "control.dtime.sample_system",
+                   "control.StateSpace.sample", "control.TransferFunction.sample",
+                   "scipy.signal.cont2discrete", "scipy.signal.lti.to_discrete",
+                   "scipy.signal._ltisys.StateSpaceContinuous.to_discrete",
+                   "scipy.signal._ltisys.TransferFunctionContinuous.to_discrete",
+                   "scipy.signal._ltisys.ZerosPolesGainContinuous.to_discrete"),
+        "dc_euler_step_limit": (),
+        "dc_kp_for_damping": (),
+    },
+    kept={"tsidedu.motor.DCMotorLink": "the lecture's motor: every worked example builds one and reads its "
+                                       "J, F, K, transfer functions and steady speeds"},
+    why_none={"dc_best_gear_ratio": "an optimum the package does not compute",
+              "dc_kp_for_robustness": "an inverse problem (a gain for a given sensitivity)",
+              "dc_speed_loop_gain": "a design (the smallest gain meeting a time constant and a load budget "
+                                    "within the supply) the package does not compute",
+              "dc_euler_step_limit": "a stability bound the package does not compute",
+              "dc_kp_for_damping": "an inverse problem (a gain for a given damping ratio)"})
+
 
 def motor_with_inductance(rng):
     """A motor with La in [1e-4, 3e-2] H (exercises 10 and 11: the ZOH model and the Euler step)."""

@@ -4,6 +4,32 @@ from __future__ import annotations
 
 from tsidedu.robots import Planar2R
 
+#: which package calls compute each exercise's answer (by the grade id of its answer cell), those the worked
+#: examples keep in the grading kernel and why: a :class:`tsidedu.instructor.answers.Lecture`
+ANSWERS = dict(
+    exercises={
+        "ly_pendulum_energy": ("tsidedu.lyapunov.pendulum_energy",),
+        "ly_mdot_minus_2c": (),
+        "ly_pd_lyapunov": ("tsidedu.lyapunov.pd_lyapunov",),
+        "ly_vdot_along": ("tsidedu.lyapunov.vdot_along",),
+        "ly_pd_equilibrium": ("tsidedu.lyapunov.pd_equilibrium",),
+        "ly_kp_for_rest_error": ("tsidedu.lyapunov.pd_equilibrium",),
+        "ly_critical_kp": (),
+        "ly_pendulum_rest_angle": (),
+        "ly_pd_vdot": (),
+        "ly_attraction_level": (),
+        "ly_robust_rho": (),
+        "ly_thinnest_layer": (),
+    },
+    kept={},
+    why_none={"ly_mdot_minus_2c": "check_skew_symmetry returns a scalar, not N",
+              "ly_critical_kp": "a bound the package does not compute",
+              "ly_pendulum_rest_angle": "a single-link rest point the package does not compute",
+              "ly_pd_vdot": "a closed form the package does not compute",
+              "ly_attraction_level": "a level set the package does not compute",
+              "ly_robust_rho": "a bound on the model error the package does not compute",
+              "ly_thinnest_layer": "a sampled-loop stability bound the package does not compute"})
+
 
 def random_arm(rng):
     """A 2R with m1, m2 in [5, 15] kg and a payload in [0, 3] kg."""

@@ -7,8 +7,27 @@ import numpy as np
 from tsidedu.control import ComputedTorqueController, pd, pd_gravity
 from tsidedu.grading.checks import check_value
 from tsidedu.grading.exercises.l04_computed_torque import study_reference
+from tsidedu.instructor.hidden import ROBOT_KEPT
 from tsidedu.robots import Planar2R
 from tsidedu.sim import simulate
+
+#: which package calls compute each exercise's answer (by the grade id of its answer cell), those the worked
+#: examples keep in the grading kernel and why: a :class:`tsidedu.instructor.answers.Lecture`
+ANSWERS = dict(
+    exercises={
+        "ct_mass_matrix": ("tsidedu.robots.Planar2R", "tsidedu.robots.PinRobot"),
+        "ct_gravity": ("tsidedu.robots.Planar2R", "tsidedu.robots.PinRobot"),
+        "ct_computed_torque": ("tsidedu.control.computed_torque", "tsidedu.control.feedforward"),
+        "ct_effective_wn_zeta": ("control.damp", "control.LTI.damp"),
+        "ct_model_error_eta": ("tsidedu.control.model_uncertainty",),
+        "ct_ranking": (),
+        "ct_gain_design": (),
+        "ct_tracking_policy": (),
+    },
+    kept={"tsidedu.robots.Planar2R": ROBOT_KEPT, "tsidedu.robots.PinRobot": ROBOT_KEPT},
+    why_none={"ct_ranking": "a judgement read off the lecture's simulations",
+              "ct_gain_design": "a design: gains for a specification",
+              "ct_tracking_policy": "a design: the package's controllers are its tools"})
 
 
 def measured_ranking(true_arm, model, laws, gain=10.0, dt=2e-3):

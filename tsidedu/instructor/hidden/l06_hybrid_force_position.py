@@ -5,6 +5,41 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from tsidedu.instructor.hidden import IN_THE_LOOP
+
+#: which package calls compute each exercise's answer (by the grade id of its answer cell), those the worked
+#: examples keep in the grading kernel and why: a :class:`tsidedu.instructor.answers.Lecture`
+ANSWERS = dict(
+    exercises={
+        "hf_force_law": ("tsidedu.control.force_control",),
+        "hf_ss_error": (),
+        "hf_antiwindup": (),
+        "hf_selection": (),
+        "hf_projectors": (),
+        "hf_hybrid": ("tsidedu.control.hybrid_force_position",),
+        "hf_force_gains": (),
+        "hf_peg_policy": (),
+        "hf_insert_policy": (),
+        "hf_impedance_contact": (),
+        "hf_disc_policy": (),
+    },
+    kept={"tsidedu.control.force_control": IN_THE_LOOP + " (the mass-spring force loop)",
+          "tsidedu.control.hybrid_force_position": IN_THE_LOOP + " (the wall, peg and disc runs; the peg and disc "
+                                                   "answers build on it)"},
+    why_none={"hf_ss_error": "a steady state the package does not compute",
+              "hf_selection": "the selection matrix of a task description",
+              "hf_projectors": "two lines of linear algebra the package does not expose",
+              "hf_force_gains": "a design: gains for a range of walls",
+              "hf_antiwindup": "a design: force_control (with its integral) is its tool",
+              "hf_peg_policy": "a design: hybrid_force_position is its tool",
+              "hf_insert_policy": "a design: hybrid_force_position is its tool",
+              "hf_impedance_contact": "a contact rest point the package does not compute",
+              "hf_disc_policy": "a design: hybrid_force_position is its tool"},
+    tools={"hf_antiwindup": ("tsidedu.control.force_control",),
+           "hf_peg_policy": ("tsidedu.control.hybrid_force_position",),
+           "hf_insert_policy": ("tsidedu.control.hybrid_force_position",),
+           "hf_disc_policy": ("tsidedu.control.hybrid_force_position",)})
+
 
 def spd_stiffness(rng, m):
     """K = Q diag(k) Q^T with stiffnesses 200..5000 N/m along random axes (m = 2 or 3)."""

@@ -6,6 +6,30 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
+#: which package calls compute each exercise's answer (by the grade id of its answer cell), those the worked
+#: examples keep in the grading kernel and why: a :class:`tsidedu.instructor.answers.Lecture`
+ANSWERS = dict(
+    exercises={
+        "qp_torque_arrays": ("tsidedu.qp.program.Program", "tsidedu.qp.limits.torque_rows"),
+        "qp_kkt_residual": ("tsidedu.qp.IDQPResult",),
+        "qp_active_bounds": ("tsidedu.qp.IDQPResult",),
+        "qp_current_rows": ("tsidedu.qp.limits.current_bounds", "tsidedu.qp.limits.torque_rows"),
+        "qp_velocity_rows": ("tsidedu.qp.limits.velocity_rows",),
+        "qp_naive_feasible": ("tsidedu.qp.id_qp",),
+        "qp_limited_move": (),
+        "qp_tsid_policy": (),
+    },
+    kept={
+        "tsidedu.qp.id_qp": "the worked examples solve, print and time the program in the kernel",
+        "tsidedu.qp.IDQPResult": "what id_qp returns: the worked examples read its active set and KKT residual",
+        "tsidedu.qp.program.Program": "id_qp and the controllers build the program in the kernel",
+        "tsidedu.qp.limits.torque_rows": "id_qp and the controllers build the program in the kernel",
+        "tsidedu.qp.limits.current_bounds": "id_qp and the controllers build the program in the kernel",
+        "tsidedu.qp.limits.velocity_rows": "id_qp and the controllers build the program in the kernel",
+    },
+    why_none={"qp_limited_move": "a design: IDQPController is its tool",
+              "qp_tsid_policy": "a design: TSIDController (and tsid_qp under it) is its tool"})
+
 
 def brake_limits(M, h, q, v, q_max, tau_min, tau_max, dt):
     """(smallest dv_j the torque box allows, by an LP over tau; largest dv_j eq. (15) allows), j the limited joint."""
