@@ -873,3 +873,23 @@ def test_a_controller_is_not_copied_into_one_that_solves_another_program(arm2r):
             duplicate(ctrl)
     res = ctrl(np.array([0.3, 0.1]), np.zeros(2), np.full(2, 50.0))
     assert np.all(np.abs(res.tau) <= 50.0 + 1e-9) and res.active["tau_max"].any()
+
+
+def test_controller_on_the_workspace_equals_unfactorized_quadprog_and_least_squares(ur5, rng):
+    """The controller's call (G = I passed as its own inverse Cholesky factor, quadprog's routine on
+    its preallocated arrays) against quadprog.solve_qp with G factorized by quadprog itself on the
+    program built here, and scipy's bounded least squares on the torque (torque limits only)."""
+    n, tau_max = ur5.nv, np.asarray(ur5.tau_max, float)
+    ctrl, binding = IDQPController(ur5, -tau_max, tau_max), 0
+    for _ in range(40):
+        q, v = random_state(ur5, rng)
+        a_des = rng.normal(0, 150, n)
+        M, h = ur5.dynamics(q, v)
+        res = ctrl.solve(M, h, a_des)
+        CT, b = np.vstack([M, -M]), np.concatenate([-tau_max - h, h - tau_max])
+        x, *_ = quadprog.solve_qp(np.eye(n), a_des, CT.T, b, 0, False)
+        tau_ref, mask = bvls_torque(M, h, np.eye(n), a_des, -tau_max, tau_max)
+        np.testing.assert_allclose(res.dv, x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.tau, tau_ref, rtol=0, atol=1e-6)
+        binding += (mask != 0).any()
+    assert binding >= 20
