@@ -23,7 +23,8 @@ The package, one file per part:
 * :mod:`~tsidedu.qp.controllers` -- :class:`IDQPController`, :class:`TSIDController`, built
   once per robot, solved every step, with simulator policies;
 * :func:`diff_ik` (velocity-resolved control) lives in :mod:`tsidedu.control.task_space`,
-  quadprog's call with its relaxed re-check in ``tsidedu._quadprog``.
+  quadprog's call with its relaxed re-check, and its routine on arrays allocated once (the
+  ``Workspace`` every solver calls), in ``tsidedu._quadprog``.
 
 Formulation.  The torque is eliminated, tau = M a + h, so the decision variable is the
 acceleration a alone (n unknowns): every bound on tau, i, v+ or q+ is a linear

@@ -185,9 +185,10 @@ class IDSolver(Solver):
         """``step(M, h, a_des, v, q) -> tau``: the program without a result, a policy's step, unchecked.
 
         The steps of :meth:`_result` written out flat over this solver's arrays (a closure: no
-        attribute look-ups per step) and sharing its shortcut counter.  quadprog's ValueError (a
-        reported inconsistency, a bad dtype) and :class:`NotFinite` go to the caller, whose checked
-        path re-solves the step through :meth:`solve` (the relaxed re-check, or the argument named).
+        attribute look-ups per step) and sharing its shortcut counter.  The workspace's ValueError
+        (a reported inconsistency, an array it cannot take) and :class:`NotFinite` go to the caller,
+        whose checked path re-solves the step through :meth:`solve` (the relaxed re-check, or the
+        argument named).
         """
         prog, G, b_finite, solve = self.program, self.G, self._b_finite, self._workspace.solve
         update, admits = prog.update, prog.admits
