@@ -893,3 +893,12 @@ def test_controller_on_the_workspace_equals_unfactorized_quadprog_and_least_squa
         np.testing.assert_allclose(res.tau, tau_ref, rtol=0, atol=1e-6)
         binding += (mask != 0).any()
     assert binding >= 20
+
+
+def test_the_routine_is_called_only_for_the_quadprog_versions_whose_source_was_read(monkeypatch):
+    from tsidedu import _quadprog
+
+    assert _quadprog._routine() is not None                 # the pinned quadprog (environment.txt)
+    for other in ("0.1.11", "0.1.15", "0.2.0", "1.0"):
+        monkeypatch.setattr(_quadprog, "version", lambda name, v=other: v)
+        assert _quadprog._routine() is None, other

@@ -80,7 +80,8 @@ def solve_qp(G, g, C=None, b=None, meq=0, factorized=False):
 
 
 def _routine():
-    """quadprog's C function ``qpgen2_`` through ctypes, or None for a quadprog whose routine we have not read.
+    """quadprog's C function ``qpgen2_`` through ctypes, or None for a quadprog whose routine we have
+    not read or whose module does not export it (a Windows build may export only its Python entry).
 
     Its signature (quadprog/solve.QP.c) is the same from 0.1.12, the oldest version tsidedu
     admits, to 0.1.14: ``int qpgen2_(double *G, double *av, int n, double *xv, double *lagr,
@@ -90,7 +91,10 @@ def _routine():
     major, minor, patch = (version("quadprog").split(".") + ["0", "0"])[:3]
     if (major, minor) != ("0", "1") or not patch.isdigit() or not 12 <= int(patch) <= 14:
         return None
-    routine = ctypes.CDLL(quadprog.__file__).qpgen2_
+    try:
+        routine = ctypes.CDLL(quadprog.__file__).qpgen2_
+    except (OSError, AttributeError):
+        return None
     routine.restype = ctypes.c_int          # the arguments go as ctypes objects built once (Workspace)
     return routine
 
