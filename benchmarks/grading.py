@@ -5,13 +5,16 @@
     .venv/bin/python benchmarks/grading.py --guard 100 1000 4000
 
 Default mode: a copy of the course gets ``--students`` solved submissions per lecture (the sample
-class's ``perfect`` student under other names; all 8 lectures unless ``--lectures``). Each lecture
-is graded once serially, to measure the CPU that executing one of its submissions costs (this
-process and its kernels, less the grading process's own bookkeeping), then the whole class in one
-``tsidedu grade`` run on ``--workers`` local workers. Printed: submissions per minute, the grading
-process's CPU per submission and its peak memory, the execution CPU per submission per lecture,
-the speedup over the serial runs, and a projection for 4,000 submissions on 16, 64 and 256
-workers from those rates, naming the bottleneck (the workers' CPU, or the one grading process).
+class's ``perfect`` student under other names; all 8 lectures unless ``--lectures``), graded in one
+``tsidedu grade`` run on ``--workers`` local workers. Then each lecture is graded serially (one
+worker) twice, with one submission and with ``1 + --serial-students``: the difference measures the
+wall time and the CPU that executing one submission costs (this process and its kernels, less the
+grading process's own bookkeeping), and the first run the fixed time of a run (start-up, the
+gradebook, the release). Printed: submissions per minute, the grading process's CPU per submission
+and its peak memory, the execution CPU and wall time per submission per lecture, the speedup over
+grading each lecture serially in its own run (projected from those figures), and a projection for
+4,000 submissions on 16, 64 and 256 workers from those rates, naming the bottleneck (the workers'
+CPU, or the one grading process).
 
 ``--synthetic N ...``: classes of N submissions of the lecture template whose jobs run no kernel
 (an empty execute chain: the worker only checks the metadata and renders the feedback page), so
@@ -91,14 +94,34 @@ def frozen_package(root):
     return root / "package" / "tsidedu"
 
 
+CPUACCT = Path("/sys/fs/cgroup/cpuacct")     # cgroup v1: the CPU of a process tree, reaped or not
+
+
 def run_child(course, package, **how):
-    """Grade ``course`` in a child process with ``how``; its wall time, CPU, peak memory and per-lecture seconds."""
-    out = subprocess.run([sys.executable, __file__, "--child", json.dumps({"course": str(course),
-                          "package": str(package), "how": how})], capture_output=True, text=True, check=False)
+    """Grade ``course`` in a child process with ``how``: its wall time, CPU, peak memory, and ``tree_cpu``,
+    the CPU of everything it started (workers, sandboxes, kernels) from a cpuacct cgroup of its own
+    (``None`` where this process may not make one)."""
+    group = _cpu_group()
+    spec = json.dumps({"course": str(course), "package": str(package), "how": how})
+    join = (lambda: (group / "cgroup.procs").write_text(str(os.getpid()))) if group else None
+    out = subprocess.run([sys.executable, __file__, "--child", spec], capture_output=True, text=True,
+                         check=False, preexec_fn=join)
+    tree_cpu = int((group / "cpuacct.usage").read_text()) / 1e9 if group else None
+    if group:
+        group.rmdir()                             # fails if the run left a process behind
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
     if out.returncode or not lines:
         raise RuntimeError(f"grading {course} with {how} failed:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}")
-    return json.loads(lines[-1])
+    return {**json.loads(lines[-1]), "tree_cpu": tree_cpu}
+
+
+def _cpu_group():
+    try:
+        group = CPUACCT / f"tsidedu-bench-{os.getpid()}-{time.monotonic_ns()}"
+        group.mkdir()
+        return group
+    except OSError:
+        return None
 
 
 def _child(spec):
@@ -125,6 +148,7 @@ def class_benchmark(args):
     from tsidedu.instructor.course import load
 
     lectures = args.lectures or load(REPO / "course").assignments
+    k = args.serial_students
     with tempfile.TemporaryDirectory(prefix="tsidedu-bench-") as tmp:
         root = Path(tmp)
         course, package = generated_class(root / "class", lectures, args.students), frozen_package(root)
@@ -133,17 +157,19 @@ def class_benchmark(args):
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start")
         parallel = run_child(_copy(course, root / "parallel"), package, workers=args.workers)
         parent = parallel["cpu"] / n
-        serial = {a: run_child(_copy(course, root / f"serial-{a}"), package, workers=1, lectures=[a])
+        one, more = generated_class(root / "one", lectures, 1), generated_class(root / "more", lectures, 1 + k)
+        serial = {a: _serial(_copy(one, root / f"one-{a}"), _copy(more, root / f"more-{a}"), package, a, k)
                   for a in lectures}
-    execution = {a: max(0.0, (r["cpu"] + r["children_cpu"]) / args.students - parent) for a, r in serial.items()}
-    serial_wall = sum(r["wall"] for r in serial.values())
-    print(f"\n{'lecture':<28}{'execution CPU s/submission':>28}")
+    execution = {a: max(0.0, r["cpu"] - parent) for a, r in serial.items()}
+    serial_wall = sum(r["fixed"] + args.students * r["wall"] for r in serial.values())
+    print(f"\n{'lecture':<28}{'execution CPU s/submission':>28}{'serial wall s/submission':>26}{'fixed s':>9}")
     for a in lectures:
-        print(f"{a:<28}{execution[a]:>28.1f}")
+        print(f"{a:<28}{execution[a]:>28.1f}{serial[a]['wall']:>26.1f}{serial[a]['fixed']:>9.1f}")
     mean = sum(execution.values()) / len(execution)
     print(f"{'mean':<28}{mean:>28.1f}")
     print(f"\n{args.workers} workers: {parallel['wall']:.0f} s, {60 * n / parallel['wall']:.1f} submissions/min; "
-          f"serial {serial_wall:.0f} s: speedup {serial_wall / parallel['wall']:.2f}x")
+          f"serial, each lecture in its own run (projected) {serial_wall:.0f} s: "
+          f"speedup {serial_wall / parallel['wall']:.2f}x")
     print(f"grading process: {parent:.3f} s CPU per submission (incl. start-up, Dask's scheduler and "
           f"nbgrader), peak memory {parallel['peak_mib']:.0f} MiB (load average now {os.getloadavg()[0]:.1f})")
     if n < 100:
@@ -156,6 +182,21 @@ def class_benchmark(args):
         print(f"  {cores:>3} workers: {max(workers_limit, parent_limit) / 60:7.1f} min "
               f"({max(workers_limit, parent_limit) / workers_limit:.2f}x the workers' own limit of "
               f"{workers_limit / 60:.1f} min); bottleneck: {bottleneck}")
+
+
+def _serial(one, more, package, lecture, k):
+    """Wall and CPU per submission of ``lecture`` graded serially, and the fixed wall time of such a run:
+    the difference between a run of ``1 + k`` submissions and a run of one (their start-up is the same)."""
+    first, second = (run_child(course, package, workers=1, lectures=[lecture]) for course in (one, more))
+    if (first["graded"], second["graded"]) != (1, 1 + k):
+        raise RuntimeError(f"{lecture}: {first['graded']} and {second['graded']} graded serially, not 1 and {1 + k}")
+    wall = (second["wall"] - first["wall"]) / k
+    return {"wall": wall, "fixed": first["wall"] - wall, "cpu": (_all_cpu(second) - _all_cpu(first)) / k}
+
+
+def _all_cpu(run):
+    """The CPU of a run and all it started (the cgroup's, or the reaped children's where there is none)."""
+    return run["tree_cpu"] if run["tree_cpu"] is not None else run["cpu"] + run["children_cpu"]
 
 
 def synthetic_benchmark(sizes, workers=2):
@@ -233,6 +274,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--students", type=int, default=25, help="submissions per lecture (default: 25)")
     parser.add_argument("--lectures", nargs="+", default=None, help="lectures to grade (default: all 8)")
+    parser.add_argument("--serial-students", type=int, default=2,
+                        help="extra submissions per lecture of the serial runs that measure execution (default: 2)")
     parser.add_argument("--workers", type=int, default=2, help="local workers of the parallel run (default: 2)")
     parser.add_argument("--synthetic", type=int, nargs="+", metavar="N",
                         help="instead: classes of N kernel-less submissions (e.g. 100 1000)")
