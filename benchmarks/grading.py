@@ -170,6 +170,8 @@ def class_benchmark(args):
     print(f"\n{args.workers} workers: {parallel['wall']:.0f} s, {60 * n / parallel['wall']:.1f} submissions/min; "
           f"serial, each lecture in its own run (projected) {serial_wall:.0f} s: "
           f"speedup {serial_wall / parallel['wall']:.2f}x")
+    if parallel["tree_cpu"] is not None:
+        print(f"the parallel run's whole process tree: {parallel['tree_cpu'] / n:.1f} s CPU per submission")
     print(f"grading process: {parent:.3f} s CPU per submission (incl. start-up, Dask's scheduler and "
           f"nbgrader), peak memory {parallel['peak_mib']:.0f} MiB (load average now {os.getloadavg()[0]:.1f})")
     if n < 100:
