@@ -25,9 +25,8 @@ that machine load hits both alike.  The reference (a
 1 s quintic of all six joints) is sampled once on the time grid (trajectory.sampled) and
 looked up by both loops, so neither pays for evaluating polynomials.  In (3) each joint's torque limit is
 its gravity torque along the motion plus half the rest of its computed-torque peak: the
-arm can still hold itself, and some limit binds in most steps (the share is printed,
-with the share of steps that needed quadprog at all: the controller returns computed
-torque without it when a_des meets every limit).  A breakdown of (1) follows the table,
+arm can still hold itself, and some limit binds in most steps (the share is printed).
+A breakdown of (1) follows the table,
 then the peer QP solvers of benchmarks/qp_peers.py on the programs of (2) and (3), and
 loop (3) with daqp in place of quadprog.
 """
@@ -161,11 +160,10 @@ def bench_qp(robot, repeats, count, rng, before):
     ctrl = IDQPController(robot, -robot.tau_max, robot.tau_max)
     meq = ctrl._solver.program.meq
     problems = qp_problems(robot, count, rng)
-    arrays, active, needed = [], 0, 0
+    arrays, active = [], 0
     for M, h, a in problems:
         res = ctrl.solve(M, h, a)
         active += any(res.active[name].any() for name in ("tau_min", "tau_max"))
-        needed += res.iterations > 0
         arrays.append((ctrl.G, a, ctrl.C.copy(order="F"), ctrl.b.copy()))   # the layout the controller has
 
     def controller(c):
@@ -187,7 +185,7 @@ def bench_qp(robot, repeats, count, rng, before):
         runs.append(timed(controller(before.IDQPController(robot, -robot.tau_max, robot.tau_max)), count))
     times = alternate(*runs, repeats=repeats) + [None]
     peers = [(M, -robot.tau_max - h, robot.tau_max - h, a) for M, h, a in problems]
-    return times[:4], active / count, needed / count, peers
+    return times[:4], active / count, peers
 
 
 def qp_limits(robot, ref, ct_policy, q0):
@@ -211,13 +209,12 @@ def bench_qp_sim(robot, q0, ref, T, repeats, ct_policy, before):
     log = simulate(robot, recorded, q0, np.zeros(6), T, DT)
     results = [r for _, r in recorded.results]
     share = np.mean([any(r.active[n].any() for n in ("tau_min", "tau_max")) for r in results])
-    needed = np.mean([r.iterations > 0 for r in results])
     peers = []
     for t, q, v in zip(log.t, log.q, log.v):
         M, h = robot.dynamics(q, v)
         q_r, v_r, a_r = ref(t)
         peers.append((M, -limit - h, limit - h, a_r - KD * (v - v_r) - KP * (q - q_r)))
-    return times, share, needed, peers
+    return times, share, peers
 
 
 def breakdown(robot, q0, ref, T, repeats, ct_policy):
@@ -265,18 +262,17 @@ def main(argv=None):
 
     before = before_qp(args.before)
     t_sim, t_bare, ct_policy = bench_ct_sim(robot, q0, ref, T, repeats)
-    (t_ctrl, t_qp, t_routine, t_ctrl_before), active, needed, problems2 = bench_qp(robot, repeats, count, rng,
-                                                                                  before)
-    (t_qpsim, t_ctsim, t_before_sim, t_daqpsim), share, needed3, problems3 = bench_qp_sim(
+    (t_ctrl, t_qp, t_routine, t_ctrl_before), active, problems2 = bench_qp(robot, repeats, count, rng, before)
+    (t_qpsim, t_ctsim, t_before_sim, t_daqpsim), share, problems3 = bench_qp_sim(
         robot, q0, ref, T, repeats, ct_policy, before)
     rows = [
         ("(1) UR5 computed torque + simulate, per step", t_sim, "bare pin.rnea + pin.aba loop", t_bare, 2.5, ""),
         ("(2) IDQPController.solve, active torque limits", t_ctrl, "quadprog.solve_qp, same arrays", t_qp, 1.3,
-         f"limits active in {active:.0%} of the problems, quadprog needed in {needed:.0%}"),
+         f"limits active in {active:.0%} of the problems"),
         ("    the same calls", t_ctrl, "quadprog's routine alone, same", t_routine, None,
          "qpgen2_ on preallocated arrays (tsidedu._quadprog.Workspace)"),
         ("(3) ID-QP policy + simulate, per step", t_qpsim, "computed torque + simulate", t_ctsim, 2.3,
-         f"limits active in {share:.0%} of the steps, quadprog needed in {needed3:.0%}"),
+         f"limits active in {share:.0%} of the steps"),
     ]
     if before is not None:
         label = f"    the qp package at {args.before} (in-process A/B)"

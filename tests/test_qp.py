@@ -16,7 +16,7 @@ import pytest
 import quadprog
 from scipy.optimize import linprog, lsq_linear
 
-from tsidedu.qp import BOUNDS, SHORTCUT_EVERY, IDQPController, QPInfeasible, TSIDController, diff_ik, id_qp, tsid_qp
+from tsidedu.qp import BOUNDS, IDQPController, QPInfeasible, TSIDController, diff_ik, id_qp, tsid_qp
 from tsidedu.robots import Planar2R
 from tsidedu.sim import simulate
 from tsidedu.trajectory import line, quintic
@@ -715,14 +715,14 @@ def test_velocity_and_position_bounds_meeting_on_one_joint(ur5, rng):
         np.testing.assert_allclose(res.dv, expected, rtol=1e-9, atol=1e-6)
 
 
-def test_skipping_the_qp_when_a_des_meets_every_limit_gives_the_qp_answer(ur5, rng):
-    """When M a_des + h is within the limits id_qp returns it without quadprog (iterations 0);
-    quadprog itself, called on the same program built here, agrees.  The controller gives the
-    same answers, testing the shortcut again SHORTCUT_EVERY steps after it failed."""
+def test_a_des_that_meets_every_limit_is_the_answer_to_the_bit(ur5, rng):
+    """When M a_des + h is within the limits the program's solution is a_des itself (computed torque,
+    Del Prete, Joint-Space Control, eq. (8)) after quadprog's first pass, no limit active; otherwise
+    id_qp, the controller and its policy step agree with quadprog.solve_qp on the program built here."""
     tau_max, dt = np.asarray(ur5.tau_max, float), 1e-3
     limits = dict(tau_min=-tau_max, tau_max=tau_max, v_min=-ur5.v_max, v_max=ur5.v_max, dt=dt)
     ctrl = IDQPController(ur5, **limits)
-    skipped = solved = 0
+    step = ctrl._solver.stepper()
     outcomes = []
     for k in range(200):
         q, v = random_state(ur5, rng)
@@ -732,26 +732,19 @@ def test_skipping_the_qp_when_a_des_meets_every_limit_gives_the_qp_answer(ur5, r
         CT = np.vstack([M, -M, np.eye(6), -np.eye(6)])      # tau >= -tau_max, -tau >= -tau_max, v box
         b = np.concatenate([-tau_max - h, -tau_max + h, (-ur5.v_max - v) / dt, (v - ur5.v_max) / dt])
         x, f, *_ = quadprog.solve_qp(np.eye(6), a_des, CT.T, b)
+        np.testing.assert_allclose(step(M, h, a_des, v, q), M @ x + h, rtol=0, atol=1e-8)
         for r in (res, by_ctrl):
             np.testing.assert_allclose(r.dv, x, rtol=0, atol=1e-9)
             np.testing.assert_allclose(r.tau, M @ x + h, rtol=0, atol=1e-8)
             assert r.cost == pytest.approx(2 * f + a_des @ a_des, abs=1e-8)
         feasible = bool(np.all(CT @ a_des >= b))
-        assert (res.iterations == 0) == feasible
         if feasible:
-            np.testing.assert_array_equal(res.dv, a_des)
-            assert res.cost == 0.0 and res.kkt_residual == 0.0
-            assert not any(res.active[name].any() for name in BOUNDS)
-        outcomes.append((feasible, by_ctrl.iterations == 0))
-        skipped += feasible
-        solved += not feasible
-    assert skipped >= 50 and solved >= 50
-    # the controller: never a shortcut for an infeasible a_des; after a failed test, none for
-    # SHORTCUT_EVERY - 1 steps; otherwise exactly when a_des is feasible
-    wait = 0
-    for feasible, took in outcomes:
-        assert took == (feasible and wait == 0)
-        wait = SHORTCUT_EVERY - 1 if (wait == 0 and not feasible) else max(wait - 1, 0)
+            for r in (res, by_ctrl):
+                np.testing.assert_array_equal(r.dv, a_des)
+                assert r.iterations == 1 and r.cost < 1e-9 and r.kkt_residual < 1e-9
+                assert not any(r.active[name].any() for name in BOUNDS)
+        outcomes.append(feasible)
+    assert 50 <= sum(outcomes) <= 150                         # both kinds of state met
 
 
 # -- the rows of each limit kind (tsidedu.qp.limits) against the inequality they stand for -------------------

@@ -61,8 +61,8 @@ a_des meets every limit, it is the solution: ||a - a_des||^2 >= 0 = ||a_des - a_
 for every a, so a_des minimises the cost over all accelerations, hence over the feasible
 set that contains it, and strict convexity makes the minimiser unique; the KKT
 conditions below hold with every multiplier zero.  The program then returns tau =
-M a_des + h (computed torque, eq. (8)) without calling quadprog (``iterations == 0``);
-:class:`IDQPController` skips the test for ``SHORTCUT_EVERY`` steps after it failed.
+M a_des + h (computed torque, eq. (8)); quadprog's routine finds it in its first pass
+(``iterations == 1``), in less time than a test of the limits in numpy would take.
 
 KKT residual.  With quadprog's multipliers lambda (one per column of C) the optimality
 conditions are: stationarity G x - g - C lambda = 0, primal feasibility (C^T x - b = 0
@@ -77,7 +77,7 @@ from ..control.task_space import diff_ik
 from .controllers import IDQPController, TSIDController
 from .limits import BOUNDS
 from .result import IDQPResult
-from .solve import SHORTCUT_EVERY, id_qp, tsid_qp
+from .solve import id_qp, tsid_qp
 
-__all__ = ["BOUNDS", "RELAX", "SHORTCUT_EVERY", "QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp",
+__all__ = ["BOUNDS", "RELAX", "QPInfeasible", "IDQPResult", "id_qp", "IDQPController", "tsid_qp",
            "TSIDController", "diff_ik"]

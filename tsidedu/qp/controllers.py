@@ -100,11 +100,9 @@ class IDQPController(_Controller):
 
     The limits are fixed at construction (same arguments as ``id_qp``); quadprog's arrays
     ``G`` (the identity), ``C`` and ``b`` are allocated once and updated in place each step
-    (the linear term is a_des itself); quadprog is called once, and not at all when a_des
-    meets every limit (computed torque is then the optimum, :mod:`tsidedu.qp`).  That test
-    runs every step while it passes and, once it fails, again ``SHORTCUT_EVERY`` steps later
-    (in between quadprog is called, with the same answer).  Results equal ``id_qp`` on the
-    same data.
+    (the linear term is a_des itself); quadprog's routine is called once a step (when a_des
+    meets every limit it returns a_des, computed torque being then the optimum,
+    :mod:`tsidedu.qp`).  Results equal ``id_qp`` on the same data.
 
     * ``solve(M, h, a_des, v=None, q=None)``: the program for given model terms;
     * ``__call__(q, v, a_des)``: M(q), h(q, v) from ``robot.dynamics``, then ``solve``;

@@ -58,7 +58,7 @@ class Program:
         self._z = np.zeros(width) if self.needs_v else None
         self.C = self.CT.T                    # quadprog's C (F-ordered view)
         self.qp_C, self.qp_b = (self.C, self.b) if self.m else (None, None)    # quadprog: None if m = 0
-        self.lam0, self._slack = np.zeros(self.m), np.zeros(self.m)
+        self._slack = np.zeros(self.m)
         # the common program, both torque bounds on every joint and nothing else: C^T = [M; -M],
         # b = [lo - h; h - hi], filled by four ufunc calls instead of two products
         self._mirror = self.m == self.k == 2 * n and np.array_equal(self.P, np.vstack([np.eye(n), -np.eye(n)]))

@@ -19,14 +19,13 @@ class IDQPResult:
     ``status`` is ``"optimal"`` or ``"infeasible"``; when infeasible ``tau``, ``dv``,
     ``cost`` and ``kkt_residual`` are None (never a made-up torque).  ``dv`` is the
     acceleration, ``cost`` the objective at the solution (to rounding), ``iterations``
-    quadprog's count (0 when the unconstrained optimum met every limit and quadprog was
-    not called, module docstring).  ``active`` maps each name of ``BOUNDS`` ("tau_min",
-    "tau_max", "i_min", ... "q_max") to a boolean array over the joints: True where that
-    bound holds with equality as a constraint of the solution (in quadprog's final
-    active set, or pinning the joint together with its opposite bound).
-    ``kkt_residual`` is defined in the module docstring.  ``active``, ``cost`` and
-    ``kkt_residual`` are computed on first access (a control loop that only needs
-    ``tau`` does not pay for them).
+    quadprog's count (1 when the unconstrained optimum met every limit: its first pass).
+    ``active`` maps each name of ``BOUNDS`` ("tau_min", "tau_max", "i_min", ... "q_max")
+    to a boolean array over the joints: True where that bound holds with equality as a
+    constraint of the solution (in quadprog's final active set, or pinning the joint
+    together with its opposite bound).  ``kkt_residual`` is defined in the module
+    docstring.  ``active``, ``cost`` and ``kkt_residual`` are computed on first access (a
+    control loop that only needs ``tau`` does not pay for them).
     """
 
     __slots__ = ("status", "tau", "dv", "_program", "_iact", "_iters", "_qp", "_f", "_offset",
@@ -37,7 +36,7 @@ class IDQPResult:
         self.status, self.tau, self.dv, self._program = status, tau, dv, program
         self._iters, self._iact = iters, iact       # quadprog's iterations; active columns, 1-based
         self._qp = qp                               # (G, g, C^T, b, lambda) as solved, or None
-        self._f, self._offset = f, offset           # cost = 2 f + offset (f None: from G, g; offset None: g.g)
+        self._f, self._offset = f, offset           # cost = 2 f + offset (offset None: g.g)
         self._active = self._cost = self._kkt = None
 
     def __repr__(self):
@@ -72,9 +71,8 @@ class IDQPResult:
     @property
     def cost(self):
         if self._cost is None and self._qp is not None:
-            G, g = self._qp[:2]
-            f = 0.5 * self.dv.dot(G @ self.dv) - g.dot(self.dv) if self._f is None else self._f
-            self._cost = max(0.0, 2.0 * f + (g @ g if self._offset is None else self._offset))
+            g = self._qp[1]
+            self._cost = max(0.0, 2.0 * self._f + (g @ g if self._offset is None else self._offset))
         return self._cost
 
     @property

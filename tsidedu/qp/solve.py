@@ -24,10 +24,7 @@ from .limits import limits
 from .program import Program
 from .result import IDQPResult
 
-__all__ = ["SHORTCUT_EVERY", "NotFinite", "FALLBACK", "Solver", "IDSolver", "TSIDSolver", "id_qp", "tsid_qp"]
-
-#: a solver whose a_des failed the shortcut test tries it again this many steps later
-SHORTCUT_EVERY = 8
+__all__ = ["NotFinite", "FALLBACK", "Solver", "IDSolver", "TSIDSolver", "id_qp", "tsid_qp"]
 
 
 class NotFinite(Exception):
@@ -58,7 +55,6 @@ class Solver:
         self.raise_on_infeasible = bool(raise_on_infeasible)
         self._keep = keep
         self._last = _nobody              # weak reference to the latest result
-        self._test_in = 0                 # steps until a_des is tested against the limits (ID)
         self.G = np.eye(n)
         prog = self.program
         self._qp_args = (prog.qp_C, prog.qp_b, prog.meq, self.factorized)    # quadprog's arguments after G, g
@@ -75,40 +71,27 @@ class Solver:
         if prev is not None:
             prev._freeze()
 
-    def _result(self, M, h, v, q, G, g, offset=None, shortcut=False):
+    def _result(self, M, h, v, q, G, g, offset=None):
         """C, b for the state, then the :class:`IDQPResult` of the program; cost = 2 f + offset.
 
-        ``shortcut`` (ID): g itself when it meets every limit (it is then the solution,
-        :mod:`tsidedu.qp`).  Tested every step while it passes; after a failure again
-        ``SHORTCUT_EVERY`` steps later, so that a phase of active limits does not pay for a
-        test that fails.  tau = M x + h; raises :class:`NotFinite` if a NaN in M, h, g (or v,
-        q) reached it (the checked path then names the argument).
+        tau = M x + h; raises :class:`NotFinite` if a NaN in M, h, g (or v, q) reached it (the
+        checked path then names the argument).
         """
-        prog = self.program
+        prog, ws = self.program, self._workspace
         prog.update(M, h, v, q)
-        x = None
-        if shortcut:
-            if self._test_in:
-                self._test_in -= 1
-            elif prog.admits(g):
-                x, f, iters, lam, iact = g, None, 0, prog.lam0, None
-            else:
-                self._test_in = SHORTCUT_EVERY - 1
-        if x is None:
-            ws = self._workspace
-            try:
-                x = ws.solve(G, g).copy()
-            except ValueError:
-                sol = self._relaxed(G, g)
-                if sol is None:
-                    return IDQPResult("infeasible", prog)
-                x, f, iters, lam, iact = sol
-            else:                             # lam, iact: the workspace's, copied by the result if kept (_freeze)
-                f, iters, lam, iact = ws.obj[0], ws.iters[0], ws.lagr, ws.iact[: ws.nact[0]]
+        try:
+            x = ws.solve(G, g).copy()
+        except ValueError:
+            sol = self._relaxed(G, g)
+            if sol is None:
+                return IDQPResult("infeasible", prog)
+            x, f, iters, lam, iact = sol
+        else:                                 # lam, iact: the workspace's, copied by the result if kept (_freeze)
+            f, iters, lam, iact = ws.obj[0], ws.iters[0], ws.lagr, ws.iact[: ws.nact[0]]
         tau = M.dot(x)
         tau += h
         b = self._b_finite
-        if not (isfinite(tau.dot(tau)) and (f is None or isfinite(f)) and (b is None or isfinite(b.dot(b)))):
+        if not (isfinite(tau.dot(tau)) and isfinite(f) and (b is None or isfinite(b.dot(b)))):
             raise NotFinite
         res = IDQPResult("optimal", prog, tau, x, iters, iact, (G, g, prog.CT, prog.b, lam[: prog.m]), f, offset)
         if self._keep:
@@ -170,7 +153,8 @@ class Solver:
 class IDSolver(Solver):
     """min ||a - a_des||^2 s.t. limits: G = I (its own Cholesky factor), g = a_des.
 
-    ||a - a_des||^2 = 2 f + a_des.a_des; a_des itself when it meets every limit (:mod:`tsidedu.qp`).
+    ||a - a_des||^2 = 2 f + a_des.a_des; a_des itself when it meets every limit (:mod:`tsidedu.qp`):
+    quadprog's routine returns it then after one pass, cheaper than a Python test of the limits.
     """
 
     factorized = True
@@ -179,31 +163,22 @@ class IDSolver(Solver):
         if a_des.shape != self._n1 or h.shape != self._n1 or M.shape != self._nn:
             raise ValueError("shape")
         self._release(v, q)
-        return self._result(M, h, v, q, self.G, a_des.copy(), shortcut=True)
+        return self._result(M, h, v, q, self.G, a_des.copy())
 
     def stepper(self):
         """``step(M, h, a_des, v, q) -> tau``: the program without a result, a policy's step, unchecked.
 
         The steps of :meth:`_result` written out flat over this solver's arrays (a closure: no
-        attribute look-ups per step) and sharing its shortcut counter.  The workspace's ValueError
+        attribute look-ups per step).  The workspace's ValueError
         (a reported inconsistency, an array it cannot take) and :class:`NotFinite` go to the caller,
         whose checked path re-solves the step through :meth:`solve` (the relaxed re-check, or the
         argument named).
         """
-        prog, G, b_finite, solve = self.program, self.G, self._b_finite, self._workspace.solve
-        update, admits = prog.update, prog.admits
+        G, b_finite, solve, update = self.G, self._b_finite, self._workspace.solve, self.program.update
 
         def step(M, h, a_des, v=None, q=None):
             update(M, h, v, q)
-            if self._test_in:
-                self._test_in -= 1
-                x = solve(G, a_des)
-            elif admits(a_des):
-                x = a_des
-            else:
-                self._test_in = SHORTCUT_EVERY - 1
-                x = solve(G, a_des)
-            tau = M.dot(x)
+            tau = M.dot(solve(G, a_des))
             tau += h
             if not (isfinite(tau.dot(tau)) and (b_finite is None or isfinite(b_finite.dot(b_finite)))):
                 raise NotFinite
