@@ -9,7 +9,10 @@ Layout, paths relative to this folder:
 `make release|grade|validate` drive nbgrader through tsidedu.instructor with this file;
 plain nbgrader commands work too when run from this folder, e.g.
 `nbgrader generate_assignment 01_dc_motor --force` (the venv's bin/ must be on PATH:
-nbgrader calls the `alembic` executable when it opens the gradebook).
+nbgrader calls the `alembic` executable when it opens the gradebook) -- but not plain
+`nbgrader autograde`: its execute step (VerdictExecute) grades only with the lecture bundle
+`tsidedu grade` builds and ships with each job (the withheld package, what the grader takes from
+the source), and without it fails closed: "no lecture bundle of ... came with the job".
 """
 from pathlib import Path
 
@@ -61,8 +64,8 @@ c.CapOutput.max_chars = 20000           # characters of one text output,
 c.CapOutput.max_bytes = 2 * 1024**2     # bytes of one image or other output
 c.OverwriteCells.add_missing_cells = True      # a deleted test cell is put back from the gradebook
 
-# Plain `nbgrader autograde` (run from this folder) executes with the same sandboxed kernels;
-# `tsidedu grade` runs the sanitize and record steps itself around its jobs.
+# nbgrader's autograde chain as `tsidedu grade` runs it: the sanitize and record steps in the grading
+# process, around its jobs (each with its lecture's bundle; plain `nbgrader autograde` has none: refused).
 from nbconvert.preprocessors import ClearMetadataPreprocessor  # noqa: E402
 from nbgrader.converters import Autograde  # noqa: E402
 from nbgrader.preprocessors import (  # noqa: E402

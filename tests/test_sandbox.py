@@ -183,6 +183,7 @@ def test_a_link_left_by_a_dead_kernel_is_not_followed_and_nothing_of_the_job_is_
     import nbformat
     from nbformat.v4 import new_code_cell, new_notebook
 
+    from tsidedu.instructor import bundle, withhold
     from tsidedu.instructor.execute import Job, execute_submission
 
     try:
@@ -195,7 +196,9 @@ def test_a_link_left_by_a_dead_kernel_is_not_followed_and_nothing_of_the_job_is_
     nb = new_notebook(cells=[new_code_cell(f"import os\nos.symlink({str(target)!r}, 'link')\nprint(os.getcwd())"),
                              new_code_cell("os._exit(1)"), new_code_cell("import os\nprint(sorted(os.listdir('.')))")])
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    job = Job("probe", "s", nbformat.writes(nb).encode(), config={"Execute": {"timeout": 120}},
+    lecture = "02_second_order"                 # a job carries a lecture's bundle (its withheld package)
+    job = Job(lecture, "s", nbformat.writes(nb).encode(),
+              bundle=bundle.build(lecture, withhold.SOLUTIONS, {"Execute": {"timeout": 120}}),
               preprocessors=("tsidedu.instructor.execute.RobustExecute",))
     result = execute_submission(job)
     assert result.why == "", result.why

@@ -6,10 +6,12 @@ can run in this process, a worker process or on a Dask worker:
 
 - :class:`Job` -- ``assignment``, ``student``, ``notebook`` (bytes of the sanitized notebook:
   nbgrader's test cells restored, kernelspec reset, outputs cleared), ``files`` (the other files
-  of the submission folder, ``{relative path: bytes}``), ``package`` (a zip of the ``tsidedu``
-  package the kernel imports, unpacked read-only per job), ``config`` (a plain dict of traitlets
-  sections: ``Execute``, ``LimitOutput``, ``CapOutput``, ``SandboxedKernelManager``),
-  ``preprocessors`` (dotted class names, run in order), ``sandbox`` and ``max_notebook_bytes``;
+  of the submission folder, ``{relative path: bytes}``), ``bundle`` (the lecture's
+  :class:`~tsidedu.instructor.bundle.LectureBundle`, one object shared by the lecture's jobs: the
+  withheld package the kernels import, unpacked read-only per job, what the grader takes from the
+  lecture's source, the lecture's execution settings), ``config`` (a plain dict of the job's own
+  traitlets sections, e.g. ``FeedbackPage``; never one of the bundle's), ``preprocessors`` (dotted
+  class names, run in order), ``sandbox`` and ``max_notebook_bytes``;
 - :class:`Result` -- ``assignment``, ``student``, ``notebook`` (bytes of the executed notebook,
   outputs capped), ``scores`` (``((grade_id, score, points), ...)``, nbgrader's
   ``determine_grade``), ``seconds``, ``why`` (why it was not executed, "" when it was) and
@@ -19,7 +21,10 @@ can run in this process, a worker process or on a Dask worker:
   e.g. the rendered feedback page; ``b""`` when none did).
 
 The jobs of a grading run are executed by :func:`tsidedu.instructor.jobs.run_jobs`. The gradebook
-is never touched here: the parent records the results.
+is never touched here: the parent records the results. A job runs on what it carries alone (no
+``solutions/``, nothing beside the installed package), and a job whose bundle is missing, not the
+one built for its lecture or without a withheld package is not executed
+(:func:`tsidedu.instructor.bundle.refusal`: "not graded", with the reason).
 
 Preprocessors:
 
@@ -41,6 +46,7 @@ Preprocessors:
 from __future__ import annotations
 
 import io
+import json
 import os
 import stat
 import tempfile
@@ -57,6 +63,7 @@ from nbgrader.utils import determine_grade
 from traitlets import Float, Integer
 from traitlets.config import Config
 
+from .bundle import facts, refusal
 from .runner import execute_confined, over_cap, run_chain, why_not
 from .sandbox import SandboxedKernelManager
 
@@ -86,7 +93,7 @@ class Job:
     student: str
     notebook: bytes
     files: dict = field(default_factory=dict)
-    package: bytes = b""
+    bundle: object = None
     config: dict = field(default_factory=dict)
     preprocessors: tuple = EXECUTE_PREPROCESSORS
     sandbox: bool = True
@@ -119,6 +126,9 @@ def execute_submission(job):
     """
     start = time.perf_counter()
     result = Result(job.assignment, job.student)
+    result.why = refusal(job)
+    if result.why:
+        return result
     with tempfile.TemporaryDirectory(prefix="tsidedu-job-") as tmp:
         work = Path(tmp) / "work" / job.assignment
         work.mkdir(parents=True)
@@ -126,11 +136,12 @@ def execute_submission(job):
             target = work / _relative(name)
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
-        config = Config(job.config)
+        config = Config(json.loads(job.bundle.settings))
+        config.merge(Config(job.config))
         config.SandboxedKernelManager.sandbox = job.sandbox
-        if job.package:
-            package = _unpack_read_only(job.package, Path(tmp) / "package") / "tsidedu"
-            config.SandboxedKernelManager.package = str(package)
+        package = _unpack_read_only(job.bundle.package, Path(tmp) / "package") / "tsidedu"
+        config.SandboxedKernelManager.package = str(package)
+        config.VerdictExecute.lecture_source = facts(job.bundle)
         if job.sandbox and os.geteuid() == 0:
             try:
                 execute_confined(job, tmp, work, config, result)
@@ -171,7 +182,7 @@ def is_test(cell):
 
 
 def package_archive(files):
-    """Zip ``{"tsidedu/...": bytes}`` (the package a kernel imports) into bytes for :attr:`Job.package`."""
+    """Zip ``{"tsidedu/...": bytes}`` (a package a kernel imports) into bytes."""
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
         for name in sorted(files):

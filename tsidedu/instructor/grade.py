@@ -3,7 +3,10 @@
 On a temporary copy of the course (``submitted/`` and ``solutions/`` are only read):
 
 1. ``nbgrader generate_assignment`` per lecture graded, when its first submission is prepared (the
-   gradebook gets the assignment; the workers are already executing the previous lecture's);
+   gradebook gets the assignment; the workers are already executing the previous lecture's), and the
+   lecture's :class:`~tsidedu.instructor.bundle.LectureBundle` -- the withheld package, what the grader
+   takes from ``solutions/NN_name``, the execution settings, their SHA-256 -- built once and shipped
+   with each of its jobs, so that a worker needs no checkout;
 2. per submission, in this process, nbgrader's ``autograde`` *sanitize* step (test cells restored
    from the gradebook, kernelspec reset, outputs cleared; :meth:`Recorder.sanitize
    <tsidedu.instructor.record.Recorder.sanitize>`, on the run's one gradebook session) makes a
@@ -55,7 +58,7 @@ from pathlib import Path
 import nbformat
 from tqdm import tqdm
 
-from . import incremental
+from . import bundle, incremental
 from .course import (
     counted,
     execute_preprocessors,
@@ -98,7 +101,7 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
     Returns 0; 1 when a pipeline step failed or nothing could be graded; 2 when the sandbox is
     missing (the message says how to install it) or the grader's own trees changed.
     """
-    from .edition import PACKAGE, kernel_package
+    from .edition import PACKAGE
     from .sandbox import GRADER_USER, SandboxUnavailable, check
 
     c = load(course)
@@ -137,7 +140,7 @@ def grade(course="course", lectures=(), students=(), workers=1, scheduler=None, 
               f"{counted(len({a for _, a in todo}), 'lecture')}) from {rel(c.submitted)}; {mode}"
               + (f"; {len(skipped)} unchanged since graded, skipped (--force grades them again)" if skipped else ""))
         try:
-            results, failures = _grade(w, todo, refused, kernel_package(), not unsafe_no_sandbox, workers,
+            results, failures = _grade(w, todo, refused, PACKAGE, not unsafe_no_sandbox, workers,
                                        scheduler, guard, c.submitted)
             incremental.save(w, [(r.student, r.assignment) for r in results if r.graded], prints, skipped)
             guard.check("at the end of the run")
@@ -185,6 +188,9 @@ def _previous_scores(c, skipped):
 def _grade(w, todo, refused, package, sandbox, workers, scheduler, guard, submitted):
     """Sanitize, execute, record, export, cross-check; return (submissions, failed steps).
 
+    ``package``: the ``tsidedu`` folder each lecture's withheld copy is made from (once per lecture,
+    in its :class:`~tsidedu.instructor.bundle.LectureBundle`, shared by its jobs).
+
     One submission at a time flows through this process -- sanitized as the workers ask for
     work, recorded and its feedback page (rendered by the worker) written as its result comes
     back -- so the bookkeeping overlaps with the execution of the others. Around each of this
@@ -215,12 +221,12 @@ def _grade(w, todo, refused, package, sandbox, workers, scheduler, guard, submit
             if refused[(s, a)]:
                 return None, refused[(s, a)]
             if a not in lectures:
-                lectures[a] = _Lecture(w, a)
+                lectures[a] = _Lecture(w, a, package)
                 if lectures[a].failed:
-                    failures.append(f"generate_assignment {a}: {lectures[a].failed}")
+                    failures.append(lectures[a].failed)
             if lectures[a].failed:
-                return None, f"generate_assignment {a} failed: {lectures[a].failed}"
-            return _sanitize(w, gb, s, lectures[a], package, sandbox)
+                return None, lectures[a].failed
+            return _sanitize(w, gb, s, lectures[a], sandbox)
 
         def jobs():
             for s, a in todo:
@@ -283,20 +289,27 @@ class Submission:
 # --- nbgrader's bookkeeping, in this process ----------------------------------------------------
 
 class _Lecture:
-    """A lecture of the run: entered in the gradebook with its first submission; what each of its jobs carries."""
+    """A lecture of the run: entered in the gradebook with its first submission; what each of its jobs carries
+    (its :class:`~tsidedu.instructor.bundle.LectureBundle`, built here once: the withheld package, what the
+    grader takes from the source, the execution settings)."""
 
-    def __init__(self, w, assignment):
-        self.failed = generate(w, assignment, db=True)[1]
+    def __init__(self, w, assignment, package):
+        why = generate(w, assignment, db=True)[1]
+        self.failed = f"generate_assignment {assignment} failed: {why}" if why else ""
         if self.failed:
             return
         self.titles = exercise_titles(w.notebook(w.source, assignment))
         self.page = {"notebook": assignment, "titles": self.titles,
                      "course_sources": sorted(_course_sources(w, assignment))}
-        self.config = {**execution_config(w), **{k: dict(w.config[k]) for k in LATE_SECTIONS if k in w.config}}
+        settings = {**execution_config(w), **{k: dict(w.config[k]) for k in LATE_SECTIONS if k in w.config}}
         self.preprocessors = (*execute_preprocessors(w), *WORKER_STEPS)
+        try:
+            self.bundle = bundle.build(assignment, w.source, settings, package)
+        except (ValueError, TypeError, OSError) as error:     # a lecture the grader cannot bundle grades nothing
+            self.failed = f"the lecture bundle of {assignment}: {type(error).__name__}: {error}"[:300]
 
 
-def _sanitize(w, gb, student, lecture, package, sandbox):
+def _sanitize(w, gb, student, lecture, sandbox):
     """The sanitize step of ``nbgrader autograde`` (:meth:`Recorder.sanitize`); (job, "") or (None, why not graded)."""
     assignment = lecture.page["notebook"]
     try:
@@ -306,9 +319,8 @@ def _sanitize(w, gb, student, lecture, package, sandbox):
     folder = path.parent
     files = {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file() and p != path}
     page = {**lecture.page, "seconds_late": gb.seconds_late(assignment, student)}
-    return Job(assignment, student, path.read_bytes(), files=files, package=package,
-               config={**lecture.config, "FeedbackPage": page}, preprocessors=lecture.preprocessors,
-               sandbox=sandbox), ""
+    return Job(assignment, student, path.read_bytes(), files=files, bundle=lecture.bundle,
+               config={"FeedbackPage": page}, preprocessors=lecture.preprocessors, sandbox=sandbox), ""
 
 
 def _course_sources(w, assignment):

@@ -6,7 +6,8 @@ worked-example service -- not in the root process but in ``python -m tsidedu.ins
 JOBDIR``, started as
 
     bwrap --unshare-ipc --unshare-pid --unshare-net --unshare-uts --unshare-cgroup-try
-          --die-with-parent --new-session  (read-only system, Python, package and solutions;
+          --die-with-parent --new-session  (read-only system, Python and the installed package --
+          never ``solutions/``: what the grader takes from the lecture comes in the job's bundle;
           a private /tmp; the job folder bound writable)
       prlimit (memory, processes, file size, CPU time, no core)
         setpriv --reuid=tsidedu-verdict --regid=tsidedu-verdict --clear-groups
@@ -72,14 +73,9 @@ def verdict_command(jobdir, ids):
     """The bwrap/prlimit/setpriv command line of the verdict process of ``jobdir`` (module docstring)."""
     import tsidedu
 
-    from . import withhold
-
-    package = Path(tsidedu.__file__).resolve().parent
-    read_only = [p for p in (package, withhold.SOLUTIONS) if os.path.isdir(p)]
     cmd = [sys.executable, "-c", BOOT, str(jobdir)]
-    args = sandbox.sandbox_command(cmd, Path(jobdir) / "verdict", [jobdir], None, ids, LIMITS, TMP_SIZE,
-                                   read_only=read_only)
-    return args
+    return sandbox.sandbox_command(cmd, Path(jobdir) / "verdict", [jobdir], None, ids, LIMITS, TMP_SIZE,
+                                   read_only=[Path(tsidedu.__file__).resolve().parent])
 
 
 def _environment():
@@ -99,17 +95,12 @@ def execute_confined(job, jobdir, workdir, config, result):
     """Run ``job``'s chain in the verdict process (root only); fill ``result`` from what it wrote back.
 
     ``jobdir``: the job folder (root's), ``workdir``: the kernels' working folder in it (the
-    job's files written), ``config``: the job's traitlets Config (the package copy set).
+    job's files written), ``config``: the job's traitlets Config (the withheld package and the lecture's
+    source facts set, :func:`~tsidedu.instructor.execute.execute_submission`).
     """
-    from traitlets.config import Config
-
     ids = verdict_ids()
     jobdir = Path(jobdir)
     os.chmod(jobdir, 0o711)                       # the verdict process reaches its folders, lists nothing
-    for name in job.preprocessors:                # root prepares what the kernels' sandbox mounts (the package)
-        prepare = getattr(import_dotted(name), "prepare_job", None)
-        if prepare is not None:
-            config.merge(Config(prepare(job.assignment, jobdir / "prepared")))
     own = jobdir / "verdict"
     own.mkdir(mode=0o700)
     (own / "submission.ipynb").write_bytes(job.notebook)

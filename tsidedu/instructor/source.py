@@ -7,7 +7,8 @@
 - :func:`instructor_values` -- the values that the lecture's own cells assign to names its test
   cells use (01's ``motor = DCMotorLink(...)``, 04's ``WN``): the grader runs that assignment
   (with the imports of its cell) itself, so a test cell uses the lecture's motor whatever the
-  notebook rebound, and nothing of the kernel's is rebuilt in the grader;
+  notebook rebound, and nothing of the kernel's is rebuilt in the grader (a grading job carries the
+  assignments, :func:`assignment_sources`, in its lecture bundle and runs them with :func:`values`);
 - :func:`free_names` -- the global names a cell's source reads and does not bind (what a test
   cell takes from the notebook, what an answer cell uses of the package).
 """
@@ -24,7 +25,7 @@ import nbformat
 
 from .withhold import SOLUTIONS
 
-__all__ = ["worked_example_keys", "cell_key", "instructor_values", "free_names"]
+__all__ = ["worked_example_keys", "cell_key", "instructor_values", "assignment_sources", "values", "free_names"]
 
 
 def free_names(source):
@@ -65,7 +66,18 @@ def instructor_values(lecture, names, solutions=SOLUTIONS):
     DCMotorLink(Jm=2e-5, ...)``, ``WN, ZETA = 10.0, 0.7``); one that needs other notebook state
     is left to the kernel. The last such assignment of the notebook wins, as when it runs.
     """
-    assignments = _assignments(*_version(lecture, solutions))
+    return values(assignment_sources(lecture, solutions), names, lecture)
+
+
+def assignment_sources(lecture, solutions=SOLUTIONS):
+    """``{name: source}``: each name's last top-level assignment in a worked example of ``lecture``, with the
+    imports of its cell (what :func:`values` runs; a grading job carries it in its lecture bundle)."""
+    return {name: ast.unparse(tree) for name, tree in _assignments(*_version(lecture, solutions)).items()}
+
+
+def values(assignments, names, lecture=""):
+    """``{name: value}`` of the ``names`` whose :func:`assignment_sources` entry runs alone (see
+    :func:`instructor_values`)."""
     out = {}
     for name in names:
         if name in assignments:

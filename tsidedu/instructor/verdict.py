@@ -42,7 +42,6 @@ import json
 import os
 import select
 import sys
-import tempfile
 import threading
 import time
 
@@ -50,7 +49,7 @@ import zmq
 from jupyter_client.blocking import BlockingKernelClient
 from nbformat.v4 import new_output
 from nbgrader.preprocessors import OverwriteCells
-from traitlets import Unicode
+from traitlets import Dict
 
 from tsidedu.grading.channel import (
     REFERENCE_SOCKET,
@@ -66,10 +65,10 @@ from tsidedu.grading.channel import (
 from tsidedu.grading.display import not_implemented
 from tsidedu.instructor.execute import RobustExecute
 from tsidedu.instructor.sandbox import bounded_messages
-from tsidedu.instructor.source import free_names
+from tsidedu.instructor.source import free_names, values
 from tsidedu.instructor.supervised import REFERENCE_NAME
 
-__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "is_test_cell", "KernelError",
+__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "is_test_cell", "KernelError", "NotGraded",
            "MAX_REQUESTS"]
 
 #: messages of one conversation with the kernel (a test cell, or a worked example's cell)
@@ -557,61 +556,50 @@ def _trusted_module(name):
     return module if origin.startswith(_TRUSTED_ROOTS + (_PACKAGE_ROOT,)) else None
 
 
+class NotGraded(RuntimeError):
+    """The job lacks what grading needs to keep the lecture's references out of the kernel."""
+
+
 class VerdictExecute(RobustExecute):
     """Autograde's Execute: answer cells in the kernel, test cells judged in the grader.
 
-    The kernel imports :func:`tsidedu.instructor.withhold.prepare_package`'s copy of the
-    package for the lecture graded (the name of the notebook's folder, as nbgrader lays
-    submissions out), so the references of its exercises are not in the kernel at all.
+    It grades only with its job's lecture bundle (:mod:`tsidedu.instructor.bundle`, set by
+    :func:`~tsidedu.instructor.execute.execute_submission`): ``lecture_source``, what the grader
+    takes from the lecture's source (withheld names, worked-example keys, instructor values,
+    grants), and ``c.SandboxedKernelManager.package``, the withheld package the kernels import,
+    so the references of the lecture's exercises are not in the kernel at all. Without them --
+    or with another lecture's -- it raises :class:`NotGraded` before any cell runs: the
+    submission is "not graded", never graded with the references in reach.
     ``resources["review_flags"]``: the answer cells to review
-    (:func:`tsidedu.instructor.review.review_flags`). As root, the grading job's root process
-    prepares that copy before the unprivileged verdict process starts (:meth:`prepare_job`,
-    ``withheld_package``), since the kernels' sandbox mounts it.
+    (:func:`tsidedu.instructor.review.review_flags`).
     """
 
-    withheld_package = Unicode("", help="the lecture's withheld package copy, prepared by the job's root "
-                                        "process ('': prepare it here)").tag(config=True)
-
-    @classmethod
-    def prepare_job(cls, lecture, folder):
-        """Prepare ``lecture``'s withheld package under ``folder`` (root, before the verdict process);
-        the config sections that use it."""
-        from tsidedu.instructor import withhold
-
-        if lecture not in withhold.lectures():
-            return {}
-        os.makedirs(folder, 0o755)
-        package = str(withhold.prepare_package(lecture, folder))
-        return {"VerdictExecute": {"withheld_package": package}, "SandboxedKernelManager": {"package": package}}
+    lecture_source = Dict(help="what the grader takes from the lecture's source notebook: the job's lecture "
+                               "bundle (tsidedu.instructor.bundle), set per job").tag(config=True)
 
     def preprocess(self, nb, resources=None, km=None):
-        from tsidedu.instructor import source, withhold
         from tsidedu.instructor.review import review_flags
 
         workdir = ((resources or {}).get("metadata") or {}).get("path") or os.getcwd()
         lecture = ((resources or {}).get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
-        with tempfile.TemporaryDirectory(prefix="tsidedu-withheld-") as tmp:
-            os.chmod(tmp, 0o755)                  # readable by the sandbox's user, written by no one else
-            self._package = self._worked = self._worked_names = None
-            if lecture in withhold.lectures():
-                self._package = self.withheld_package or withhold.prepare_package(lecture, tmp)
-                names = withhold.withheld_names(lecture)
-                self._worked_names = (names, source.worked_example_keys(lecture)) if names else None
-            else:
-                self.log.warning("no test cells of %r in %s: its references are NOT withheld from the kernel",
-                                 lecture, withhold.SOLUTIONS)
-            try:
-                nb, resources = super().preprocess(nb, resources, km)
-            finally:
-                if self._worked is not None:
-                    self._worked.close()
+        facts = self.lecture_source
+        if facts.get("lecture") != lecture:
+            raise NotGraded(f"no lecture bundle of {lecture!r} came with the job (it carries "
+                            f"{facts.get('lecture') or 'none'}): its references would be in the kernel")
+        if not self.config.get("SandboxedKernelManager", {}).get("package"):
+            raise NotGraded(f"no withheld package of {lecture!r} for the kernels: its references would be there")
+        names = set(facts["withheld"])
+        self._worked, self._worked_names = None, (names, {tuple(k) for k in facts["worked"]}) if names else None
+        try:
+            nb, resources = super().preprocess(nb, resources, km)
+        finally:
+            if self._worked is not None:
+                self._worked.close()
         resources["review_flags"] = review_flags(nb, lecture)
         return nb, resources
 
     def create_kernel_manager(self):
         km = super().create_kernel_manager()
-        if getattr(self, "_package", None) is not None and km.has_trait("package"):
-            km.package = str(self._package)
         if getattr(self, "_worked_names", None) is not None and hasattr(km, "socket_folder"):
             self._worked = WorkedExamples(km.socket_folder, *self._worked_names)
             if self._worked.path is not None:
@@ -627,11 +615,13 @@ class VerdictExecute(RobustExecute):
             with worked.open(cell, self.timeout if self.timeout and self.timeout > 0 else 3600):
                 return super().preprocess_cell(cell, resources, index)
         workdir = (self.resources.get("metadata") or {}).get("path") or os.getcwd()
-        lecture = (self.resources.get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
+        facts = self.lecture_source
+        grade_id = cell.metadata.get("nbgrader", {}).get("grade_id", "")
         cell.outputs = run_test_cell(cell.source, self.km.get_connection_info(session=False),
                                      timeout=self.timeout or 120, restart=self._after_timeout,
                                      workdir=getattr(self.km, "socket_folder", workdir),
-                                     lecture=lecture, grade_id=cell.metadata.get("nbgrader", {}).get("grade_id", ""))
+                                     grant=facts["granted"].get(grade_id, ()), assignments=facts["values"],
+                                     lecture=facts["lecture"])
         return cell, self.resources
 
     def _after_timeout(self, peer):
@@ -665,18 +655,19 @@ class OverwriteKnownCells(OverwriteCells):
         return cell, resources
 
 
-def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, lecture=None, grade_id=""):
+def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, grant=(), assignments=None,
+                  lecture=""):
     """Run one test cell's ``source`` here against the kernel; its nbformat outputs.
 
     ``workdir``: a folder of the kernel's sandbox (its private folder), where the channel's unix socket goes;
-    ``lecture``: the lecture graded, whose withheld references this cell may have computed
-    here when it is not graded against them.
+    ``grant``: the dotted names of the lecture's withheld references this cell may have computed here
+    (it is not graded against them); ``assignments``: the lecture's instructor values, ``{name: source}``
+    (:func:`tsidedu.instructor.source.values` builds those the cell uses here).
     """
     peer = KernelPeer(connection_info, time.monotonic() + timeout, workdir)
-    names, own = free_names(source), {}
-    if lecture:
-        peer.grant = _grantable(lecture, source, grade_id)
-        own = _instructor_values(lecture, names)
+    names = free_names(source)
+    peer.grant = set(grant)
+    own = values(assignments or {}, names, lecture)
     stdout, outputs, kernel_text = io.StringIO(), [], ""
     try:
         peer.start()
@@ -707,27 +698,6 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
                 kernel_text = peer.stop()
     text = kernel_text + stdout.getvalue()
     return ([new_output("stream", name="stdout", text=text)] if text else []) + outputs
-
-
-def _instructor_values(lecture, names):
-    """The values the lecture's own cells give ``names`` (built here), or {} without its source."""
-    from tsidedu.instructor import source
-
-    try:
-        return source.instructor_values(lecture, names)
-    except (OSError, ValueError):
-        return {}
-
-
-def _grantable(lecture, source, grade_id=""):
-    """Dotted names of ``lecture``'s withheld references the grader may compute while the test ``source``
-    runs (:func:`tsidedu.instructor.withhold.granted`; none when the lecture has no source)."""
-    from tsidedu.instructor import withhold
-
-    try:
-        return withhold.granted(lecture, source, grade_id)
-    except (OSError, ValueError):
-        return set()
 
 
 def _execute(source, namespace):

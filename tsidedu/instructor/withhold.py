@@ -228,7 +228,7 @@ def prepare_package(lecture, dest, package=PACKAGE, solutions=SOLUTIONS):
             source, defined = _defined_in(module, qualname)
             by_file.setdefault(source, {})[defined] = f"{module}.{qualname}"
     for source, stubs in by_file.items():
-        path = out / source.relative_to(package)
+        path = out / source.relative_to(PACKAGE)        # the imported package's file, in the copy of ``package``
         tree = ast.parse(path.read_text(encoding="utf-8"))
         missing = _Stub(stubs, lecture).apply(tree)
         if missing:
