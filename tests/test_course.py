@@ -13,7 +13,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from adversarial.classroom import copy_class, graded_class, run_grade  # noqa: E402
 
-from tsidedu.instructor import course, sandbox  # noqa: E402
+from tsidedu.instructor import nbgrader_command, sandbox, validate  # noqa: E402
 from tsidedu.instructor.samples import SAMPLE_STUDENTS  # noqa: E402
 
 pytestmark = pytest.mark.slow
@@ -110,7 +110,7 @@ def test_grading_leaves_submitted_untouched_and_fills_the_course_root(graded):
 def test_the_stub_only_release_fails_every_graded_cell_under_nbgrader_validate_invert(graded):
     proc = subprocess.run([sys.executable, "-m", "nbgrader", "validate", "--invert",
                            str(graded.tmp / "lectures" / A / f"{A}.ipynb")],
-                          cwd=graded.root, env=course.environment(), capture_output=True, text=True)
+                          cwd=graded.root, env=nbgrader_command.environment(), capture_output=True, text=True)
     assert "Success! The notebook does not pass any tests." in proc.stdout, proc.stdout + proc.stderr
 
 
@@ -120,7 +120,7 @@ def test_validate_passes_the_solution_and_flags_a_release_that_still_passes(grad
                                                                               "autograded", "feedback"))
     root = tmp_path / "v" / "course"
     shutil.copy2(tmp_path / "v" / "solutions" / "90_probe" / "90_probe.ipynb", tmp_path / "v" / "lectures" / "90_probe")
-    rc = course.validate(root, ["90_probe"])
+    rc = validate.validate(root, ["90_probe"])
     out = capsys.readouterr().out
     assert rc == 1 and out.endswith("validate: 1 notebook(s) FAILED\n"), out
     assert re.search(r"solutions/90_probe/90_probe.ipynb: 2/2 graded cells pass \([\d.]+ s\) OK$", out, re.M)

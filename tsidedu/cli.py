@@ -74,7 +74,11 @@ def _instructor(action):
                 from .instructor import lms
 
                 return lms.export(args.course, args.format, mapping=args.map, out=args.out, key=args.key)
-            return getattr(course, action)(args.course, args.lectures)
+            if action == "validate":
+                from .instructor.validate import validate
+
+                return validate(args.course, args.lectures)
+            return course.release(args.course, args.lectures)
         except ValueError as error:       # a wrong course folder, student id, --workers without jobs.py
             sys.exit(f"tsidedu {action}: error: {error}")
     return run

@@ -1,41 +1,34 @@
-"""The nbgrader course: its layout, the release, and validating solutions and releases.
+"""The nbgrader course: its layout, the release, and running a notebook the way grading does.
 
 The course root (``course/``) holds ``nbgrader_config.py``, which names the source
 (``../solutions``), release (``../lectures``) and submission folders and the assignments.
 
 - :func:`load` -- the :class:`Course` of a course root;
-- :func:`release` -- ``nbgrader generate_assignment --force`` per lecture:
-  ``lectures/NN_name/NN_name.ipynb`` with solutions replaced by stubs, hidden tests removed,
-  no outputs, the python3 kernelspec;
-- :func:`validate` -- every solution notebook passes all its graded cells without an error in
-  any cell; every released notebook fails all of them;
+- :func:`release` -- ``nbgrader generate_assignment --force`` per lecture
+  (:mod:`tsidedu.instructor.nbgrader_command`): ``lectures/NN_name/NN_name.ipynb`` with
+  solutions replaced by stubs, hidden tests removed, no outputs, the python3 kernelspec;
 - :func:`run_notebook` -- execute one notebook the way grading does (:func:`execute_submission
-  <tsidedu.instructor.execute.execute_submission>`, sandboxed when the sandbox is available).
-
-nbgrader commands run as ``sys.executable -m nbgrader`` with the environment's ``bin/`` on PATH
-(nbgrader's gradebook calls the ``alembic`` executable) and ``NBGRADER_EXECUTION`` set.
+  <tsidedu.instructor.execute.execute_submission>`, sandboxed when the sandbox is available);
+  :mod:`tsidedu.instructor.validate` runs every solution and release so.
 """
 from __future__ import annotations
 
 import os
 import shutil
-import signal
-import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
 
+from . import bundle
 from .execute import EXECUTE_PREPROCESSORS, Job, execute_submission, is_test
+from .nbgrader_command import nbgrader
 from .submission_files import copy_tree
 
-__all__ = ["Course", "load", "release", "validate", "run_notebook", "graded_cells", "execution_config",
-           "pick", "working_copy"]
+__all__ = ["Course", "load", "release", "run_notebook", "graded_cells", "execution_config", "pick", "working_copy"]
 
 PYTHON3_KERNELSPEC = {"display_name": "Python 3 (ipykernel)", "language": "python", "name": "python3"}
-STEP_TIMEOUT = 1800.0   # s, one nbgrader command
 EXECUTION_SECTIONS = ("Execute", "RobustExecute", "IgnorePattern", "LimitOutput", "CapOutput",
                       "SandboxedKernelManager")
 
@@ -127,43 +120,6 @@ def working_copy(c, tmp, submissions=True):
         elif folder.is_dir():
             shutil.copytree(folder, target, ignore=shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__"))
     return load(root)
-
-
-# --- nbgrader as a subprocess --------------------------------------------------------------
-
-def environment():
-    """The environment of nbgrader subprocesses: the venv's ``bin/`` on PATH, ``NBGRADER_EXECUTION``."""
-    env = dict(os.environ, NBGRADER_EXECUTION="1")
-    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
-    return env
-
-
-def nbgrader(args, cwd, timeout=STEP_TIMEOUT):
-    """Run ``python -m nbgrader ARGS`` in ``cwd``; return (ok, reason) with reason "" when ok."""
-    proc = subprocess.Popen([sys.executable, "-m", "nbgrader", *args], cwd=cwd, env=environment(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        return False, f"nbgrader {args[0]} did not finish within {timeout:.0f} s"
-    if proc.returncode == 0:
-        return True, ""
-    return False, reason(out + err) or f"nbgrader {args[0]} exited with status {proc.returncode}"
-
-
-def reason(log):
-    """The most specific error line of an nbgrader log (the last exception, else the first ERROR), shortened."""
-    lines = [line.strip() for line in log.splitlines()]
-    exceptions = [line for line in lines
-                  if ":" in line and line.split(":")[0].rsplit(".", 1)[-1].endswith(("Error", "Exception"))
-                  and " " not in line.split(":")[0] and "NbGraderException" not in line.split(":")[0]]
-    errors = [line.split("ERROR]", 1)[1].strip() for line in lines if "ERROR]" in line]
-    why = exceptions[-1] if exceptions else errors[0] if errors else ""
-    short = why.split("\\n")[0][:100]           # a quoted file excerpt ends at its first newline
-    return short if short == why else short + "..."
 
 
 # --- release -------------------------------------------------------------------------------
@@ -264,19 +220,22 @@ def run_notebook(path, course="course", sandbox=None):
     """Execute a notebook top to bottom as grading does; return a :class:`NotebookRun`.
 
     The notebook's folder is copied into the job (whatever the notebook writes stays in a
-    temporary folder); the kernel imports a read-only copy of the package. ``sandbox``: True,
-    False, or None (sandboxed when :func:`tsidedu.instructor.sandbox.check` passes). Scores follow
-    ``nbgrader.utils.determine_grade`` (an error or stderr output: 0).
+    temporary folder); the job carries its lecture's bundle (:func:`tsidedu.instructor.bundle.build`
+    from the course's source: the kernel imports the package with the lecture's references
+    withheld, the course's execution settings). ``sandbox``: True, False, or None (sandboxed when
+    :func:`tsidedu.instructor.sandbox.check` passes). Scores follow ``nbgrader.utils.determine_grade``
+    (an error or stderr output: 0).
     """
-    from .edition import kernel_package
+    from .edition import PACKAGE
 
     path = Path(path)
     c = load(course)
     files = {str(p.relative_to(path.parent)): p.read_bytes() for p in path.parent.rglob("*")
              if p.is_file() and p != path and ".ipynb_checkpoints" not in p.parts}
-    job = Job(path.parent.name, "validate", path.read_bytes(), files=files, package=kernel_package(),
-              config=execution_config(c), preprocessors=execute_preprocessors(c),
-              sandbox=sandbox_available() if sandbox is None else sandbox)
+    lecture = path.parent.name
+    job = Job(lecture, "validate", path.read_bytes(), files=files,
+              bundle=bundle.build(lecture, c.source, execution_config(c), PACKAGE),
+              preprocessors=execute_preprocessors(c), sandbox=sandbox_available() if sandbox is None else sandbox)
     result = execute_submission(job)
     if result.why:
         raise RuntimeError(f"{path} could not be executed: {result.why}")
@@ -312,42 +271,3 @@ def why_zero(cell):
     stderr = [out.get("text", "") for out in cell.get("outputs", [])
               if out.get("output_type") == "stream" and out.get("name") == "stderr"]
     return first_error(cell) or ("wrote to stderr: " + stderr[0].strip()[:200] if stderr else "")
-
-
-# --- validate --------------------------------------------------------------------------------
-
-def validate(course="course", lectures=()):
-    """Solutions pass every graded cell with no error anywhere; the release passes none.
-
-    Prints one line per notebook (score, time) and the failures; returns 0 or 1.
-    """
-    c = load(course)
-    problems = 0
-    for a in pick(c, lectures):
-        for folder, want_all in ((c.source, True), (c.release, False)):
-            nb = c.notebook(folder, a)
-            if not nb.is_file():
-                print(f"{rel(nb)}: MISSING (run `make release`)")
-                problems += 1
-                continue
-            problems += _report_validation(run_notebook(nb, c.root), want_all)
-    print("validate: OK" if not problems else f"validate: {problems} notebook(s) FAILED")
-    return 1 if problems else 0
-
-
-def _report_validation(run, want_all):
-    """Print one notebook's verdict; return 1 if it is not what it should be."""
-    passed = [g for g in run.grades if g[1] == g[2]]
-    budget = "" if run.seconds < 60 else " -- over the 60 s budget"
-    head = f"{rel(run.path)}: {len(passed)}/{len(run.grades)} graded cells pass ({run.seconds:.1f} s{budget})"
-    if want_all:
-        bad = [f"test {g[0]} scored {g[1]:g}/{g[2]:g}: {g[3]}" for g in run.grades if g[1] != g[2]]
-        bad += [f"cell {i} raised {e}" for i, e in run.errors]
-    else:
-        bad = [f"cell {g[0]} passes in the release (the stub should fail it)" for g in passed]
-    if not run.grades:
-        bad.append("no graded cells")
-    print(head + (" FAILED" if bad else " OK"))
-    for line in bad:
-        print(f"    {line}")
-    return 1 if bad else 0
