@@ -195,3 +195,51 @@ def test_one_error_sign_and_kd_in_the_package():
     assert "tsidedu.control._feedback" in right                           # the sign the laws share
     found = {name: hits for pattern in (KV, WRONG_SIGN) for name, hits in _lines(pattern).items() if hits}
     assert not found, f"Kv or an error written actual - reference (docs/conventions.md): {found}"
+
+
+# ------------------------------------------------------------------ no shims, citations (CONTRIBUTING's standards)
+DEPRECATIONS = {"DeprecationWarning", "PendingDeprecationWarning", "FutureWarning"}
+
+
+def deprecation_warnings(tree):
+    """Lines of the ``warnings.warn(..., DeprecationWarning)`` calls (any of :data:`DEPRECATIONS`) of a module."""
+    return sorted(node.lineno for node in ast.walk(tree)
+                  if isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", None)) == "warn"
+                  and any(getattr(arg, "id", getattr(arg, "attr", None)) in DEPRECATIONS
+                          for arg in [*node.args, *(k.value for k in node.keywords)]))
+
+
+def test_the_deprecation_check_finds_a_warning():
+    src = ("import warnings\nwarnings.warn('old', DeprecationWarning)\nwarnings.simplefilter('ignore', FutureWarning)\n"
+           "warn('x', category=builtins.FutureWarning)\nwarnings.warn('fine', RuntimeWarning)\n")
+    assert deprecation_warnings(ast.parse(src)) == [2, 4]
+
+
+def test_no_deprecated_name_is_kept_alive():
+    """Until the first release a renamed function is renamed everywhere (docs/conventions.md): nothing warns."""
+    found = {name: lines for name, path in MODULES.items()
+             if (lines := deprecation_warnings(ast.parse(path.read_text(encoding="utf-8"))))}
+    assert not found, f"deprecation warnings in tsidedu/ (module: lines): {found}"
+
+
+#: a docstring or lecture cites the decks by author and title, never the OCR of a deck, its seed number,
+#: the course's spec or one of this project's issues (an upstream tracker, "nbgrader issue #917", is a source)
+UNCITED = re.compile(r"\bseed \d{3}\b|\bSPEC\b|\bOCR\b|\b[Ii]ssue \d+")
+
+
+def test_the_citation_pattern():
+    for text in ("see seed 112", "as the SPEC says", "the OCR of the deck", "(issue 20)", "Issue 7 asks"):
+        assert UNCITED.search(text), text
+    for text in ("nbgrader issue #917", "the specification", "random_state(seed=112)", "(Del Prete, Joint-Space "
+                 "Control, eq. 3)", "seed 0"):
+        assert not UNCITED.search(text), text
+
+
+def test_the_package_and_the_lectures_cite_the_decks():
+    import nbformat
+
+    found = {name: hits for name, hits in _lines(UNCITED).items() if hits}
+    for path in sorted((ROOT / "solutions").glob("[0-9][0-9]_*/*.ipynb")):
+        text = "\n".join(cell.source for cell in nbformat.read(path, as_version=4).cells)
+        found |= {path.name: hits} if (hits := UNCITED.findall(text)) else {}
+    assert not found, f"citations of the OCR, a seed, the spec or an issue (cite the deck): {found}"
