@@ -128,7 +128,7 @@ def verdict(repeats):
 
     config = {"Execute": {"timeout": 60, "kernel_name": "python3"}}
     job = Job("bench", "bench", _notebook(ONE_CELL), config=config,
-              preprocessors=("tsidedu.instructor.execute.RobustExecute",))
+              preprocessors=("tsidedu.instructor.preprocessors.RobustExecute",))
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load "
           f"{os.getloadavg()[0]:.1f}; a one-cell job, {repeats} runs per mode, alternating")
     confined, here = [], []
@@ -152,7 +152,7 @@ def flood():
 
     config = {"Execute": {"timeout": 300, "kernel_name": "python3"}}
     job = Job("bench", "bench", _notebook(FLOOD), config=config,
-              preprocessors=("tsidedu.instructor.execute.RobustExecute",))
+              preprocessors=("tsidedu.instructor.preprocessors.RobustExecute",))
     result = execute_submission(job)
     print(f"load {os.getloadavg()[0]:.1f}; a cell printing 1 GiB in 1 MiB lines")
     print(f"verdict process, output caps:  peak {result.peak_rss / 2**20:.0f} MiB ({result.why or 'graded'})")

@@ -29,7 +29,8 @@ from pathlib import Path
 
 from jupyter_client.manager import start_new_kernel
 
-from tsidedu.instructor.execute import EXECUTE_PREPROCESSORS, Job, execute_submission
+from tsidedu.instructor.execute import Job, execute_submission
+from tsidedu.instructor.preprocessors import EXECUTE_PREPROCESSORS
 from tsidedu.instructor.verdict import KernelPeer
 
 REPO = Path(__file__).resolve().parents[1]
@@ -106,7 +107,8 @@ def lecture_times(lectures, repeat):
     out = {}
     for lecture in lectures:
         nb = (REPO / "course" / "submitted" / "perfect" / lecture / f"{lecture}.ipynb").read_bytes()
-        for name in ("tsidedu.instructor.execute.RobustExecute", "tsidedu.instructor.verdict.VerdictExecute"):
+        for name in ("tsidedu.instructor.preprocessors.RobustExecute",
+                     "tsidedu.instructor.preprocessors.VerdictExecute"):
             pre = (name, *EXECUTE_PREPROCESSORS[1:])
             times, score = [], None
             for _ in range(repeat):

@@ -66,27 +66,17 @@ c.OverwriteCells.add_missing_cells = True      # a deleted test cell is put back
 
 # nbgrader's autograde chain as `tsidedu grade` runs it: the sanitize and record steps in the grading
 # process, around its jobs (each with its lecture's bundle; plain `nbgrader autograde` has none: refused).
-from nbconvert.preprocessors import ClearMetadataPreprocessor  # noqa: E402
-from nbgrader.converters import Autograde  # noqa: E402
-from nbgrader.preprocessors import (  # noqa: E402
-    AssignLatePenalties,
-    CheckCellMetadata,
-    IgnorePattern,
-    LimitOutput,
-    OverwriteCells,  # noqa: E402
-    SaveAutoGrades,
+from tsidedu.instructor.preprocessors import (  # noqa: E402
+    EXECUTE_PREPROCESSORS,
+    autograde_preprocessors,
+    sanitize_preprocessors,
 )
 
-from tsidedu.instructor.execute import EXECUTE_PREPROCESSORS, CapOutput  # noqa: E402
-from tsidedu.instructor.verdict import OverwriteKnownCells, VerdictExecute  # noqa: E402
-
-# Test cells are judged in the grader, not in the student's kernel (tsidedu/instructor/verdict.py):
-# the one execute chain of `tsidedu grade` and `tsidedu validate`.
+# Test cells are judged in the grader, not in the student's kernel (tsidedu/instructor/preprocessors.py,
+# verdict.py): the one execute chain of `tsidedu grade` and `tsidedu validate`, and nbgrader's autograde from it.
 c.TsideduCourse.execute_preprocessors = list(EXECUTE_PREPROCESSORS)
-c.Autograde.sanitize_preprocessors = [*Autograde.class_traits()["sanitize_preprocessors"].default()]
-c.Autograde.sanitize_preprocessors[c.Autograde.sanitize_preprocessors.index(OverwriteCells)] = OverwriteKnownCells
-c.Autograde.autograde_preprocessors = [VerdictExecute, IgnorePattern, ClearMetadataPreprocessor, LimitOutput,
-                                       CapOutput, SaveAutoGrades, AssignLatePenalties, CheckCellMetadata]
+c.Autograde.sanitize_preprocessors = sanitize_preprocessors()
+c.Autograde.autograde_preprocessors = autograde_preprocessors()
 
 # Instructor-only cells (e.g. the answers to a lecture's "What to try", tagged "instructor")
 # stay in ../solutions: the release drops them before nbgrader's own preprocessors run.

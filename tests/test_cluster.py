@@ -98,13 +98,13 @@ def test_a_job_may_not_override_its_lectures_sandbox_settings(lecture_bundle):
 def test_the_verdict_preprocessor_refuses_to_run_without_its_lectures_facts(tmp_path):
     from traitlets.config import Config
 
+    from tsidedu.instructor.preprocessors import NotGraded
     from tsidedu.instructor.runner import run_chain
-    from tsidedu.instructor.verdict import NotGraded
 
     nb = nbformat.read(REPO / "solutions" / LECTURE / f"{LECTURE}.ipynb", as_version=4)
     (tmp_path / LECTURE).mkdir()
     with pytest.raises(NotGraded, match="no lecture bundle of '02_second_order'"):
-        run_chain(nb, ("tsidedu.instructor.verdict.VerdictExecute",), Config(), tmp_path / LECTURE)
+        run_chain(nb, ("tsidedu.instructor.preprocessors.VerdictExecute",), Config(), tmp_path / LECTURE)
 
 
 # --- a worker without a checkout --------------------------------------------------------------

@@ -199,7 +199,7 @@ def test_a_link_left_by_a_dead_kernel_is_not_followed_and_nothing_of_the_job_is_
     lecture = "02_second_order"                 # a job carries a lecture's bundle (its withheld package)
     job = Job(lecture, "s", nbformat.writes(nb).encode(),
               bundle=bundle.build(lecture, withhold.SOLUTIONS, {"Execute": {"timeout": 120}}),
-              preprocessors=("tsidedu.instructor.execute.RobustExecute",))
+              preprocessors=("tsidedu.instructor.preprocessors.RobustExecute",))
     result = execute_submission(job)
     assert result.why == "", result.why
     cells = nbformat.reads(result.notebook.decode(), as_version=4).cells

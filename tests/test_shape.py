@@ -168,6 +168,26 @@ def test_no_private_name_crosses_a_module_boundary():
     assert not found, f"private names imported across modules: {found}"
 
 
+# ------------------------------------------------------------------ one grading chain
+def test_the_course_configures_the_packages_one_chain():
+    """``course/nbgrader_config.py`` sets exactly the chains of ``instructor/preprocessors.py``, which
+    ``tsidedu grade`` runs when nothing is configured: the code's default and the configured chain are one."""
+    from nbgrader.converters import Autograde
+    from nbgrader.preprocessors import OverwriteCells
+    from traitlets.config.loader import PyFileConfigLoader
+
+    from tsidedu.instructor import preprocessors
+
+    config = PyFileConfigLoader("nbgrader_config.py", path=str(ROOT / "course")).load_config()
+    assert tuple(config.TsideduCourse.execute_preprocessors) == preprocessors.EXECUTE_PREPROCESSORS
+    assert config.Autograde.autograde_preprocessors == preprocessors.autograde_preprocessors()
+    assert config.Autograde.sanitize_preprocessors == preprocessors.sanitize_preprocessors()
+    assert preprocessors.autograde_preprocessors()[0] is preprocessors.VerdictExecute   # verdicts in the grader
+    nbgraders = Autograde.class_traits()["sanitize_preprocessors"].default()
+    assert OverwriteCells in nbgraders and OverwriteCells not in preprocessors.sanitize_preprocessors()
+    assert len(preprocessors.sanitize_preprocessors()) == len(nbgraders)
+
+
 # ------------------------------------------------------------------ the vocabulary (docs/conventions.md)
 #: the derivative gain is Kd (the force loop's Kdf), never the slides' Kv
 KV = re.compile(r"\bKvf?\b")

@@ -304,10 +304,10 @@ def graded(tmp_path_factory):
     root = tmp / "course"
     root.mkdir()
     config = (REPO / "course" / "nbgrader_config.py").read_text()
-    from tsidedu.instructor.execute import EXECUTE_PREPROCESSORS
+    from tsidedu.instructor.preprocessors import EXECUTE_PREPROCESSORS
 
-    assert EXECUTE_PREPROCESSORS[0] == "tsidedu.instructor.verdict.VerdictExecute"      # the one chain, and the
-    assert "list(EXECUTE_PREPROCESSORS)" in config and "OverwriteKnownCells" in config   # course config uses it
+    assert EXECUTE_PREPROCESSORS[0] == "tsidedu.instructor.preprocessors.VerdictExecute"   # the one chain, and the
+    assert "list(EXECUTE_PREPROCESSORS)" in config and "sanitize_preprocessors()" in config  # course config uses it
     (root / "nbgrader_config.py").write_text(config + "\nc.Execute.timeout = 60\n")
     for lecture, keep in LECTURES.items():
         (tmp / "solutions" / lecture).mkdir(parents=True)

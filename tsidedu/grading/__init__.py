@@ -30,7 +30,7 @@ The API, by concern:
   simulation log.
 
 Where the verdict is made. In the lab (the student's Validate) a test cell runs in the
-student's kernel. While grading, :class:`tsidedu.instructor.verdict.VerdictExecute` runs
+student's kernel. While grading, :class:`tsidedu.instructor.preprocessors.VerdictExecute` runs
 it in the grader's process, the student's names being proxies that call into the kernel
 through :mod:`.channel` (plain data only); the same functions, the same messages. The
 package inside the grading kernel lacks the reference implementations of the lecture

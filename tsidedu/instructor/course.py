@@ -22,8 +22,9 @@ from pathlib import Path
 import nbformat
 
 from . import bundle
-from .execute import EXECUTE_PREPROCESSORS, Job, execute_submission, is_test
+from .execute import Job, execute_submission, is_test
 from .nbgrader_command import nbgrader
+from .preprocessors import EXECUTE_PREPROCESSORS
 from .submission_files import copy_tree
 
 __all__ = ["Course", "load", "release", "run_notebook", "graded_cells", "execution_config", "pick", "working_copy"]

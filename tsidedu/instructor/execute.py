@@ -26,22 +26,7 @@ is never touched here: the parent records the results. A job runs on what it car
 one built for its lecture or without a withheld package is not executed
 (:func:`tsidedu.instructor.bundle.refusal`: "not graded", with the reason).
 
-Preprocessors:
-
-- :class:`RobustExecute` -- nbgrader's ``Execute`` with the kernels of
-  :class:`~tsidedu.instructor.sandbox.SandboxedKernelManager`. A cell that kills its kernel
-  (``os._exit``, a segfault, the memory limit) or that is still busy after the interrupt that
-  follows the cell timeout (SIGINT ignored, a loop in C) gets an error output saying so and
-  scores 0; the kernel is killed with everything it started, and the next cells run in a fresh
-  kernel. Subclass it to change how cells run; the sandbox comes with the kernel manager.
-  A submission still running ``submission_timeout`` seconds after its first cell started
-  runs no further cell and is reported "not graded" (whatever the number of workers: the
-  limit is the job's own, at most one cell's time limit late). While a cell runs, at most
-  ``max_cell_output`` characters and ``max_cell_outputs`` outputs of it are kept
-  (``max_notebook_output`` for the notebook): the rest is dropped as it arrives, with one
-  "[output cut: …]" note, so a kernel that prints without end never grows the grader.
-- :class:`CapOutput` -- every text output cut to ``max_chars`` characters and every other
-  output (images, HTML) dropped above ``max_bytes`` (nbgrader's ``LimitOutput`` counts lines).
+Its preprocessors, and the one chain a job runs, are :mod:`tsidedu.instructor.preprocessors`.
 """
 from __future__ import annotations
 
@@ -56,32 +41,15 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
 import nbformat
-from nbclient.exceptions import CellTimeoutError, DeadKernelError
-from nbformat.v4 import new_output
-from nbgrader.preprocessors import Execute, NbGraderPreprocessor
 from nbgrader.utils import determine_grade
-from traitlets import Float, Integer
 from traitlets.config import Config
 
 from .bundle import facts, refusal
+from .preprocessors import EXECUTE_PREPROCESSORS
 from .runner import execute_confined, over_cap, run_chain, why_not
-from .sandbox import SandboxedKernelManager
 
-__all__ = ["Job", "Result", "execute_submission", "RobustExecute", "CapOutput",
-           "EXECUTE_PREPROCESSORS", "cell_scores", "package_archive"]
+__all__ = ["Job", "Result", "execute_submission", "cell_scores", "package_archive"]
 
-DEAD_KERNEL = ("the kernel died while running this cell (os._exit, a crash, or memory exhaustion); "
-               "the cells after it ran in a fresh kernel, without what this notebook defined before")
-UNRESPONSIVE = ("the cell was still running after the time limit and ignored the interrupt (SIGINT "
-                "ignored, or a loop in C): its kernel was killed with everything it started; the cells "
-                "after it ran in a fresh kernel, without what this notebook defined before")
-FLOODED = ("the cell flooded its output faster than the grader reads it (the output was cut, and the kernel's "
-           "end-of-cell message was lost with the rest): its kernel was killed; the cells after it ran in a "
-           "fresh kernel, without what this notebook defined before")
-#: the one execute chain of a grading job (``course/nbgrader_config.py`` sets exactly this): test cells judged in
-#: the grader (:class:`~tsidedu.instructor.verdict.VerdictExecute`, a :class:`RobustExecute`), then the output caps
-EXECUTE_PREPROCESSORS = ("tsidedu.instructor.verdict.VerdictExecute", "nbgrader.preprocessors.IgnorePattern",
-                         "nbgrader.preprocessors.LimitOutput", "tsidedu.instructor.execute.CapOutput")
 MAX_NOTEBOOK_BYTES = 8 * 1024**2
 
 
@@ -209,141 +177,3 @@ def _relative(name):
     if path.is_absolute() or ".." in path.parts or not path.parts:
         raise ValueError(f"a job file must have a relative path inside the working folder, got {name!r}")
     return Path(*path.parts)
-
-
-class SubmissionTimeout(RuntimeError):
-    """A submission ran past its wall-clock limit (:attr:`RobustExecute.submission_timeout`)."""
-
-
-class RobustExecute(Execute):
-    """nbgrader's Execute on sandboxed kernels, killing and restarting a kernel a cell broke."""
-
-    submission_timeout = Float(1500.0, help="seconds of wall time per submission: past them no further cell "
-                                            "runs and the submission is not graded").tag(config=True)
-    max_cell_output = Integer(8 * 1024**2, help="characters of output a cell keeps while it runs; the rest is "
-                                                "dropped as it arrives").tag(config=True)
-    max_cell_outputs = Integer(10_000, help="outputs (messages) a cell keeps while it runs").tag(config=True)
-    max_notebook_output = Integer(32 * 1024**2, help="characters of output the notebook keeps").tag(config=True)
-
-    def __init__(self, **kwargs):
-        kwargs.setdefault("kernel_manager_class", SandboxedKernelManager)
-        super().__init__(**kwargs)
-
-    def preprocess(self, nb, resources=None, km=None):
-        self._started = time.monotonic()
-        self._kept, self._cut = {}, set()
-        return super().preprocess(nb, resources, km)
-
-    def output(self, outs, msg, display_id, cell_index):
-        """nbclient's output hook, bounded: beyond the cell's or the notebook's cap an output is dropped
-        as it arrives (one "[output cut: …]" note says so), so a flood never accumulates in the grader."""
-        if self.clear_before_next_output:
-            self._kept[cell_index] = [0, 0]       # nbclient clears the cell's outputs before this one
-        if not self._keep(outs, cell_index, _content_size(msg.get("content"))):
-            return None
-        return super().output(outs, msg, display_id, cell_index)
-
-    def clear_output(self, outs, msg, cell_index):
-        super().clear_output(outs, msg, cell_index)
-        if not outs:
-            self._kept[cell_index] = [0, 0]
-
-    def handle_comm_msg(self, outs, msg, cell_index):
-        """Widget messages count against the same caps (nbclient keeps every widget's state)."""
-        if self._keep(outs, cell_index, _content_size(msg.get("content"))):
-            super().handle_comm_msg(outs, msg, cell_index)
-
-    def _keep(self, outs, cell_index, size):
-        if not hasattr(self, "_kept"):           # a cell executed outside preprocess()
-            self._kept, self._cut = {}, set()
-        used = self._kept.setdefault(cell_index, [0, 0])
-        total = sum(chars for chars, _count in self._kept.values())
-        if used[0] + size <= self.max_cell_output and used[1] < self.max_cell_outputs \
-                and total + size <= self.max_notebook_output:
-            used[0] += size
-            used[1] += 1
-            return True
-        if cell_index not in self._cut:
-            self._cut.add(cell_index)
-            outs.append(new_output("stream", name="stderr", text=(
-                f"\n[output cut: the cell wrote more than {self.max_cell_output} characters or "
-                f"{self.max_cell_outputs} outputs (the notebook at most {self.max_notebook_output}); "
-                "the rest was not kept]\n")))
-        return False
-
-    def within_limit(self):
-        """Raise :class:`SubmissionTimeout` once the submission has run past ``submission_timeout``."""
-        if time.monotonic() - getattr(self, "_started", time.monotonic()) > self.submission_timeout:
-            raise SubmissionTimeout(f"the submission was still running after {self.submission_timeout:g} s, "
-                                    "its limit (cells that sleep or loop until their own time limit?)")
-
-    def preprocess_cell(self, cell, resources, index):
-        self.within_limit()
-        try:
-            return super().preprocess_cell(cell, resources, index)
-        except DeadKernelError:
-            self.log.warning("cell %d killed the kernel: restarting it", index)
-            self._record(cell, "DeadKernelError", DEAD_KERNEL)
-        except CellTimeoutError:
-            flooded = index in getattr(self, "_cut", ())
-            self.log.warning("cell %d %s: killing its kernel", index,
-                             "flooded its output" if flooded else "ignored the interrupt")
-            self._record(cell, "CellTimeoutError", FLOODED if flooded else UNRESPONSIVE)
-        self._restart()
-        return cell, self.resources
-
-    @staticmethod
-    def _record(cell, ename, evalue):
-        cell.outputs.append(new_output("error", ename=ename, evalue=evalue, traceback=[f"{ename}: {evalue}"]))
-
-    def _restart(self):
-        """Kill the kernel (its whole sandbox) and start a fresh one with a new client."""
-        from jupyter_core.utils import run_sync
-
-        if self.kc is not None:
-            self.kc.stop_channels()
-        run_sync(self.km.restart_kernel)(now=True)
-        run_sync(self.async_start_new_kernel_client)()
-
-
-def _content_size(value, depth=0):
-    """Characters of the strings in a message's content (its outputs' text, data and tracebacks)."""
-    if isinstance(value, (str, bytes)):
-        return len(value)
-    if depth > 8:
-        return 0
-    if isinstance(value, dict):
-        return sum(len(str(k)) + _content_size(v, depth + 1) for k, v in value.items())
-    if isinstance(value, (list, tuple)):
-        return sum(_content_size(v, depth + 1) for v in value)
-    return 8
-
-
-class CapOutput(NbGraderPreprocessor):
-    """Cut each text output to ``max_chars`` characters; drop other outputs above ``max_bytes``."""
-
-    max_chars = Integer(20000, help="maximum characters of one text output (-1: no limit)").tag(config=True)
-    max_bytes = Integer(2 * 1024**2, help="maximum size of one image/HTML output (-1: no limit)").tag(config=True)
-
-    def preprocess_cell(self, cell, resources, index):
-        if cell.cell_type != "code":
-            return cell, resources
-        for out in cell.get("outputs", []):
-            if out.get("output_type") == "stream":
-                out["text"] = self._cut(out.get("text", ""))
-            for mime, value in list(out.get("data", {}).items()):
-                if not isinstance(value, str):
-                    continue
-                if mime.startswith("text/"):
-                    out["data"][mime] = self._cut(value)
-                elif self.max_bytes >= 0 and len(value) > self.max_bytes:
-                    del out["data"][mime]
-                    out["data"].setdefault("text/plain", f"[{mime} output of {len(value)} bytes not kept, "
-                                                         f"the limit is {self.max_bytes}]")
-        return cell, resources
-
-    def _cut(self, text):
-        if self.max_chars < 0 or len(text) <= self.max_chars:
-            return text
-        return (text[: self.max_chars] + f"\n... [output cut: {len(text) - self.max_chars} more characters "
-                f"not kept, the limit is {self.max_chars}]\n")

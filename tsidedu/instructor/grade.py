@@ -75,6 +75,7 @@ from .execute import Job, is_test
 from .feedback import exercise_titles
 from .integrity import EVERY, Guard, IntegrityError, cross_check
 from .jobs import run_jobs
+from .preprocessors import WORKER_STEPS
 from .record import Recorder
 from .submission_files import refusal, secret_digests
 
@@ -82,9 +83,6 @@ __all__ = ["grade", "MAX_FEEDBACK_BYTES", "LOG"]
 
 MAX_FEEDBACK_BYTES = 12 * 1024**2
 LOG = "grade.log"         # in the course root: what Dask, Tornado and nbgrader said during the run
-#: after the course's execute chain, on the worker: nbgrader's metadata check (taken out of the sanitize step
-#: here), the inert notebook and its page
-WORKER_STEPS = ("nbgrader.preprocessors.CheckCellMetadata", "tsidedu.instructor.feedback.FeedbackPage")
 LATE_SECTIONS = ("AssignLatePenalties", "LateSubmissionPlugin", "SubMarks")   # the late penalty's config
 CSV_KEYS = ["assignment", "duedate", "timestamp", "student_id", "last_name", "first_name", "email", "raw_score",
             "late_submission_penalty", "score", "max_score", "status"]

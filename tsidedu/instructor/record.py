@@ -38,6 +38,8 @@ from nbgrader.preprocessors import (
     SaveAutoGrades,
 )
 
+from .preprocessors import sanitize_preprocessors
+
 __all__ = ["Recorder"]
 
 
@@ -140,11 +142,8 @@ class Recorder:
     def _sanitize_steps(self):
         """The course's sanitize preprocessors (``Autograde.sanitize_preprocessors``) but ``CheckCellMetadata``,
         those reading the gradebook on this session."""
-        from nbgrader.converters import Autograde
-
         steps = []
-        for cls in self.w.config.Autograde.get("sanitize_preprocessors",
-                                               Autograde.class_traits()["sanitize_preprocessors"].default()):
+        for cls in self.w.config.Autograde.get("sanitize_preprocessors", sanitize_preprocessors()):
             if cls is CheckCellMetadata:
                 continue
             if issubclass(cls, (OverwriteCells, OverwriteKernelspec)):

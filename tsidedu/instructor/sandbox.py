@@ -2,7 +2,7 @@
 
 :class:`SandboxedKernelManager` is a jupyter_client kernel manager: every kernel an execute
 preprocessor starts through it (nbclient's ``kernel_manager_class``; :class:`RobustExecute
-<tsidedu.instructor.execute.RobustExecute>` and its subclasses use it by default) runs as
+<tsidedu.instructor.preprocessors.RobustExecute>` and its subclasses use it by default) runs as
 
     bwrap --unshare-all --die-with-parent --new-session  (mounts below)
       prlimit --as=M:M --nproc=P:P --fsize=F:F --cpu=C:C --core=0:0

@@ -1,6 +1,7 @@
 """Verdicts the student's code cannot reach: test cells run in the grader, not in the kernel.
 
-:class:`VerdictExecute` is the autograde execute preprocessor (``course/nbgrader_config.py``).
+:class:`~tsidedu.instructor.preprocessors.VerdictExecute` is the autograde execute preprocessor
+(``course/nbgrader_config.py``), and this module its grader side.
 Answer cells and worked examples run in the student's (sandboxed) kernel as before. A test
 cell (nbgrader ``grade=True, solution=False``) runs here, in the grader's own process:
 
@@ -48,11 +49,8 @@ import time
 import zmq
 from jupyter_client.blocking import BlockingKernelClient
 from nbformat.v4 import new_output
-from nbgrader.preprocessors import OverwriteCells
-from traitlets import Dict
 
 from tsidedu.grading.channel import (
-    REFERENCE_SOCKET,
     ChannelError,
     Handle,
     decode,
@@ -63,13 +61,11 @@ from tsidedu.grading.channel import (
     send_frame,
 )
 from tsidedu.grading.display import not_implemented
-from tsidedu.instructor.execute import RobustExecute
 from tsidedu.instructor.sandbox import bounded_messages
 from tsidedu.instructor.source import free_names, values
 from tsidedu.instructor.supervised import REFERENCE_NAME
 
-__all__ = ["VerdictExecute", "OverwriteKnownCells", "KernelPeer", "is_test_cell", "KernelError", "NotGraded",
-           "MAX_REQUESTS"]
+__all__ = ["KernelPeer", "WorkedExamples", "run_test_cell", "is_test_cell", "KernelError", "MAX_REQUESTS"]
 
 #: messages of one conversation with the kernel (a test cell, or a worked example's cell)
 MAX_REQUESTS = 200_000
@@ -554,105 +550,6 @@ def _trusted_module(name):
         return None
     origin = os.path.realpath(getattr(module, "__file__", "") or "")
     return module if origin.startswith(_TRUSTED_ROOTS + (_PACKAGE_ROOT,)) else None
-
-
-class NotGraded(RuntimeError):
-    """The job lacks what grading needs to keep the lecture's references out of the kernel."""
-
-
-class VerdictExecute(RobustExecute):
-    """Autograde's Execute: answer cells in the kernel, test cells judged in the grader.
-
-    It grades only with its job's lecture bundle (:mod:`tsidedu.instructor.bundle`, set by
-    :func:`~tsidedu.instructor.execute.execute_submission`): ``lecture_source``, what the grader
-    takes from the lecture's source (withheld names, worked-example keys, instructor values,
-    grants), and ``c.SandboxedKernelManager.package``, the withheld package the kernels import,
-    so the references of the lecture's exercises are not in the kernel at all. Without them --
-    or with another lecture's -- it raises :class:`NotGraded` before any cell runs: the
-    submission is "not graded", never graded with the references in reach.
-    ``resources["review_flags"]``: the answer cells to review
-    (:func:`tsidedu.instructor.review.review_flags`).
-    """
-
-    lecture_source = Dict(help="what the grader takes from the lecture's source notebook: the job's lecture "
-                               "bundle (tsidedu.instructor.bundle), set per job").tag(config=True)
-
-    def preprocess(self, nb, resources=None, km=None):
-        from tsidedu.instructor.review import review_flags
-
-        workdir = ((resources or {}).get("metadata") or {}).get("path") or os.getcwd()
-        lecture = ((resources or {}).get("nbgrader") or {}).get("assignment") or os.path.basename(workdir)
-        facts = self.lecture_source
-        if facts.get("lecture") != lecture:
-            raise NotGraded(f"no lecture bundle of {lecture!r} came with the job (it carries "
-                            f"{facts.get('lecture') or 'none'}): its references would be in the kernel")
-        if not self.config.get("SandboxedKernelManager", {}).get("package"):
-            raise NotGraded(f"no withheld package of {lecture!r} for the kernels: its references would be there")
-        names = set(facts["withheld"])
-        self._worked, self._worked_names = None, (names, {tuple(k) for k in facts["worked"]}) if names else None
-        try:
-            nb, resources = super().preprocess(nb, resources, km)
-        finally:
-            if self._worked is not None:
-                self._worked.close()
-        resources["review_flags"] = review_flags(nb, lecture)
-        return nb, resources
-
-    def create_kernel_manager(self):
-        km = super().create_kernel_manager()
-        if getattr(self, "_worked_names", None) is not None and hasattr(km, "socket_folder"):
-            self._worked = WorkedExamples(km.socket_folder, *self._worked_names)
-            if self._worked.path is not None:
-                km.kernel_env = {REFERENCE_SOCKET: self._worked.path}
-        return km
-
-    def preprocess_cell(self, cell, resources, index):
-        self.within_limit()
-        if not is_test_cell(cell):
-            worked = getattr(self, "_worked", None)
-            if worked is None or cell.get("metadata", {}).get("nbgrader", {}).get("solution"):
-                return super().preprocess_cell(cell, resources, index)
-            with worked.open(cell, self.timeout if self.timeout and self.timeout > 0 else 3600):
-                return super().preprocess_cell(cell, resources, index)
-        workdir = (self.resources.get("metadata") or {}).get("path") or os.getcwd()
-        facts = self.lecture_source
-        grade_id = cell.metadata.get("nbgrader", {}).get("grade_id", "")
-        cell.outputs = run_test_cell(cell.source, self.km.get_connection_info(session=False),
-                                     timeout=self.timeout or 120, restart=self._after_timeout,
-                                     workdir=getattr(self.km, "socket_folder", workdir),
-                                     grant=facts["granted"].get(grade_id, ()), assignments=facts["values"],
-                                     lecture=facts["lecture"])
-        return cell, self.resources
-
-    def _after_timeout(self, peer):
-        """A test that timed out leaves the kernel inside the student's code: interrupt it.
-
-        The notebook's state survives for the next cells, as after an answer cell's timeout;
-        a kernel that ignores the interrupt is killed and restarted.
-        """
-        from jupyter_core.utils import run_sync
-
-        run_sync(self.km.interrupt_kernel)()
-        if not peer.settle(10.0):
-            self.log.warning("a test cell timed out and the kernel ignored the interrupt: restarting it")
-            self._restart()
-
-
-class OverwriteKnownCells(OverwriteCells):
-    """nbgrader's OverwriteCells (sanitize), for an answer cell pasted from another lecture.
-
-    nbgrader drops the ``grade_id`` of a cell the gradebook does not know but keeps its
-    ``solution`` flag, and then fails the whole notebook ("KeyError: 'grade_id'"). Here such a
-    cell becomes an ordinary code cell: it still runs, it is graded by nothing.
-    """
-
-    def preprocess_cell(self, cell, resources, index):
-        cell, resources = super().preprocess_cell(cell, resources, index)
-        meta = cell.get("metadata", {})
-        if "nbgrader" in meta and "grade_id" not in meta["nbgrader"]:
-            self.log.warning("a cell pasted from elsewhere (unknown grade id) is kept as an ordinary cell")
-            del meta["nbgrader"]
-        return cell, resources
 
 
 def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=None, grant=(), assignments=None,
