@@ -117,6 +117,18 @@ def test_2r_scene_follows_closed_form_and_pinocchio(arm2r, pin2r):
     assert np.allclose(link1[:2, 1], (arm2r.fk(q) - elbow) / arm2r.l2)
 
 
+def test_a_tube_rings_each_point_at_its_radius_even_where_the_tip_stands_still():
+    from tsidedu.viz.scene import tube
+
+    for points in ([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]], [[0.3, 0.2, 0.0]] * 5):
+        vertices, faces = tube(np.array(points), 0.01)
+        centres = np.unique(np.array(points), axis=0) if len(set(map(tuple, points))) == 1 else np.array(points)
+        rings = vertices.reshape(-1, 8, 3)
+        assert np.isfinite(vertices).all() and faces.max() < len(vertices)
+        assert np.allclose(np.linalg.norm(rings - rings.mean(axis=1, keepdims=True), axis=2), 0.01)
+        assert np.allclose(rings.mean(axis=1)[: len(centres)], centres)
+
+
 def test_2r_up_is_meshcat_up_and_camera_target_at_origin(arm2r):
     v = Viewer(arm2r, window=RecordingWindow())
     v.set_camera("front", target=[0.0, 1.0])

@@ -103,7 +103,8 @@ def tube(points, radius, sides=8):
     keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-12]
     pts = pts[keep] if keep.sum() >= 2 else pts[[0, -1]]
     tangents = np.gradient(pts, axis=0)
-    tangents /= np.maximum(np.linalg.norm(tangents, axis=1, keepdims=True), 1e-12)
+    lengths = np.linalg.norm(tangents, axis=1, keepdims=True)
+    tangents = np.where(lengths > 1e-12, tangents / np.maximum(lengths, 1e-12), [1.0, 0.0, 0.0])   # a still tip: a ring
     normal = frame_from_axis(tangents[0], 0)[:, 1]
     angles = 2 * np.pi * np.arange(sides) / sides
     rings = []
