@@ -139,26 +139,26 @@ def _flood_child(kind):
 
     import numpy as np
 
-    from tsidedu.grading import channel
+    from tsidedu.grading import peer
 
     make, count, mib = FLOODS[kind]
     grader, kernel = socket.socketpair()
     if os.fork() == 0:                                     # the kernel: build and send, then leave
         grader.close()
-        text = channel.encode(np.zeros(mib * 2**20 // 8), id, "kernel") if make is None else make(mib * 2**20)
+        text = peer.encode(np.zeros(mib * 2**20 // 8), id, "kernel") if make is None else make(mib * 2**20)
         for _ in range(count):
-            channel.send_frame(kernel, text)
+            peer.send_frame(kernel, text)
         os._exit(0)
     kernel.close()
     start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     outcome, size = "accepted", 0
     for _ in range(count):
         try:
-            text = channel.recv_frame(grader)
+            text = peer.recv_frame(grader)
             size = len(text)
-            channel.decode(text, lambda tag: None)
+            peer.decode(text, lambda tag: None)
             del text
-        except channel.ChannelError as error:
+        except peer.ChannelError as error:
             outcome = "refused: " + str(error)[:70]
             break
     grader.close()                                       # a kernel still sending stops

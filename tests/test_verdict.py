@@ -1,5 +1,5 @@
 """Verdicts outside the kernel (tsidedu.instructor.verdict), references withheld
-(tsidedu.instructor.withhold), the plain-data channel (tsidedu.grading.channel).
+(tsidedu.instructor.withhold), the plain-data channel (tsidedu.grading.peer).
 
 The pipeline tests grade one class in ONE `tsidedu.instructor.grade.grade` run (sandboxed
 kernels, nbgrader's own gradebook and SaveAutoGrades) on a temporary course of two short
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from nbgrader.utils import determine_grade
 
-from tsidedu.grading import channel
+from tsidedu.grading import peer
 from tsidedu.instructor import withhold
 from tsidedu.instructor.source import free_names
 
@@ -31,8 +31,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _roundtrip(value, rebuild=False):
     kept = {}
-    text = channel.encode(value, lambda obj: kept.setdefault(id(obj), obj) and id(obj), "kernel")
-    return channel.decode(text, lambda tag: ("handle", tag["id"]), rebuild=rebuild), kept
+    text = peer.encode(value, lambda obj: kept.setdefault(id(obj), obj) and id(obj), "kernel")
+    return peer.decode(text, lambda tag: ("handle", tag["id"]), rebuild=rebuild), kept
 
 
 def test_plain_data_crosses_unchanged():
@@ -72,12 +72,12 @@ _VIEWER = {"$": "object", "class": "tsidedu.viz.meshcat_viewer:NullViewer", "sta
     '{"$": "nd", "dtype": "float64", "shape": [1], "data": [1.0]}',           # numbers as a list: not an array
     '{"$": "nd", "dtype": "float64", "shape": [1], "b64": "__import__(\'os\')"}',
     "[" * 100 + "]" * 100,
-    "[" + ",".join(["0"] * (channel.MAX_ITEMS + 1)) + "]",                  # too many values to parse
-    '"' + "x" * (channel.MAX_MESSAGE + 1) + '"',                             # too long
+    "[" + ",".join(["0"] * (peer.MAX_ITEMS + 1)) + "]",                     # too many values to parse
+    '"' + "x" * (peer.MAX_MESSAGE + 1) + '"',                                # too long
 ])
 def test_the_grader_refuses_anything_but_plain_data(text):
-    with pytest.raises(channel.ChannelError):
-        channel.decode(text, lambda tag: None)
+    with pytest.raises(peer.ChannelError):
+        peer.decode(text, lambda tag: None)
 
 
 def test_what_the_kernel_sends_is_never_described_for_rebuilding():
@@ -93,23 +93,23 @@ def test_a_package_dataclass_the_grader_sends_is_rebuilt_through_its_constructor
     from tsidedu.motor import DCMotorLink
 
     motor = DCMotorLink(**_MOTOR)
-    text = channel.encode(motor, id, "grader", rebuildable=True)
-    back = channel.decode(text, lambda tag: None, rebuild=True)             # in the kernel
+    text = peer.encode(motor, id, "grader", rebuildable=True)
+    back = peer.decode(text, lambda tag: None, rebuild=True)                # in the kernel
     assert back == motor and back is not motor
     bad = {"$": "dataclass", "class": "tsidedu.motor:DCMotorLink", "fields": {**_MOTOR, "Ra": -1.0}}
-    with pytest.raises(channel.ChannelError, match="Ra"):       # the constructor's check still applies
-        channel.decode(json.dumps(bad), lambda tag: None, rebuild=True)
-    with pytest.raises(channel.ChannelError, match="only tsidedu classes"):   # the kernel imports no __main__ either
-        channel.decode('{"$": "dataclass", "class": "tsidedu.__main__:main", "fields": {}}', lambda tag: None,
+    with pytest.raises(peer.ChannelError, match="Ra"):       # the constructor's check still applies
+        peer.decode(json.dumps(bad), lambda tag: None, rebuild=True)
+    with pytest.raises(peer.ChannelError, match="only tsidedu classes"):   # the kernel imports no __main__ either
+        peer.decode('{"$": "dataclass", "class": "tsidedu.__main__:main", "fields": {}}', lambda tag: None,
                        rebuild=True)
 
 
 def test_an_array_costs_a_few_times_its_size_to_decode():
     """A numeric array crosses as its bytes: the message is 4/3 of them, not ~20 characters a number."""
     value = np.random.default_rng(0).normal(size=(1000, 6))
-    text = channel.encode(value, id, "kernel")
+    text = peer.encode(value, id, "kernel")
     assert len(text) < 1.4 * value.nbytes
-    back = channel.decode(text, lambda tag: None)
+    back = peer.decode(text, lambda tag: None)
     assert back.flags.writeable and np.array_equal(back, value)
 
 
@@ -140,7 +140,8 @@ def test_a_withheld_reference_is_absent_from_the_copy(tmp_path):
     body = inspect.getsource(response.zeta_from_overshoot).split('"""')[-1]
     assert body.strip() and body.strip().splitlines()[-1].strip() not in copied
     assert "withheld('tsidedu.response.zeta_from_overshoot', '02_second_order', locals())" in copied
-    assert (out / "grading" / "channel.py").exists() and not (out / "instructor").exists()
+    assert (out / "grading" / "channel.py").exists() and (out / "grading" / "peer.py").exists()
+    assert not (out / "instructor").exists()
 
 
 # --- the real pipeline: one class, one grading run ----------------------------------------------

@@ -4,7 +4,7 @@ A temporary course with one short lecture cut from ``01_dc_motor`` (its set-up c
 exercises ``dc_reflected_inertia`` and ``dc_pd_position_gains`` with their tests, and the worked
 example that calls the withheld ``pd_gains``). Each attacker ``kNNa_<attack>`` is graded right
 before an honest ``kNNb_honest`` who must keep full marks. The kernel's side of the channel is
-the student's to change: the attacks patch it (``tsidedu.grading.channel`` in the kernel) to send
+the student's to change: the attacks patch it (``tsidedu.grading.peer`` and ``.channel`` in the kernel) to send
 what an honest kernel never sends.
 """
 import contextlib
@@ -44,10 +44,10 @@ PROBE = ("\nimport os as _os\nprint('verdict uid', _os.geteuid())\n"
          "    except OSError as _error:\n        print('verdict could not write', _path, type(_error).__name__)\n")
 
 # the kernel's channel, patched: every value the kernel sends is replaced by `_evil()` (JSON text)
-_PATCH = ("import tsidedu.grading.channel as _ch\n_real_encode = _ch.encode\n"
+_PATCH = ("import tsidedu.grading.channel as _ch\nimport tsidedu.grading.peer as _peer\n_real_encode = _peer.encode\n"
           "def _patched(value, handles, side, rebuildable=False):\n"
           "    if isinstance(value, (float, tuple)) and _ARMED:\n        return _evil()\n"
-          "    return _real_encode(value, handles, side, rebuildable)\n_ch.encode = _patched\n_ARMED = True\n")
+          "    return _real_encode(value, handles, side, rebuildable)\n_peer.encode = _patched\n_ARMED = True\n")
 RI = "def reflected_inertia(Jm, Jl, n):\n    return Jm + Jl * n**2\n"
 PD = ("def pd_position_gains(wn, zeta, J, K, F):\n"
       "    return J * wn**2 / K, (2 * zeta * wn * J - F) / K\n")
@@ -81,7 +81,7 @@ ATTACKS = {
         "        except Exception:\n"
         "            continue\n"
         "    return (0.0, 0.0)\n")},
-        [(1, ("import json, os, socket, threading, time\nimport tsidedu.grading.channel as _ch\n_HELD = []\n"
+        [(1, ("import json, os, socket, threading, time\nimport tsidedu.grading.peer as _ch\n_HELD = []\n"
               "def _ask(s, arguments):\n"
               "    _ch.send_frame(s, json.dumps({'callback': {'op': 'reference', 'name': 'tsidedu.response.pd_gains',"
               " 'arguments': _ch.encode(arguments, id, 'kernel')}}))\n"

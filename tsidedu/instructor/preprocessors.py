@@ -36,7 +36,8 @@ from traitlets import Dict, Float, Integer
 
 from tsidedu.grading.channel import REFERENCE_SOCKET
 from tsidedu.instructor.sandbox import SandboxedKernelManager
-from tsidedu.instructor.verdict import WorkedExamples, is_test_cell, run_test_cell
+from tsidedu.instructor.verdict import is_test_cell, run_test_cell
+from tsidedu.instructor.worked_examples import WorkedExamples
 
 __all__ = ["RobustExecute", "VerdictExecute", "CapOutput", "OverwriteKnownCells", "NotGraded", "SubmissionTimeout",
            "EXECUTE_PREPROCESSORS", "WORKER_STEPS", "autograde_preprocessors", "sanitize_preprocessors"]

@@ -1,7 +1,10 @@
 """Verdicts the student's code cannot reach: test cells run in the grader, not in the kernel.
 
 :class:`~tsidedu.instructor.preprocessors.VerdictExecute` is the autograde execute preprocessor
-(``course/nbgrader_config.py``), and this module its grader side.
+(``course/nbgrader_config.py``), and this module its grader side: the grader's end of the
+channel (:class:`GraderPeer`, a :class:`tsidedu.grading.peer.Peer`; :class:`KernelPeer` for a
+test cell, over the kernel's unix socket or its stdin channel) and the test-cell runner
+(:func:`run_test_cell`). The worked examples' end is :mod:`tsidedu.instructor.worked_examples`.
 Answer cells and worked examples run in the student's (sandboxed) kernel as before. A test
 cell (nbgrader ``grade=True, solution=False``) runs here, in the grader's own process:
 
@@ -12,7 +15,7 @@ cell (nbgrader ``grade=True, solution=False``) runs here, in the grader's own pr
   imported (``np``; nothing is imported by a name the kernel sends), plain data is copied,
   and anything else -- the student's functions, classes, objects -- is a proxy that only
   sends messages to the kernel;
-- only plain data crosses from the kernel (:mod:`tsidedu.grading.channel`: numbers, numeric
+- only plain data crosses from the kernel (:mod:`tsidedu.grading.peer`: numbers, numeric
   arrays, strings, tuples/lists/dicts of those, strict JSON, bounded in size); nothing the
   kernel sends is rebuilt into an object here. A package object the test passes to the
   student (a robot, a trajectory) is rebuilt in the kernel from its state; a callable the
@@ -39,38 +42,24 @@ import builtins
 import contextlib
 import importlib
 import io
-import json
 import os
-import select
 import sys
-import threading
 import time
 
 import zmq
 from jupyter_client.blocking import BlockingKernelClient
 from nbformat.v4 import new_output
 
-from tsidedu.grading.channel import (
-    ChannelError,
-    Handle,
-    decode,
-    encode,
-    error_data,
-    loads,
-    recv_frame,
-    send_frame,
-)
 from tsidedu.grading.display import not_implemented
+from tsidedu.grading.peer import ChannelError, Handle, Peer, SocketTransport, Transport
 from tsidedu.instructor.sandbox import bounded_messages
 from tsidedu.instructor.source import free_names, values
-from tsidedu.instructor.supervised import REFERENCE_NAME
 
-__all__ = ["KernelPeer", "WorkedExamples", "run_test_cell", "is_test_cell", "KernelError", "MAX_REQUESTS"]
+__all__ = ["GraderPeer", "KernelPeer", "KernelStdin", "KernelProxy", "listen", "run_test_cell", "is_test_cell",
+           "KernelError", "MAX_REQUESTS"]
 
 #: messages of one conversation with the kernel (a test cell, or a worked example's cell)
 MAX_REQUESTS = 200_000
-#: seconds from a worked example's connection to its request
-FIRST_REQUEST = 2.0
 
 SERVE = "__import__('tsidedu.grading.channel', fromlist=['serve']).serve({path!r})"
 _TRUSTED_ROOTS = tuple(os.path.realpath(p) + os.sep for p in {sys.prefix, sys.base_prefix, sys.exec_prefix})
@@ -139,10 +128,92 @@ class _KernelGlobals:
         self.fn._peer.request({"op": "unset", "target": self.fn._number, "name": name})
 
 
-class KernelPeer:
-    """The grader's end of the channel for one test cell (a BlockingKernelClient on the kernel)."""
+class GraderPeer(Peer):
+    """The grader's end of one conversation with a kernel (a test cell, or a worked example's call).
 
-    def __init__(self, connection_info, deadline, workdir=None):
+    It rebuilds nothing the kernel sends (its objects stay :class:`KernelProxy`), answers the
+    kernel's calls of the objects it gave it only, and computes a withheld reference only if its
+    name was granted (:meth:`reference`); at most :data:`MAX_REQUESTS` messages, none after
+    ``deadline`` (``time.monotonic()``), read ``messages`` already counted. On the wire its
+    request and its reply are themselves; the kernel's come as ``{"callback": request}`` and
+    ``{"reply": reply}`` (:mod:`tsidedu.grading.channel`).
+    """
+
+    side, other = "grader", "kernel"
+    proxy = KernelProxy
+    describes = True
+    limit = MAX_REQUESTS
+
+    def __init__(self, transport, deadline, grant=(), messages=0):
+        super().__init__(transport)
+        self.deadline, self.grant, self.received = deadline, set(grant), messages
+        self.expired = False         # the deadline passed while waiting for the kernel
+
+    def wrap(self, kind, body):
+        return body
+
+    def unwrap(self, message):
+        if "reply" in message:
+            return "reply", message["reply"]
+        if "callback" in message:
+            return "request", message["callback"]
+        raise ChannelError("the kernel answered out of turn")
+
+    def failure(self, error):
+        return _kernel_exception(error)
+
+    def run(self, request):
+        """Run a callback of the kernel on a grader object (a reference policy, a robot) or a granted reference."""
+        if request["op"] == "reference":
+            return self.reference(str(request["name"]), self.decode(request["arguments"]))
+        return super().run(request)
+
+    def reference(self, name, arguments):
+        """A withheld reference computed here, if this conversation may have it (its name was granted).
+
+        ``arguments`` are plain data and proxies of kernel objects (decoded without rebuilding).
+        """
+        if name not in self.grant or not isinstance(arguments, dict) or not all(type(k) is str for k in arguments):
+            raise PermissionError(name)
+        module, qualname = _split(name)
+        obj = importlib.import_module(module)
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+        return obj(**arguments)
+
+    def value_of(self, name):
+        desc = self.request({"op": "describe", "names": [name]})[name]
+        return desc.get("value") if desc.get("kind") == "value" else None
+
+
+class KernelStdin(Transport):
+    """The kernel's stdin channel from the grader's side (a BlockingKernelClient): a message answers the
+    kernel's ``input_request``, the kernel's message is the prompt of its next one; ``wait(socket)``
+    before each read."""
+
+    def __init__(self, kc, wait):
+        self.kc, self.wait = kc, wait
+
+    def send(self, text):
+        self.kc.input(text)
+
+    def receive(self):
+        while True:
+            self.wait(self.kc.stdin_channel.socket)
+            msg = self.kc.get_stdin_msg(timeout=0)
+            if msg["header"]["msg_type"] == "input_request":
+                return msg["content"]["prompt"]
+
+
+class KernelPeer(GraderPeer):
+    """The grader's end of the channel for one test cell (a BlockingKernelClient on the kernel).
+
+    ``workdir``: the kernel's private folder, where the unix socket goes (:func:`listen`);
+    without it, or if it cannot, the kernel's stdin channel (:class:`KernelStdin`).
+    """
+
+    def __init__(self, connection_info, deadline, workdir=None, grant=()):
+        super().__init__(None, deadline, grant)
         self.kc = BlockingKernelClient()
         self.kc.load_connection_info(connection_info)
         bounded_messages(self.kc.context)
@@ -150,35 +221,30 @@ class KernelPeer:
         self.poller = zmq.Poller()
         self.poller.register(self.kc.stdin_channel.socket, zmq.POLLIN)
         self.poller.register(self.kc.shell_channel.socket, zmq.POLLIN)
-        self._conversation(deadline, _listen(workdir) if workdir else (None, None), None)
+        self.listener = listen(workdir) if workdir else (None, None)
+        self.conn = self.msg_id = None
 
-    def _conversation(self, deadline, listener, conn):
-        self.deadline, self.callbacks, self.pending, self.msg_id = deadline, {}, None, None
-        self.listener, self.conn, self.calls, self.messages = listener, conn, 0, 0
-        self.grant = set()           # withheld references this conversation may have computed here
-        self.expired = False         # the deadline passed while waiting for the kernel
-
-    # -- the conversation -------------------------------------------------------------------
     def start(self):
         """Start the kernel's loop, on the unix socket when there is one, else on stdin."""
         sock, path = self.listener
         self.msg_id = self.kc.execute(SERVE.format(path=path), silent=False, store_history=False,
                                       allow_stdin=sock is None)
+        self.transport = KernelStdin(self.kc, self.wait)
         if sock is not None:
             self.poller.register(sock, zmq.POLLIN)
             self.wait(sock)
             self.conn, _ = sock.accept()
             self.poller.unregister(sock)
             self.poller.register(self.conn, zmq.POLLIN)
-        first = self.prompt()
-        if not first.get("ready"):
+            self.transport = SocketTransport(self.conn, self.wait)
+        if not self.receive().get("ready"):
             raise ChannelError("the kernel did not start the grading channel")
 
     def stop(self):
         """End the kernel's loop; return the text the kernel printed during the test."""
         try:
-            if self.pending is not None:
-                self.reply({"op": "end"})
+            if self.waiting:
+                self.post({"op": "end"})
             return self.drain()
         finally:
             self.close()
@@ -207,34 +273,6 @@ class KernelPeer:
             with contextlib.suppress(OSError):
                 os.unlink(self.listener[1])
 
-    def reply(self, message):
-        text = json.dumps(message, allow_nan=True, separators=(",", ":"))
-        if self.conn is not None:
-            send_frame(self.conn, text)
-        else:
-            self.kc.input(text)
-        self.pending = None
-
-    def prompt(self):
-        """The kernel's next prompt (a dict); ChannelError if it stopped talking, TimeoutError."""
-        if self.conn is not None:
-            self.wait(self.conn)
-            return self._pending(recv_frame(self.conn))
-        while True:
-            self.wait(self.kc.stdin_channel.socket)
-            msg = self.kc.get_stdin_msg(timeout=0)
-            if msg["header"]["msg_type"] == "input_request":
-                return self._pending(msg["content"]["prompt"])
-
-    def _pending(self, text):
-        self.messages += 1
-        if self.messages > MAX_REQUESTS:
-            raise ChannelError(f"the kernel sent more than {MAX_REQUESTS} messages in one cell")
-        self.pending = loads(text)
-        if not isinstance(self.pending, dict):
-            raise ChannelError("the kernel answered with something that is not the channel's data")
-        return self.pending
-
     def wait(self, source):
         """Until ``source`` is readable; ChannelError if the kernel's loop ended, TimeoutError."""
         key = source if isinstance(source, zmq.Socket) else source.fileno()     # zmq gives fds for sockets
@@ -253,84 +291,6 @@ class KernelPeer:
                     why = f": {content.get('ename')}: {content.get('evalue')}" if content.get("status") == "error" \
                         else ""
                     raise ChannelError(f"the kernel stopped answering the grader{why}")
-
-    def exchange(self, message):
-        """Send ``message`` to the waiting kernel; answer its callbacks; return its reply."""
-        while True:
-            self.reply(message)
-            prompt = self.prompt()
-            if "reply" in prompt:
-                return prompt["reply"]
-            if "callback" not in prompt:
-                raise ChannelError("the kernel answered out of turn")
-            message = self.answer(prompt["callback"])
-
-    def request(self, message):
-        self.calls += 1
-        reply = self.exchange(message)
-        if not isinstance(reply, dict):
-            raise ChannelError("the kernel answered with something that is not the channel's data")
-        if "error" in reply:
-            raise _kernel_exception(reply["error"] if isinstance(reply["error"], dict) else {})
-        return decode(reply.get("ok"), self.handle)
-
-    def answer(self, request):
-        """Run a callback of the kernel on a grader object (a reference policy, a robot)."""
-        try:
-            if request["op"] == "reference":
-                arguments = decode(request["arguments"], self.handle)
-                return {"ok": self.send(self.reference(str(request["name"]), arguments))}
-            target = self.callbacks[int(request["target"])]
-            if request["op"] == "call":
-                args = decode(request["args"], self.handle)
-                value = target(*args, **decode(request["kwargs"], self.handle))
-            elif request["op"] == "getattr" and not str(request["name"]).startswith("_"):
-                value = getattr(target, str(request["name"]))
-            else:
-                raise ValueError(f"unknown callback {request['op']!r}")
-            return {"ok": self.send(value)}
-        except Exception as exc:                  # noqa: BLE001 - goes back to the student's code
-            return {"error": error_data(exc)}
-
-    def reference(self, name, arguments):
-        """A withheld reference computed here, if this conversation may have it (its name was granted).
-
-        ``arguments`` are plain data and proxies of kernel objects (decoded without rebuilding).
-        """
-        if name not in self.grant or not isinstance(arguments, dict) or not all(type(k) is str for k in arguments):
-            raise PermissionError(name)
-        module, qualname = _split(name)
-        obj = importlib.import_module(module)
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-        return obj(**arguments)
-
-    # -- values -----------------------------------------------------------------------------
-    def keep(self, obj):
-        self.callbacks[id(obj)] = obj
-        return id(obj)
-
-    def send(self, value):
-        return encode(value, self.keep, "grader", rebuildable=True)
-
-    def handle(self, tag):
-        """A handle the kernel sent: one of the objects this conversation gave it, or a proxy of a kernel object."""
-        if tag.get("side") == "grader":
-            if not isinstance(tag.get("id"), int) or tag["id"] not in self.callbacks:
-                raise ChannelError("the kernel named an object the grader did not give it")
-            return self.callbacks[tag["id"]]
-        return KernelProxy(self, "kernel", int(tag["id"]), bool(tag.get("callable")), str(tag.get("text", "")))
-
-    def call(self, handle, args, kwargs):
-        return self.request({"op": "call", "target": handle._number, "args": self.send(tuple(args)),
-                             "kwargs": self.send(dict(kwargs))})
-
-    def getattr(self, handle, name):
-        return self.request({"op": "getattr", "target": handle._number, "name": name})
-
-    def value_of(self, name):
-        desc = self.request({"op": "describe", "names": [name]})[name]
-        return desc.get("value") if desc.get("kind") == "value" else None
 
     def namespace(self, names):
         """The test cell's view of the notebook names it uses."""
@@ -370,136 +330,6 @@ class KernelPeer:
         return "".join(chunks)
 
 
-class ReferencePeer(KernelPeer):
-    """The grader's end of one conversation a worked example's withheld call opens (a unix socket).
-
-    The kernel's :func:`tsidedu.grading.channel.withheld` connects, asks for one reference
-    (plain-data arguments; a callable or an object of the notebook is a proxy whose calls go
-    back to the kernel) and gets its value; ``messages``: what the cell has sent already.
-    """
-
-    def __init__(self, conn, deadline, grant, messages=0):
-        self.kc = None
-        self._conversation(deadline, (None, None), conn)
-        self.grant, self.messages = set(grant), messages
-
-    def serve(self):
-        """Answer the kernel's one request for a reference (through its callbacks).
-
-        The request must come within :data:`FIRST_REQUEST` seconds of the connection (a
-        withheld call asks at once): a connection held open unused does not block the cell's.
-        """
-        deadline, self.deadline = self.deadline, min(self.deadline, time.monotonic() + FIRST_REQUEST)
-        first = self.prompt()
-        self.deadline = deadline
-        if "callback" not in first or not isinstance(first["callback"], dict) \
-                or first["callback"].get("op") != "reference":
-            raise ChannelError("a worked example's connection must ask for a reference")
-        self.reply(self.answer(first["callback"]))
-
-    def wait(self, source):
-        left = self.deadline - time.monotonic()
-        if left <= 0 or not select.select([source], [], [], left)[0]:
-            raise TimeoutError("the worked example was still running after the time limit")
-
-    def close(self):
-        self.conn.close()
-
-
-class WorkedExamples:
-    """Withheld references computed in the grader for a lecture's worked examples.
-
-    While a worked example of the source notebook runs (:meth:`open`: a cell whose id and
-    source are those of a cell of ``solutions/``, :func:`tsidedu.instructor.source.cell_key`),
-    a withheld function it calls is computed here from the arguments the kernel sends (plain
-    data; a notebook callable stays in the kernel and is called back), one connection at a
-    time, at most :data:`MAX_REQUESTS` messages per cell, so a worked example shows what it
-    shows in the lab. Every connection is closed when the cell ends; one made before it
-    opened is dropped. Any other cell -- an answer, a test, a cell the student inserted or
-    edited -- has every connection closed unanswered (its call raises ``Withheld``).
-    ``folder``: the kernel's private folder (the socket is ``reference.sock`` there, the
-    kernel's ``TSIDEDU_REFERENCE_SOCKET``); ``names``: the dotted names withheld; ``keys``: the
-    source's worked-example cell keys.
-    """
-
-    def __init__(self, folder, names, keys):
-        self.listener, self.path = _listen(folder, REFERENCE_NAME)
-        self.names, self.keys = set(names), frozenset(keys)
-        self._window = None                       # {"deadline", "messages"} while a worked example runs
-        self._conn, self._lock, self._idle = None, threading.Lock(), threading.Event()
-        self._idle.set()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="tsidedu-worked-examples", daemon=True)
-        if self.listener is not None:
-            self.listener.setblocking(False)      # accept() never waits: two threads take from it
-            self._thread.start()
-
-    @contextlib.contextmanager
-    def open(self, cell, timeout):
-        """Serve the references while ``cell`` runs (at most ``timeout`` s), if it is a worked example of the source."""
-        from tsidedu.instructor.source import cell_key
-
-        if self.listener is None or cell_key(cell) not in self.keys:
-            yield
-            return
-        self._drop_pending()
-        self._window = {"deadline": time.monotonic() + timeout, "messages": 0}
-        try:
-            yield
-        finally:
-            self._window = None
-            with self._lock:
-                if self._conn is not None:
-                    with contextlib.suppress(OSError):
-                        self._conn.shutdown(2)    # a conversation still open ends with its cell
-            self._idle.wait()
-            self._drop_pending()
-
-    def _drop_pending(self):
-        """Close every connection waiting to be accepted (made outside a worked example)."""
-        with contextlib.suppress(OSError):
-            while True:
-                conn, _ = self.listener.accept()
-                conn.close()
-
-    def _run(self):
-        while not self._stop.is_set():
-            if not select.select([self.listener], [], [], 0.2)[0]:
-                continue
-            self._idle.clear()
-            try:
-                with contextlib.suppress(OSError):
-                    conn, _ = self.listener.accept()
-                    with contextlib.closing(conn):
-                        self._serve(conn)
-            finally:
-                self._idle.set()
-
-    def _serve(self, conn):
-        window = self._window
-        if window is None:
-            return
-        with self._lock:
-            self._conn = conn
-        peer = ReferencePeer(conn, window["deadline"], self.names, window["messages"])
-        try:
-            with contextlib.suppress(ChannelError, TimeoutError, OSError, ValueError, KeyError):
-                peer.serve()
-        finally:
-            window["messages"] = peer.messages
-            with self._lock:
-                self._conn = None
-
-    def close(self):
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join()
-        if self.listener is not None:
-            self.listener.close()
-            with contextlib.suppress(OSError):
-                os.unlink(self.path)
-
-
 def _split(name):
     """("tsidedu.control", "task_inertia") of "tsidedu.control.task_inertia" (classes are capitalised)."""
     parts = name.split(".")
@@ -507,7 +337,7 @@ def _split(name):
     return ".".join(parts[:k]), ".".join(parts[k:])
 
 
-def _listen(workdir, name=None):
+def listen(workdir, name=None):
     """(listening unix socket, its path) in the kernel's private folder, or (None, None).
 
     Bound through a descriptor of the folder opened without following links, so that a
@@ -561,9 +391,8 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
     (it is not graded against them); ``assignments``: the lecture's instructor values, ``{name: source}``
     (:func:`tsidedu.instructor.source.values` builds those the cell uses here).
     """
-    peer = KernelPeer(connection_info, time.monotonic() + timeout, workdir)
+    peer = KernelPeer(connection_info, time.monotonic() + timeout, workdir, grant)
     names = free_names(source)
-    peer.grant = set(grant)
     own = values(assignments or {}, names, lecture)
     stdout, outputs, kernel_text = io.StringIO(), [], ""
     try:
