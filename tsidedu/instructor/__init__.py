@@ -3,12 +3,14 @@
 - :mod:`~tsidedu.instructor.course` -- the course layout, ``release``, ``validate``, ``run_notebook``;
 - :mod:`~tsidedu.instructor.grade` -- ``grade``: sanitize, execute, record, feedback, export, checks;
 - :mod:`~tsidedu.instructor.jobs` -- ``run_jobs``: a grading run's jobs, serially, on local workers or Dask;
-- :mod:`~tsidedu.instructor.execute` -- ``Job``, ``Result``, ``execute_submission``, ``RobustExecute``,
-  ``CapOutput``;
+- :mod:`~tsidedu.instructor.execute` -- ``Job``, ``Result``, ``execute_submission``;
+- :mod:`~tsidedu.instructor.preprocessors` -- every preprocessor of the grading chain (``RobustExecute``,
+  ``VerdictExecute``, ``CapOutput``, ``OverwriteKnownCells``) and the one chain the course config sets;
 - :mod:`~tsidedu.instructor.runner` -- as root, the job's chain in the unprivileged verdict process;
 - :mod:`~tsidedu.instructor.supervisor` / :mod:`~tsidedu.instructor.supervised` -- the root kernel
   supervisor (plain bounded commands) and the verdict process's end of it;
-- :mod:`~tsidedu.instructor.verdict` -- test cells judged outside the kernel, worked examples served;
+- :mod:`~tsidedu.instructor.verdict` -- test cells judged outside the kernel (the grader's end of
+  :mod:`tsidedu.grading.peer`); :mod:`~tsidedu.instructor.worked_examples` -- worked examples served;
 - :mod:`~tsidedu.instructor.sandbox` -- ``SandboxedKernelManager`` (bubblewrap, hard limits);
 - :mod:`~tsidedu.instructor.withhold` / :mod:`~tsidedu.instructor.answers` -- what a grading kernel lacks,
   per exercise; :mod:`~tsidedu.instructor.review` -- answers flagged for review;

@@ -8,7 +8,7 @@ right where it stands, each time with new draws, the way ``tsidedu grade`` judge
 reads without binding them (:func:`~tsidedu.instructor.source.free_names`) -- the values
 the lecture's own cells assign rebuilt by that assignment
 (:func:`~tsidedu.instructor.source.instructor_values`), plain data copied, the rest (the
-answers) the notebook's own objects -- executed by the grader's own ``_execute``, the
+answers) the notebook's own objects -- executed by the grader's own ``execute_source``, the
 test's stderr counted as its stdout. So the test cell's bindings never reach the notebook,
 and the judge drawn is the one that grades.
 
@@ -98,7 +98,7 @@ def _tsidedu_judge(source, names, lecture, solutions):
     import numpy as np
 
     from tsidedu.instructor.source import instructor_values
-    from tsidedu.instructor.verdict import _execute
+    from tsidedu.instructor.verdict import execute_source
 
     try:
         own = instructor_values(lecture, names, solutions)
@@ -115,7 +115,7 @@ def _tsidedu_judge(source, names, lecture, solutions):
             namespace[name] = value
     namespace.update(own)
     with contextlib.redirect_stderr(sys.stdout):
-        _execute(source, namespace)
+        execute_source(source, namespace)
 '''
 
 

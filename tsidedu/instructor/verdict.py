@@ -55,8 +55,8 @@ from tsidedu.grading.peer import ChannelError, Handle, Peer, SocketTransport, Tr
 from tsidedu.instructor.sandbox import bounded_messages
 from tsidedu.instructor.source import free_names, values
 
-__all__ = ["GraderPeer", "KernelPeer", "KernelStdin", "KernelProxy", "listen", "run_test_cell", "is_test_cell",
-           "KernelError", "MAX_REQUESTS"]
+__all__ = ["GraderPeer", "KernelPeer", "KernelStdin", "KernelProxy", "listen", "run_test_cell", "execute_source",
+           "is_test_cell", "KernelError", "MAX_REQUESTS"]
 
 #: messages of one conversation with the kernel (a test cell, or a worked example's cell)
 MAX_REQUESTS = 200_000
@@ -401,7 +401,7 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
         namespace.update(peer.namespace([n for n in names if n not in own]))
         namespace.update(own)
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stdout):
-            result = _execute(source, namespace)
+            result = execute_source(source, namespace)
         if result is not None:
             outputs.append(new_output("execute_result", data={"text/plain": repr(result)}, execution_count=None))
     except TimeoutError:
@@ -426,7 +426,7 @@ def run_test_cell(source, connection_info, timeout=120, restart=None, workdir=No
     return ([new_output("stream", name="stdout", text=text)] if text else []) + outputs
 
 
-def _execute(source, namespace):
+def execute_source(source, namespace):
     """exec ``source`` in ``namespace``; the value of a last expression statement, as IPython shows."""
     import ast
 
