@@ -114,3 +114,28 @@ def test_a_test_cell_runs_in_the_grader_against_a_real_kernel(transport):
     finally:
         kc.stop_channels()
         km.shutdown_kernel(now=True)
+
+
+def test_a_worked_example_gets_every_withheld_call_it_makes_answered(tmp_path, monkeypatch):
+    """One worked-example cell calling a withheld reference twice: both calls answered by the grader (two
+    connections in one window), the values the package's own; outside the window the call is Withheld."""
+    from nbformat.v4 import new_code_cell
+
+    from tsidedu.instructor.source import cell_key
+    from tsidedu.instructor.worked_examples import WorkedExamples
+    from tsidedu.response import overshoot
+
+    cell = new_code_cell("overshoot(0.5), overshoot(0.7)")
+    worked = WorkedExamples(str(tmp_path), {"tsidedu.response.overshoot"}, {cell_key(cell)})
+    monkeypatch.setenv(channel.REFERENCE_SOCKET, worked.path)
+    socket.setdefaulttimeout(10.0)        # a call left unanswered fails (Withheld) instead of waiting for ever
+    try:
+        with worked.open(cell, 20.0):
+            values = [channel.withheld("tsidedu.response.overshoot", "02_second_order", {"zeta": z})
+                      for z in (0.5, 0.7, 0.9)]
+        assert values == [overshoot(0.5), overshoot(0.7), overshoot(0.9)]
+        with pytest.raises(channel.Withheld):
+            channel.withheld("tsidedu.response.overshoot", "02_second_order", {"zeta": 0.5})
+    finally:
+        socket.setdefaulttimeout(None)
+        worked.close()

@@ -136,7 +136,7 @@ class WorkedExamples:
             with contextlib.suppress(ChannelError, TimeoutError, OSError, ValueError, KeyError):
                 peer.serve()
         finally:
-            window["messages"] = peer.messages
+            window["messages"] = peer.received
             with self._lock:
                 self._conn = None
 
