@@ -37,6 +37,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -130,17 +131,45 @@ def _child(spec):
     from tsidedu.instructor.grade import grade
 
     edition.PACKAGE = Path(spec["package"])
-    start, cpu = time.perf_counter(), time.process_time()
-    with contextlib.redirect_stdout(io.StringIO()) as report:
+    start, cpu, main = time.perf_counter(), time.process_time(), time.thread_time()
+    with contextlib.redirect_stdout(io.StringIO()) as report, _Memory() as memory:
         status = grade(spec["course"], **spec["how"])
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    wall, cpu, main = time.perf_counter() - start, time.process_time() - cpu, time.thread_time() - main
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     if status != 0:
         print(report.getvalue()[-3000:])
         sys.exit(f"grade returned {status}")
     graded = [line for line in report.getvalue().splitlines() if line.startswith("[")]
-    print(json.dumps({"wall": wall, "cpu": cpu, "children_cpu": children.ru_utime + children.ru_stime,
-                      "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "graded": len(graded)}))
+    print(json.dumps({"wall": wall, "cpu": cpu, "main_cpu": main, "children_cpu": children.ru_utime + children.ru_stime,
+                      "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "quarters_mib": memory.quarters(), "graded": len(graded)}))
+
+
+class _Memory(threading.Thread):
+    """This process's resident memory, sampled every second while the context lasts; :meth:`quarters`:
+    the peak of each quarter of the run (bounded memory: the last quarter no higher than the second)."""
+
+    def __init__(self):
+        super().__init__(daemon=True)
+        self.samples, self.stop = [], threading.Event()
+
+    def __enter__(self):
+        self.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        self.join()
+
+    def run(self):
+        while not self.stop.wait(1.0):
+            with open("/proc/self/status") as f:
+                rss = next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
+            self.samples.append(rss / 1024)
+
+    def quarters(self):
+        n = len(self.samples)
+        return [max(self.samples[i * n // 4:max((i + 1) * n // 4, i * n // 4 + 1)] or [0.0]) for i in range(4)]
 
 
 def class_benchmark(args):
@@ -156,11 +185,11 @@ def class_benchmark(args):
         print(f"{n} submissions ({args.students} x {len(lectures)} lectures), {args.workers} workers, "
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start")
         parallel = run_child(_copy(course, root / "parallel"), package, workers=args.workers)
-        parent = parallel["cpu"] / n
+        parent, bookkeeping = parallel["cpu"] / n, parallel["main_cpu"] / n
         one, more = generated_class(root / "one", lectures, 1), generated_class(root / "more", lectures, 1 + k)
         serial = {a: _serial(_copy(one, root / f"one-{a}"), _copy(more, root / f"more-{a}"), package, a, k)
                   for a in lectures}
-    execution = {a: max(0.0, r["cpu"] - parent) for a, r in serial.items()}
+    execution = {a: max(0.0, r["cpu"] - bookkeeping) for a, r in serial.items()}
     serial_wall = sum(r["fixed"] + args.students * r["wall"] for r in serial.values())
     print(f"\n{'lecture':<28}{'execution CPU s/submission':>28}{'serial wall s/submission':>26}{'fixed s':>9}")
     for a in lectures:
@@ -172,14 +201,20 @@ def class_benchmark(args):
           f"speedup {serial_wall / parallel['wall']:.2f}x")
     if parallel["tree_cpu"] is not None:
         print(f"the parallel run's whole process tree: {parallel['tree_cpu'] / n:.1f} s CPU per submission")
-    print(f"grading process: {parent:.3f} s CPU per submission (incl. start-up, Dask's scheduler and "
-          f"nbgrader), peak memory {parallel['peak_mib']:.0f} MiB (load average now {os.getloadavg()[0]:.1f})")
+    dask_rate = 1e3 * (parallel["cpu"] - parallel["main_cpu"]) / parallel["wall"]
+    print(f"grading process: {parent:.3f} s CPU per submission: {bookkeeping:.3f} s in its main thread (start-up, "
+          f"nbgrader's bookkeeping, the files, the Guard), {parent - bookkeeping:.3f} s in Dask's threads (the local "
+          f"scheduler and the comms: {dask_rate:.0f} ms per second of the run, whatever it grades)")
+    quarters = " / ".join(f"{q:.0f}" for q in parallel["quarters_mib"])
+    print(f"grading process memory: peak {parallel['peak_mib']:.0f} MiB; peak per quarter of the run {quarters} MiB "
+          f"(load average now {os.getloadavg()[0]:.1f})")
     if n < 100:
         print(f"(with {n} submissions the grading process's figure is mostly its start-up: its cost per "
               "submission is --synthetic's marginal figure)")
-    print(f"\nprojection for {PROJECTED} submissions of these lectures (mean execution {mean:.1f} s CPU):")
+    print(f"\nprojection for {PROJECTED} submissions of these lectures (mean execution {mean:.1f} s CPU; the "
+          f"grading process's main thread {bookkeeping:.3f} s each; a cluster's scheduler is its own process):")
     for cores in CLUSTERS:
-        workers_limit, parent_limit = PROJECTED * mean / cores, PROJECTED * parent
+        workers_limit, parent_limit = PROJECTED * mean / cores, PROJECTED * bookkeeping
         bottleneck = "the workers' CPU" if workers_limit >= parent_limit else "the grading process"
         print(f"  {cores:>3} workers: {max(workers_limit, parent_limit) / 60:7.1f} min "
               f"({max(workers_limit, parent_limit) / workers_limit:.2f}x the workers' own limit of "
@@ -213,12 +248,15 @@ def synthetic_benchmark(sizes, workers=2):
             rows.append((n, r))
             shutil.rmtree(root / f"synthetic-{n}")
     print(f"synthetic submissions (no kernel), {workers} workers, load average {os.getloadavg()[0]:.1f}")
-    print(f"{'submissions':>12}{'graded':>8}{'wall s':>9}{'parent CPU s':>14}{'per submission':>16}{'peak MiB':>10}")
+    print(f"{'submissions':>12}{'graded':>8}{'wall s':>9}{'parent CPU s':>14}{'per submission':>16}"
+          f"{'main thread':>13}{'peak MiB':>10}  peak MiB per quarter of the run")
     for n, r in rows:
-        print(f"{n:>12}{r['graded']:>8}{r['wall']:>9.1f}{r['cpu']:>14.1f}{r['cpu'] / n:>16.3f}{r['peak_mib']:>10.0f}")
+        print(f"{n:>12}{r['graded']:>8}{r['wall']:>9.1f}{r['cpu']:>14.1f}{r['cpu'] / n:>16.3f}"
+              f"{r['main_cpu'] / n:>13.3f}{r['peak_mib']:>10.0f}  " + " / ".join(f"{q:.0f}" for q in r["quarters_mib"]))
     if len(rows) > 1:
         (n0, r0), (n1, r1) = rows[0], rows[-1]
-        print(f"marginal parent CPU per submission from {n0} to {n1}: {(r1['cpu'] - r0['cpu']) / (n1 - n0):.3f} s")
+        print(f"marginal parent CPU per submission from {n0} to {n1}: {(r1['cpu'] - r0['cpu']) / (n1 - n0):.3f} s "
+              f"(main thread {(r1['main_cpu'] - r0['main_cpu']) / (n1 - n0):.3f} s)")
     return rows
 
 

@@ -194,6 +194,17 @@ def test_a_dask_cluster_with_a_killed_worker_grades_every_submission_once(serial
     assert _cell_scores(c) == _cell_scores(serial)
 
 
+def test_a_local_cluster_runs_without_dask_s_diagnostics():
+    """The workers get QUIET_DASK from their nannies: no statistical profiler; the scheduler steals no work."""
+    with jobs.dask_client(2) as client:
+        profiled = client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks)
+        stealing = client.run_on_scheduler(lambda dask_scheduler: "stealing" in dask_scheduler.extensions)
+        ticks = client.run(lambda dask_worker: dask_worker.periodic_callbacks["tick"].callback_time)
+    assert len(profiled) == 2 and not any(profiled.values()), profiled
+    assert not stealing
+    assert set(ticks.values()) == {1000}, ticks
+
+
 def test_workers_default_to_the_usable_cores():
     assert jobs.usable_cores() == len(os.sched_getaffinity(0)) >= 1
     with pytest.raises(ValueError, match="positive"):

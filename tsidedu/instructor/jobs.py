@@ -32,12 +32,22 @@ import time
 
 from .execute import Result, execute_submission
 
-__all__ = ["run_jobs", "usable_cores", "JOB_TIMEOUT"]
+__all__ = ["run_jobs", "dask_client", "usable_cores", "JOB_TIMEOUT", "QUIET_DASK"]
 
 JOB_TIMEOUT = 1800.0     # s: a job running longer than this is stuck (cells have their own limits)
 POLL = 2.0               # s between looks at what the workers are running
 IN_FLIGHT = 2            # jobs out per worker at most (one running, one waiting)
 QUIET_WORKERS = "DASK_LOGGING__DISTRIBUTED"   # the log level of local worker processes
+#: Dask's diagnostics for its dashboard (which a grading run does not open) off, in the local
+#: scheduler (which lives in the grading process) and the workers (the nanny hands them this
+#: configuration): the statistical profiler sampling every thread every 10 ms, the event-loop
+#: tick every 20 ms, the system monitor every 0.5 s; no work stealing (jobs are paced here,
+#: IN_FLIGHT per worker). An idle 2-worker cluster (benchmarks/idle_scheduler.py, 2 cores): the
+#: grading process 58 -> 10 ms of CPU per second, the workers and their nannies 82 -> 7.
+QUIET_DASK = {"distributed.worker.profile.enabled": False,
+              "distributed.admin.tick.interval": "1s",
+              "distributed.admin.system-monitor.interval": "5s",
+              "distributed.scheduler.work-stealing": False}
 
 
 def usable_cores():
@@ -64,23 +74,32 @@ def run_jobs(jobs, on_result=None, workers=None, scheduler=None, job_timeout=JOB
         raise ValueError(f"workers must be a positive number of processes, got {workers}")
     if workers == 1 and not scheduler:
         return [_taken(job, execute_submission(job), on_result) for job in jobs]
-    import dask
-    from distributed import Client, LocalCluster
-
     total = len(jobs) if total is None else total
     if not total:
         return []
+    with dask_client(min(workers, total), scheduler) as client:
+        return _collect(client, jobs, on_result, job_timeout)
+
+
+@contextlib.contextmanager
+def dask_client(workers, scheduler=None):
+    """A :class:`distributed.Client` of the cluster at ``scheduler``, or of a local cluster of ``workers``
+    processes (one thread each, on 127.0.0.1, no dashboard), configured for grading: a job runs again
+    once when its worker dies, one job per worker at a time, :data:`QUIET_DASK`."""
+    import dask
+    from distributed import Client, LocalCluster
+
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
                           "distributed.scheduler.worker-saturation": 1.0,   # one job per worker at a time
                           "distributed.worker.memory.terminate": False,
-                          "logging.distributed": "error"}), _quiet_local_workers():
+                          "logging.distributed": "error", **QUIET_DASK}), _quiet_local_workers():
         if scheduler:
             with Client(scheduler, timeout="30s") as client:
-                return _collect(client, jobs, on_result, job_timeout)
-        with LocalCluster(n_workers=min(workers, total), threads_per_worker=1, processes=True,
-                          host="127.0.0.1", dashboard_address=None, memory_limit=0) as cluster, \
-                Client(cluster) as client:
-            return _collect(client, jobs, on_result, job_timeout)
+                yield client
+            return
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None, memory_limit=0) as cluster, Client(cluster) as client:
+            yield client
 
 
 @contextlib.contextmanager
