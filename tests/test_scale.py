@@ -195,14 +195,22 @@ def test_a_dask_cluster_with_a_killed_worker_grades_every_submission_once(serial
 
 
 def test_a_local_cluster_runs_without_dask_s_diagnostics():
-    """The workers get QUIET_DASK from their nannies: no statistical profiler; the scheduler steals no work."""
+    """The workers get QUIET_DASK from their nannies: no statistical profiler; the scheduler steals no work;
+    the comms of the client, the scheduler and the workers keep 100 recent messages (jobs), not 1,000."""
     with jobs.dask_client(2) as client:
         profiled = client.run(lambda dask_worker: "profile" in dask_worker.periodic_callbacks)
         stealing = client.run_on_scheduler(lambda dask_scheduler: "stealing" in dask_scheduler.extensions)
         ticks = client.run(lambda dask_worker: dask_worker.periodic_callbacks["tick"].callback_time)
+        kept = {*client.run(lambda dask_worker: dask_worker.batched_stream.recent_message_log.maxlen).values(),
+                *client.run(lambda dask_worker: dask_worker.state.stimulus_log.maxlen).values(),
+                client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.transition_log.maxlen),
+                *client.run_on_scheduler(lambda dask_scheduler: [s.recent_message_log.maxlen
+                                                                 for s in dask_scheduler.stream_comms.values()]),
+                client.scheduler_comm.recent_message_log.maxlen}
     assert len(profiled) == 2 and not any(profiled.values()), profiled
     assert not stealing
     assert set(ticks.values()) == {1000}, ticks
+    assert kept == {100}, kept
 
 
 def test_workers_default_to_the_usable_cores():

@@ -38,15 +38,19 @@ JOB_TIMEOUT = 1800.0     # s: a job running longer than this is stuck (cells hav
 POLL = 2.0               # s between looks at what the workers are running
 IN_FLIGHT = 2            # jobs out per worker at most (one running, one waiting)
 QUIET_WORKERS = "DASK_LOGGING__DISTRIBUTED"   # the log level of local worker processes
-#: Dask's diagnostics for its dashboard (which a grading run does not open) off, in the local
+#: Dask's diagnostics, for its dashboard and its debugging stories, off or short, in the local
 #: scheduler (which lives in the grading process) and the workers (the nanny hands them this
 #: configuration): the statistical profiler sampling every thread every 10 ms, the event-loop
 #: tick every 20 ms, the system monitor every 0.5 s; no work stealing (jobs are paced here,
 #: IN_FLIGHT per worker). An idle 2-worker cluster (benchmarks/idle_scheduler.py, 2 cores): the
-#: grading process 58 -> 10 ms of CPU per second, the workers and their nannies 82 -> 7.
+#: grading process 58 -> 10 ms of CPU per second, the workers and their nannies 82 -> 7. The
+#: logs of recent messages and transitions keep 100 entries, not 1,000: each comm kept the last
+#: thousand jobs it sent, every one with its notebook and the lecture's bundle (~170-400 KB), so
+#: the grading process grew by that much per submission up to a thousand of them.
 QUIET_DASK = {"distributed.worker.profile.enabled": False,
               "distributed.admin.tick.interval": "1s",
               "distributed.admin.system-monitor.interval": "5s",
+              "distributed.admin.low-level-log-length": 100,
               "distributed.scheduler.work-stealing": False}
 
 
