@@ -35,6 +35,7 @@ NAME = "99_template"
 SOLVED = [f"s{i}" for i in range(1, 7)]
 STUDENTS = [*SOLVED, "untouched", "slow"]
 DASK = Path(sys.executable).parent / "dask"
+QUIET = {key.replace("_", "-"): value for key, value in jobs.QUIET_DASK.items()}
 
 
 def _answers(solution):
@@ -211,6 +212,22 @@ def test_a_local_cluster_runs_without_dask_s_diagnostics():
     assert not stealing
     assert set(ticks.values()) == {1000}, ticks
     assert kept == {100}, kept
+
+
+def test_the_cluster_instructions_configure_dask_as_a_local_run():
+    """docs/instructor.md's exports for a cluster's scheduler and workers are QUIET_DASK, read as Dask reads them."""
+    import dask.config
+
+    text = (REPO / "docs" / "instructor.md").read_text()
+    env = dict(re.findall(r"^\s*export (DASK_[A-Z_]+)=(\S+)$", text, re.M))
+    found, flat = dask.config.collect_env(env), {}
+
+    def walk(tree, prefix=""):
+        for key, value in tree.items():
+            walk(value, f"{prefix}{key}.") if isinstance(value, dict) else flat.setdefault(prefix + key, value)
+
+    walk(found)
+    assert {key.replace("_", "-"): value for key, value in flat.items()} == QUIET, env
 
 
 def test_workers_default_to_the_usable_cores():
