@@ -230,6 +230,30 @@ def test_the_cluster_instructions_configure_dask_as_a_local_run():
     assert {key.replace("_", "-"): value for key, value in flat.items()} == QUIET, env
 
 
+def test_a_stuck_worker_is_restarted_and_finished_jobs_are_forgotten(monkeypatch):
+    """What a worker runs is timed from when it was first seen; a job no longer running leaves the record."""
+    class Client:
+        processing_now, restarted = {}, []
+
+        def processing(self):
+            return self.processing_now
+
+        def restart_workers(self, workers, raise_for_error):
+            self.restarted.extend(workers)
+
+    clock = [100.0]
+    monkeypatch.setattr(jobs.time, "monotonic", lambda: clock[0])
+    client, started = Client(), {}
+    client.processing_now = {"w1": ["a"], "w2": ["b"]}
+    jobs._restart_stuck(client, started, job_timeout=10)
+    client.processing_now, clock[0] = {"w1": ["a"], "w2": ["c"]}, 105.0
+    jobs._restart_stuck(client, started, job_timeout=10)
+    assert started == {("w1", "a"): 100.0, ("w2", "c"): 105.0} and not client.restarted
+    clock[0] = 111.0
+    jobs._restart_stuck(client, started, job_timeout=10)
+    assert client.restarted == ["w1"] and started == {("w2", "c"): 105.0}
+
+
 def test_workers_default_to_the_usable_cores():
     assert jobs.usable_cores() == len(os.sched_getaffinity(0)) >= 1
     with pytest.raises(ValueError, match="positive"):

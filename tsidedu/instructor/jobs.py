@@ -168,14 +168,19 @@ def _result(future, job):
 
 
 def _restart_stuck(client, started, job_timeout):
-    """Restart every worker that has been running one job for more than ``job_timeout`` seconds."""
+    """Restart every worker that has been running one job for more than ``job_timeout`` seconds.
+
+    ``started``: when each (worker, job) was first seen running; only those still running stay in it.
+    """
     now = time.monotonic()
     stuck = []
-    for worker, keys in client.processing().items():
-        for key in keys:
-            first = started.setdefault((worker, key), now)
-            if now - first > job_timeout:
-                stuck.append(worker)
+    running = {(worker, key) for worker, keys in client.processing().items() for key in keys}
+    for item in set(started) - running:
+        del started[item]
+    for worker, key in running:
+        first = started.setdefault((worker, key), now)
+        if now - first > job_timeout:
+            stuck.append(worker)
     for worker in set(stuck):
         client.restart_workers([worker], raise_for_error=False)
         for item in [item for item in started if item[0] == worker]:
