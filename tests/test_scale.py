@@ -220,14 +220,15 @@ def test_the_cluster_instructions_configure_dask_as_a_local_run():
 
     text = (REPO / "docs" / "instructor.md").read_text()
     env = dict(re.findall(r"^\s*export (DASK_[A-Z_]+)=(\S+)$", text, re.M))
-    found, flat = dask.config.collect_env(env), {}
 
-    def walk(tree, prefix=""):
+    def flat(tree, prefix=""):
         for key, value in tree.items():
-            walk(value, f"{prefix}{key}.") if isinstance(value, dict) else flat.setdefault(prefix + key, value)
+            if isinstance(value, dict):
+                yield from flat(value, f"{prefix}{key}.")
+            else:
+                yield f"{prefix}{key}".replace("_", "-"), value
 
-    walk(found)
-    assert {key.replace("_", "-"): value for key, value in flat.items()} == QUIET, env
+    assert dict(flat(dask.config.collect_env(env))) == QUIET, env
 
 
 def test_a_stuck_worker_is_restarted_and_finished_jobs_are_forgotten(monkeypatch):
