@@ -109,11 +109,26 @@ def run_child(course, package, **how):
                          check=False, preexec_fn=join)
     tree_cpu = int((group / "cpuacct.usage").read_text()) / 1e9 if group else None
     if group:
-        group.rmdir()                             # fails if the run left a process behind
+        _remove_group(group)
     lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
     if out.returncode or not lines:
         raise RuntimeError(f"grading {course} with {how} failed:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}")
     return {**json.loads(lines[-1]), "tree_cpu": tree_cpu}
+
+
+def _remove_group(group, wait=10.0):
+    """Remove the run's cgroup once its last process has exited (they may still be exiting as the run
+    returns); a process still in it after ``wait`` seconds is one the run left behind: RuntimeError."""
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            group.rmdir()
+            return
+        except OSError:
+            if time.monotonic() > deadline:
+                left = ", ".join((group / "cgroup.procs").read_text().split()) or "(exiting)"
+                raise RuntimeError(f"the grading run left process(es) {left} behind") from None
+            time.sleep(0.1)
 
 
 def _cpu_group():
@@ -169,7 +184,7 @@ class _Memory(threading.Thread):
 
     def quarters(self):
         n = len(self.samples)
-        return [max(self.samples[i * n // 4:max((i + 1) * n // 4, i * n // 4 + 1)] or [0.0]) for i in range(4)]
+        return [max(self.samples[i * n // 4:(i + 1) * n // 4], default=0.0) for i in range(4)]
 
 
 def class_benchmark(args):
