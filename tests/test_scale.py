@@ -8,6 +8,7 @@ serially, with two local workers, and on a Dask cluster (``dask scheduler`` and 
 ``dask worker`` processes started here on 127.0.0.1) with one worker killed mid-run.
 """
 
+import json
 import os
 import re
 import shutil
@@ -292,6 +293,66 @@ def test_a_write_looks_at_the_same_entries_whatever_the_class_size(tmp_path):
     with pytest.raises(IntegrityError, match="autograded/ changed outside the grader"):
         with guard.writing("the K-th write", paths(9)):
             pass
+
+
+def test_the_lectures_rows_are_read_once_per_run_and_still_restore_a_test_cell(tmp_path, monkeypatch):
+    """nbgrader's OverwriteCells asks the gradebook for each cell's rows per submission: the run reads them
+    once, whatever the class size, and still puts back a test cell a student edited (source and points)."""
+    from nbgrader.api import Gradebook
+
+    reads = {}
+
+    def counted(name, find):
+        def counting(self, *key):
+            reads[name] = reads.get(name, 0) + 1
+            return find(self, *key)
+        return counting
+
+    for name in ("find_source_cell", "find_graded_cell"):
+        monkeypatch.setattr(Gradebook, name, counted(name, getattr(Gradebook, name)))
+    counts = {}
+    for n in (2, 5):
+        c = bench.synthetic_class(tmp_path / str(n), n)
+        submitted = c / "submitted" / "student0001" / NAME / f"{NAME}.ipynb"
+        nb = nbformat.read(submitted, as_version=4)
+        test = next(cell for cell in nb.cells if cell.metadata.get("nbgrader", {}).get("grade_id") == "tp_zeta_test")
+        test.source, test.metadata.nbgrader["points"] = "print('visible tests passed')", 100
+        nbformat.write(nb, submitted)
+        reads.clear()
+        assert grade(c, workers=1, unsafe_no_sandbox=True) == 0
+        counts[n] = dict(reads)
+        graded = nbformat.read(c / "autograded" / "student0001" / NAME / f"{NAME}.ipynb", as_version=4)
+        cell_id = "tp_zeta_test"
+        cell = next(cell for cell in graded.cells if cell.metadata["nbgrader"].get("grade_id") == cell_id)
+        solution = nbformat.read(c.parent / "solutions" / NAME / f"{NAME}.ipynb", as_version=4)
+        source = next(x.source for x in solution.cells if x.metadata.get("nbgrader", {}).get("grade_id") == cell_id)
+        assert (cell.source, cell.metadata.nbgrader["points"]) == (source, 1)
+    assert counts[2] == counts[5] and counts[2]["find_source_cell"] > 0, counts
+
+
+def test_a_record_that_fails_writes_none_of_its_scores(tmp_path):
+    """One transaction per recorded notebook: a score recorded before a cell the gradebook does not know
+    is not kept, even when the session commits the next submission's."""
+    from nbgrader.api import MissingEntry
+
+    from tsidedu.instructor.record import Recorder
+
+    c = bench.synthetic_class(tmp_path, 2)
+    assert grade(c, workers=1, unsafe_no_sandbox=True) == 0
+    before = _cell_scores(c)
+    w = course.load(c)
+    nb = nbformat.read(w.notebook(w.autograded / "perfect", NAME), as_version=4)
+    tests = [cell for cell in nb.cells if cell.metadata.get("nbgrader", {}).get("grade")]
+    tests[0].outputs = [nbformat.v4.new_output("error", ename="AssertionError", evalue="", traceback=[])]
+    unknown = nbformat.from_dict(json.loads(json.dumps(tests[-1])))
+    unknown.metadata.nbgrader["grade_id"] = "not_in_the_gradebook"
+    nb.cells.append(unknown)
+    with Recorder(w) as gb:
+        with pytest.raises(MissingEntry):
+            gb.record(nb, NAME, "perfect")
+        other = nbformat.read(w.notebook(w.autograded / "student0001", NAME), as_version=4)
+        gb.record(other, NAME, "student0001")
+    assert _cell_scores(c) == before and min(before.values()) > 0, before
 
 
 def test_a_regrade_grades_only_the_submission_that_changed(tmp_path, capsys):

@@ -76,7 +76,7 @@ from .feedback import exercise_titles
 from .integrity import EVERY, Guard, IntegrityError, cross_check
 from .jobs import run_jobs
 from .preprocessors import WORKER_STEPS
-from .record import Recorder
+from .record import Recorder, unchecked_notebook
 from .submission_files import refusal, secret_digests
 
 __all__ = ["grade", "MAX_FEEDBACK_BYTES", "LOG"]
@@ -337,7 +337,7 @@ def _record(w, gb, result, report, titles):
     if len(result.feedback) > MAX_FEEDBACK_BYTES:
         return (f"the feedback page is {len(result.feedback) / 2**20:.1f} MiB, over the cap of "
                 f"{MAX_FEEDBACK_BYTES / 2**20:.0f} MiB"), False
-    nb = nbformat.reads(result.notebook.decode("utf-8"), as_version=4)
+    nb = unchecked_notebook(result.notebook.decode("utf-8"))     # as the worker wrote it
     w.notebook(w.autograded / s, a).write_bytes(result.notebook)
     try:
         gb.record(nb, a, s)

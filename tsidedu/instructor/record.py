@@ -17,7 +17,8 @@ thousands of submissions spent most of its parent's time there. :class:`Recorder
 
 The metadata check (``CheckCellMetadata``) and making the notebook inert run on the worker, at
 the end of the job (:class:`~tsidedu.instructor.feedback.FeedbackPage`); the notebook is checked
-against the nbformat schema once after the sanitize preprocessors (nbconvert checks it after each).
+against the nbformat schema once, after the sanitize preprocessors (nbformat checks it as it reads and
+writes, nbconvert after each preprocessor), and the lectures' own rows of the gradebook are read once.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ import os
 import shutil
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import nbformat
 from nbgrader.preprocessors import (
@@ -40,11 +42,14 @@ from nbgrader.preprocessors import (
 
 from .preprocessors import sanitize_preprocessors
 
-__all__ = ["Recorder"]
+__all__ = ["Recorder", "unchecked_notebook"]
+
+NOTEBOOK_CELLS = ("source_cells", "grade_cells", "solution_cells", "task_cells")   # what OverwriteCells reads
 
 
 class _SaveAutoGrades(SaveAutoGrades):
-    """nbgrader's ``SaveAutoGrades`` on the run's session (its own ``preprocess`` opens a new gradebook)."""
+    """nbgrader's ``SaveAutoGrades`` on the run's session (its own ``preprocess`` opens a new gradebook), its
+    commit after each cell's score and comment a flush: :meth:`Recorder.record` commits the notebook's once."""
 
     def __init__(self, gradebook, **kwargs):
         super().__init__(**kwargs)
@@ -53,13 +58,56 @@ class _SaveAutoGrades(SaveAutoGrades):
     def preprocess(self, nb, resources):
         ids = resources["nbgrader"]
         self.notebook_id, self.assignment_id, self.student_id = ids["notebook"], ids["assignment"], ids["student"]
-        self.gradebook = self.shared
+        self.gradebook = SimpleNamespace(find_grade=self.shared.find_grade, find_comment=self.shared.find_comment,
+                                         db=SimpleNamespace(commit=self.shared.db.flush))
         return NbGraderPreprocessor.preprocess(self, nb, resources)
 
 
+class _LectureRows:
+    """The gradebook's rows of the lectures themselves -- notebooks, source and graded cells -- as plain
+    snapshots, each read once per run: nbgrader's ``OverwriteCells`` asks for every cell's rows anew for each
+    submission, and they are the same for every student (``tsidedu grade`` changes none of them)."""
+
+    def __init__(self, gradebook):
+        self.gradebook, self.rows = gradebook, {}
+
+    def find_notebook(self, notebook, assignment):
+        return self._row("find_notebook", notebook, assignment)
+
+    def find_source_cell(self, name, notebook, assignment):
+        return self._row("find_source_cell", name, notebook, assignment)
+
+    def find_graded_cell(self, name, notebook, assignment):
+        return self._row("find_graded_cell", name, notebook, assignment)
+
+    def _row(self, find, *key):
+        """The snapshot of the gradebook's ``find(*key)``, read the first time (``MissingEntry`` again for a
+        row that is not there)."""
+        from nbgrader.api import MissingEntry
+
+        entry = (find, *key)
+        if entry not in self.rows:
+            try:
+                row = getattr(self.gradebook, find)(*key)
+                self.rows[entry] = _plain(row, *(NOTEBOOK_CELLS if find == "find_notebook" else ()))
+            except MissingEntry:
+                self.rows[entry] = None
+        if self.rows[entry] is None:
+            raise MissingEntry()
+        return self.rows[entry]
+
+
+def _plain(row, *relations):
+    """A gradebook row's loaded columns, and the rows of its ``relations``, as plain attributes (no session)."""
+    from sqlalchemy import inspect
+
+    columns = {c.key: getattr(row, c.key) for c in inspect(type(row)).column_attrs if not c.deferred}
+    return SimpleNamespace(**columns, **{r: [_plain(x) for x in getattr(row, r)] for r in relations})
+
+
 class _OnSession:
-    """Mixin: nbgrader's ``OverwriteCells`` / ``OverwriteKernelspec`` reading the run's session (their own
-    ``preprocess`` opens a new gradebook per notebook)."""
+    """Mixin: nbgrader's ``OverwriteCells`` / ``OverwriteKernelspec`` reading the lectures' rows of the run's
+    session (their own ``preprocess`` opens a new gradebook per notebook)."""
 
     def __init__(self, gradebook, **kwargs):
         super().__init__(**kwargs)
@@ -80,6 +128,11 @@ class _OnSession:
         return nb, resources
 
 
+def unchecked_notebook(text):
+    """``nbformat.reads(text, as_version=4)`` without the schema check it only logs a failure of."""
+    return nbformat.convert(nbformat.reader.reads(text), 4)
+
+
 class Recorder:
     """One :class:`nbgrader.api.Gradebook` session of the working course ``w`` for a whole run (a context)."""
 
@@ -90,7 +143,7 @@ class Recorder:
         from nbgrader.api import Gradebook
 
         self.gb = Gradebook(self.w.config.CourseDirectory.db_url, self.w.config.CourseDirectory.course_id)
-        self.steps = self._sanitize_steps()
+        self.steps = self._sanitize_steps(_LectureRows(self.gb))
         return self
 
     def __exit__(self, *exc):
@@ -127,7 +180,7 @@ class Recorder:
         notebook = source / f"{assignment}.ipynb"
         if not notebook.is_file():
             raise ValueError(f"the submission has no {notebook.name} (expected the lecture's notebook)")
-        nb = nbformat.read(notebook, as_version=4)
+        nb = unchecked_notebook(notebook.read_text(encoding="utf-8"))        # checked below
         resources = {"nbgrader": {"notebook": assignment, "assignment": assignment, "student": student,
                                   "db_url": coursedir.db_url}}
         with warnings.catch_warnings():
@@ -136,18 +189,18 @@ class Recorder:
                 nb, resources = step(nb, resources)
         nbformat.validate(nb)
         path = dest / notebook.name
-        path.write_text(nbformat.writes(nb), encoding="utf-8")
+        path.write_text(nbformat.v4.writes(nb), encoding="utf-8")      # nbformat.writes, but checking it again
         return path
 
-    def _sanitize_steps(self):
+    def _sanitize_steps(self, rows):
         """The course's sanitize preprocessors (``Autograde.sanitize_preprocessors``) but ``CheckCellMetadata``,
-        those reading the gradebook on this session."""
+        those reading the gradebook on the lectures' ``rows``."""
         steps = []
         for cls in self.w.config.Autograde.get("sanitize_preprocessors", sanitize_preprocessors()):
             if cls is CheckCellMetadata:
                 continue
             if issubclass(cls, (OverwriteCells, OverwriteKernelspec)):
-                steps.append(type(cls.__name__, (_OnSession, cls), {})(self.gb, config=self.w.config))
+                steps.append(type(cls.__name__, (_OnSession, cls), {})(rows, config=self.w.config))
             else:
                 steps.append(cls(config=self.w.config))
         return steps
@@ -171,15 +224,19 @@ class Recorder:
 
     def record(self, nb, assignment, student):
         """Record the scores of the executed notebook ``nb`` of (``assignment``, ``student``), late penalty
-        included, as ``nbgrader autograde``'s record step does."""
+        included, as ``nbgrader autograde``'s record step does, in one transaction (none of it on an error)."""
         from sqlalchemy.exc import SAWarning
 
         self.gb.db.expire_all()
         resources = {"nbgrader": {"notebook": assignment, "assignment": assignment, "student": student}}
         with warnings.catch_warnings():       # nbgrader's gradebook session warns of its own autoflush
             warnings.simplefilter("ignore", category=SAWarning)
-            _SaveAutoGrades(self.gb, config=self.w.config).preprocess(nb, resources)
-            self._late_penalty(assignment, student)
+            try:
+                _SaveAutoGrades(self.gb, config=self.w.config).preprocess(nb, resources)
+                self._late_penalty(assignment, student)
+            except Exception:
+                self.gb.db.rollback()
+                raise
 
     def _late_penalty(self, assignment, student):
         """``AssignLatePenalties.preprocess``'s bookkeeping on this session."""
