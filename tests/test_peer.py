@@ -139,3 +139,37 @@ def test_a_worked_example_gets_every_withheld_call_it_makes_answered(tmp_path, m
     finally:
         socket.setdefaulttimeout(None)
         worked.close()
+
+
+def test_a_fault_answering_one_withheld_call_leaves_the_next_answered(tmp_path, monkeypatch, caplog):
+    """An unexpected error in the grader's end of one call: that call is Withheld and the error logged; the
+    service goes on and answers the next call of the same worked example."""
+    from nbformat.v4 import new_code_cell
+
+    from tsidedu.instructor import worked_examples
+    from tsidedu.instructor.source import cell_key
+    from tsidedu.response import overshoot
+
+    serve, calls = worked_examples.ReferencePeer.serve, []
+
+    def faulty_once(peer):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("a bug of the grader's end")
+        return serve(peer)
+
+    monkeypatch.setattr(worked_examples.ReferencePeer, "serve", faulty_once)
+    cell = new_code_cell("overshoot(0.5)")
+    worked = worked_examples.WorkedExamples(str(tmp_path), {"tsidedu.response.overshoot"}, {cell_key(cell)})
+    monkeypatch.setenv(channel.REFERENCE_SOCKET, worked.path)
+    socket.setdefaulttimeout(10.0)
+    try:
+        with worked.open(cell, 20.0):
+            with pytest.raises(channel.Withheld):
+                channel.withheld("tsidedu.response.overshoot", "02_second_order", {"zeta": 0.5})
+            value = channel.withheld("tsidedu.response.overshoot", "02_second_order", {"zeta": 0.7})
+        assert value == overshoot(0.7) and len(calls) == 2
+        assert "a bug of the grader's end" in caplog.text
+    finally:
+        socket.setdefaulttimeout(None)
+        worked.close()

@@ -11,6 +11,7 @@ kernel's callables called back as proxies), so the example shows what it shows i
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import select
 import threading
@@ -25,6 +26,7 @@ __all__ = ["WorkedExamples", "ReferencePeer", "FIRST_REQUEST"]
 
 #: seconds from a worked example's connection to its request
 FIRST_REQUEST = 2.0
+log = logging.getLogger(__name__)
 
 
 class ReferencePeer(GraderPeer):
@@ -122,6 +124,8 @@ class WorkedExamples:
                     conn, _ = self.listener.accept()
                     with contextlib.closing(conn):
                         self._serve(conn)
+            except Exception:       # a fault of this end: that call goes unanswered, later ones are served
+                log.exception("a worked example's withheld call could not be answered")
             finally:
                 self._idle.set()
 
