@@ -215,7 +215,11 @@ def class_benchmark(args):
           f"serial, each lecture in its own run (projected) {serial_wall:.0f} s: "
           f"speedup {serial_wall / parallel['wall']:.2f}x")
     if parallel["tree_cpu"] is not None:
-        print(f"the parallel run's whole process tree: {parallel['tree_cpu'] / n:.1f} s CPU per submission")
+        tree, serial_cpu = parallel["tree_cpu"] / n, sum(r["cpu"] for r in serial.values()) / len(serial)
+        print(f"the parallel run's whole process tree: {tree:.1f} s CPU per submission; serially {serial_cpu:.1f}")
+        if serial_cpu > tree:
+            print("(a submission cost more CPU serially than in the parallel run: the machine ran slower while the "
+                  "serial runs did, so the speedup above compares different machines; run again on a quiet host)")
     dask_rate = 1e3 * (parallel["cpu"] - parallel["main_cpu"]) / parallel["wall"]
     print(f"grading process: {parent:.3f} s CPU per submission: {bookkeeping:.3f} s in its main thread (start-up, "
           f"nbgrader's bookkeeping, the files, the Guard), {parent - bookkeeping:.3f} s in Dask's threads (the local "
