@@ -129,7 +129,7 @@ class _OnSession:
 
 
 def unchecked_notebook(text):
-    """``nbformat.reads(text, as_version=4)`` without the schema check it only logs a failure of."""
+    """``nbformat.reads(text, as_version=4)`` without its schema check (which only logs a failure)."""
     return nbformat.convert(nbformat.reader.reads(text), 4)
 
 
@@ -189,7 +189,7 @@ class Recorder:
                 nb, resources = step(nb, resources)
         nbformat.validate(nb)
         path = dest / notebook.name
-        path.write_text(nbformat.v4.writes(nb), encoding="utf-8")      # nbformat.writes, but checking it again
+        path.write_text(nbformat.v4.writes(nb), encoding="utf-8")      # nbformat.writes without its second check
         return path
 
     def _sanitize_steps(self, rows):
