@@ -1,6 +1,7 @@
 """Grading at class size: throughput, where the grading process's time goes, and a projection for a cluster.
 
     .venv/bin/python benchmarks/grading.py [--students 25] [--lectures NN_name ...] [--workers 2]
+    .venv/bin/python benchmarks/grading.py --paired [--serial-students 2] [--lectures NN_name ...]
     .venv/bin/python benchmarks/grading.py --synthetic 100 1000
     .venv/bin/python benchmarks/grading.py --guard 100 1000 4000
 
@@ -15,6 +16,15 @@ and its peak memory, the execution CPU and wall time per submission per lecture,
 grading each lecture serially in its own run (projected from those figures), and a projection for
 4,000 submissions on 16, 64 and 256 workers from those rates, naming the bottleneck (the workers'
 CPU, or the one grading process).
+
+``--paired``: the speedup measured in one window, lecture by lecture. Each lecture is graded four
+times in a row: serially with 1 and ``1 + --serial-students`` submissions, and on ``--workers``
+workers with W and W x (1 + --serial-students) (alternating, serial first for every other lecture,
+so a steady drift of the machine's speed shows in both alike). The differences give the wall and
+CPU per additional submission of each; their ratio is the speedup of a large class (start-up paid
+once), and the small runs add the start-up for the speedup of a whole run of 26 and of 500
+submissions. The machine this was written on drifts in speed over tens of minutes, which the
+default mode's serial runs, an hour after its parallel run, cannot tell from a speedup.
 
 ``--synthetic N ...``: classes of N submissions of the lecture template whose jobs run no kernel
 (an empty execute chain: the worker only checks the metadata and renders the feedback page), so
@@ -240,6 +250,74 @@ def class_benchmark(args):
               f"{workers_limit / 60:.1f} min); bottleneck: {bottleneck}")
 
 
+def paired_benchmark(args):
+    """``--paired`` (see the module docstring)."""
+    from tsidedu.instructor.course import load
+
+    lectures = args.lectures or load(REPO / "course").assignments
+    k, w = args.serial_students, args.workers
+    sizes = {"serial": (1, 1 + k), "parallel": (w, w * (1 + k))}
+    rows = {}
+    with tempfile.TemporaryDirectory(prefix="tsidedu-bench-") as tmp:
+        root = Path(tmp)
+        package = frozen_package(root)
+        classes = {n: generated_class(root / f"class-{n}", lectures, n) for n in {*sizes["serial"], *sizes["parallel"]}}
+        print(f"lecture by lecture: serial runs of {' and '.join(map(str, sizes['serial']))} submissions beside "
+              f"runs of {' and '.join(map(str, sizes['parallel']))} on {w} workers, {os.cpu_count()} cores, "
+              f"load average {os.getloadavg()[0]:.1f} at the start")
+        for i, lecture in enumerate(lectures):
+            order = [("serial", 0), ("parallel", 0), ("serial", 1), ("parallel", 1)]
+            runs = {}
+            for mode, j in (order if i % 2 == 0 else [order[1], order[0], order[3], order[2]]):
+                n = sizes[mode][j]
+                course = _copy(classes[n], root / f"{lecture}-{mode}-{n}")
+                workers = 1 if mode == "serial" else w
+                run = runs[mode, j] = run_child(course, package, workers=workers, lectures=[lecture])
+                if run["graded"] != n:
+                    raise RuntimeError(f"{lecture}: {run['graded']} of {n} graded ({mode})")
+                print(f"  {lecture}, {n} {mode}: {run['wall']:.1f} s, CPU {_all_cpu(run):.1f} s", flush=True)
+                shutil.rmtree(course.parent)
+            rows[lecture] = {mode: _marginal(runs[mode, 0], runs[mode, 1], ns[1] - ns[0]) for mode, ns in sizes.items()}
+    _print_pairs(rows, w)
+    return rows
+
+
+def _marginal(small, large, extra):
+    """Wall and CPU per submission of one more submission (``large`` graded ``extra`` more than ``small``),
+    and the wall of the small run (the start-up and its first submissions)."""
+    return {"wall": (large["wall"] - small["wall"]) / extra, "cpu": (_all_cpu(large) - _all_cpu(small)) / extra,
+            "small": small["wall"], "main": (large["main_cpu"] - small["main_cpu"]) / extra}
+
+
+def _print_pairs(rows, workers):
+    """Per lecture: the wall per additional submission serially and on ``workers`` workers, their ratio
+    (the speedup of a large class), the CPU per submission of each and its ratio (how much the jobs slow
+    each other down), and the speedup of a whole run of 26 and of 500 submissions, start-up included."""
+    print(f"\n{'lecture':<26}{'wall s/submission: serial':>26}{'parallel':>10}{'speedup':>9}"
+          f"{'CPU s/submission: serial':>26}{'parallel':>10}{'ratio':>7}{'run of 26':>11}{'of 500':>8}")
+    for lecture, r in rows.items():
+        s, p = r["serial"], r["parallel"]
+        print(f"{lecture:<26}{s['wall']:>26.2f}{p['wall']:>10.2f}{s['wall'] / p['wall']:>8.2f}x"
+              f"{s['cpu']:>26.1f}{p['cpu']:>10.1f}{p['cpu'] / s['cpu']:>7.3f}"
+              + "".join(f"{_run(s, n, 1) / _run(p, n, workers):>{width}.2f}x" for n, width in ((26, 10), (500, 7))))
+    total = {mode: {key: sum(r[mode][key] for r in rows.values()) for key in ("wall", "cpu", "small")}
+             for mode in ("serial", "parallel")}
+    s, p = total["serial"], total["parallel"]
+    print(f"{'all (one of each lecture)':<26}{s['wall']:>26.2f}{p['wall']:>10.2f}{s['wall'] / p['wall']:>8.2f}x"
+          f"{s['cpu']:>26.1f}{p['cpu']:>10.1f}{p['cpu'] / s['cpu']:>7.3f}"
+          + "".join(f"{_run(s, n, 1) / _run(p, n, workers):>{width}.2f}x"
+                    for n, width in ((26, 10), (500, 7))))
+    main = sum(r["parallel"]["main"] for r in rows.values()) / len(rows)
+    print(f"the grading process's main thread: {main:.3f} s CPU per additional submission on {workers} workers; "
+          f"load average now {os.getloadavg()[0]:.1f}")
+
+
+def _run(m, n, size):
+    """The wall of a run of ``n`` submissions (per lecture, for sums over lectures) from its marginal figures
+    ``m``: the small run of ``size`` and the wall per additional submission."""
+    return m["small"] + (n - size) * m["wall"]
+
+
 def _serial(one, more, package, lecture, k):
     """Wall and CPU per submission of ``lecture`` graded serially, and the fixed wall time of such a run:
     the difference between a run of ``1 + k`` submissions and a run of one (their start-up is the same)."""
@@ -336,6 +414,8 @@ def main(argv=None):
     parser.add_argument("--serial-students", type=int, default=2,
                         help="extra submissions per lecture of the serial runs that measure execution (default: 2)")
     parser.add_argument("--workers", type=int, default=2, help="local workers of the parallel run (default: 2)")
+    parser.add_argument("--paired", action="store_true",
+                        help="instead: the speedup lecture by lecture, serial runs beside each parallel one")
     parser.add_argument("--synthetic", type=int, nargs="+", metavar="N",
                         help="instead: classes of N kernel-less submissions (e.g. 100 1000)")
     parser.add_argument("--guard", type=int, nargs="+", metavar="N",
@@ -348,6 +428,8 @@ def main(argv=None):
         guard_benchmark(args.guard)
     elif args.synthetic:
         synthetic_benchmark(args.synthetic, args.workers)
+    elif args.paired:
+        paired_benchmark(args)
     else:
         class_benchmark(args)
 

@@ -26,3 +26,11 @@
 - :mod:`~tsidedu.instructor.edition` -- the student edition and the package kernels import;
 - :mod:`~tsidedu.instructor.samples` -- the generated sample class.
 """
+import sys
+
+#: jsonschema checks the "iri" format with ``rfc3987_syntax`` where it is installed, which compiles a
+#: grammar on import: about 1.4 s of CPU, 40 % of the start-up of every process that grades (the grading
+#: process, each Dask worker, each job's verdict process). The notebook schema nbformat validates against
+#: has no IRI format, so the instructor's processes do without it (jsonschema then leaves that format
+#: unchecked); where it was imported already, it stays.
+sys.modules.setdefault("rfc3987_syntax", None)

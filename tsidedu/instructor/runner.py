@@ -57,11 +57,8 @@ TMP_SIZE = 256 * 1024**2
 MAX_OUTCOME = 1024**2
 MAX_FEEDBACK = 64 * 1024**2
 MAX_LOG = 64 * 1024
-#: how the verdict process starts: ``python -m tsidedu.instructor.runner`` without jsonschema's IRI format
-#: checker (``rfc3987_syntax`` compiles a grammar on import: 40 % of the process's start-up CPU; the
-#: notebook schema nbformat validates against has no IRI format)
-BOOT = ("import sys; sys.modules['rfc3987_syntax'] = None; "
-        "from tsidedu.instructor.runner import main; sys.exit(main())")
+#: how the verdict process starts (``python -m`` would import this module a second time as ``__main__``)
+BOOT = "import sys; from tsidedu.instructor.runner import main; sys.exit(main())"
 
 
 def verdict_ids():
