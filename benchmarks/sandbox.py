@@ -122,13 +122,23 @@ def _in_process(job, config):
     return time.perf_counter() - start
 
 
+def _job(source, config, lecture="01_dc_motor"):
+    """A job of one cell ``source`` run by RobustExecute with the execution ``config``, carrying the bundle
+    of ``lecture`` (its withheld package; ``config`` as the lecture's settings), as every job must."""
+    from tsidedu.instructor import bundle
+    from tsidedu.instructor.edition import PACKAGE
+    from tsidedu.instructor.execute import Job
+
+    return Job(lecture, "bench", _notebook(source), bundle=bundle.build(lecture, REPO / "solutions", config, PACKAGE),
+               preprocessors=("tsidedu.instructor.preprocessors.RobustExecute",))
+
+
 def verdict(repeats):
     """Median seconds of a one-cell job, confined (verdict process) and in this process."""
-    from tsidedu.instructor.execute import Job, execute_submission
+    from tsidedu.instructor.execute import execute_submission
 
     config = {"Execute": {"timeout": 60, "kernel_name": "python3"}}
-    job = Job("bench", "bench", _notebook(ONE_CELL), config=config,
-              preprocessors=("tsidedu.instructor.preprocessors.RobustExecute",))
+    job = _job(ONE_CELL, config)
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load "
           f"{os.getloadavg()[0]:.1f}; a one-cell job, {repeats} runs per mode, alternating")
     confined, here = [], []
@@ -148,11 +158,10 @@ def flood():
     """Peak resident memory of the chain's process while a cell prints 1 GiB, caps on and off."""
     import resource
 
-    from tsidedu.instructor.execute import Job, execute_submission
+    from tsidedu.instructor.execute import execute_submission
 
     config = {"Execute": {"timeout": 300, "kernel_name": "python3"}}
-    job = Job("bench", "bench", _notebook(FLOOD), config=config,
-              preprocessors=("tsidedu.instructor.preprocessors.RobustExecute",))
+    job = _job(FLOOD, config)
     result = execute_submission(job)
     print(f"load {os.getloadavg()[0]:.1f}; a cell printing 1 GiB in 1 MiB lines")
     print(f"verdict process, output caps:  peak {result.peak_rss / 2**20:.0f} MiB ({result.why or 'graded'})")
@@ -166,8 +175,9 @@ def flood():
 
 def main():
     sys.path.insert(0, str(REPO))
+    from tsidedu.instructor import bundle
     from tsidedu.instructor.course import execute_preprocessors, execution_config, load
-    from tsidedu.instructor.edition import kernel_package
+    from tsidedu.instructor.edition import PACKAGE
     from tsidedu.instructor.execute import Job, execute_submission
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -185,14 +195,14 @@ def main():
         return
     c = load(REPO / "course")
     notebook = c.notebook(c.source, args.lecture).read_bytes()
-    package = kernel_package()
+    lecture = bundle.build(args.lecture, c.source, execution_config(c), PACKAGE)
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load "
           f"{os.getloadavg()[0]:.1f}; {args.lecture}, {args.repeats} runs per mode, alternating")
     times = {True: [], False: []}
     for _ in range(args.repeats):
         for sandbox in (True, False):
-            job = Job(args.lecture, "bench", notebook, package=package, config=execution_config(c),
-                      preprocessors=execute_preprocessors(c), sandbox=sandbox)
+            job = Job(args.lecture, "bench", notebook, bundle=lecture, preprocessors=execute_preprocessors(c),
+                      sandbox=sandbox)
             result = execute_submission(job)
             if result.why:
                 sys.exit(f"{args.lecture} did not run: {result.why}")

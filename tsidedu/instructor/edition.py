@@ -15,7 +15,8 @@ LMS) holding what students get and nothing else:
   off; the Validate button stays).
 
 Never ``solutions/``, hidden tests, ``course/`` (submissions, gradebook, grades). The kernels of
-a grading run import the same package files (:func:`kernel_package`), as a read-only copy.
+a grading run import a read-only copy of the package with the lecture's references withheld
+(:func:`tsidedu.instructor.bundle.build`).
 """
 from __future__ import annotations
 
@@ -26,9 +27,7 @@ from pathlib import Path
 
 import tsidedu
 
-from .execute import package_archive
-
-__all__ = ["student_edition", "package_files", "kernel_package", "INSTRUCTOR_ONLY", "STUDENT_LOCK"]
+__all__ = ["student_edition", "package_files", "INSTRUCTOR_ONLY", "STUDENT_LOCK"]
 
 PACKAGE = Path(tsidedu.__file__).resolve().parent
 REPO = PACKAGE.parent
@@ -134,10 +133,6 @@ def package_files(package=None):
         files[f"tsidedu/{rel.as_posix()}"] = path.read_bytes()
     return files
 
-
-def kernel_package():
-    """The package a grading kernel imports, as a :func:`~tsidedu.instructor.execute.package_archive`."""
-    return package_archive(package_files())
 
 
 def student_edition(out, repo=REPO):

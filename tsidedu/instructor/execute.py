@@ -48,7 +48,7 @@ from .bundle import facts, refusal
 from .preprocessors import EXECUTE_PREPROCESSORS
 from .runner import execute_confined, over_cap, run_chain, why_not
 
-__all__ = ["Job", "Result", "execute_submission", "cell_scores", "package_archive"]
+__all__ = ["Job", "Result", "execute_submission", "cell_scores"]
 
 MAX_NOTEBOOK_BYTES = 8 * 1024**2
 
@@ -149,17 +149,9 @@ def is_test(cell):
     return cell.cell_type == "code" and meta.get("grade", False) and not meta.get("solution", False)
 
 
-def package_archive(files):
-    """Zip ``{"tsidedu/...": bytes}`` (a package a kernel imports) into bytes."""
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
-        for name in sorted(files):
-            z.writestr(name, files[name])
-    return buffer.getvalue()
-
-
 def _unpack_read_only(archive, folder):
-    """Unpack a :func:`package_archive` into ``folder``, everything read-only; return ``folder``."""
+    """Unpack a bundle's package (zip bytes of ``tsidedu/...``) into ``folder``, everything read-only; return
+    ``folder``."""
     with zipfile.ZipFile(io.BytesIO(archive)) as z:
         for name in z.namelist():
             target = folder / _relative(name)
