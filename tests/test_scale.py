@@ -215,6 +215,42 @@ def test_a_local_cluster_runs_without_dask_s_diagnostics():
     assert kept == {100}, kept
 
 
+def _affinities():
+    """This thread's cores, and those of a process it starts (as a job starts its verdict process)."""
+    child = subprocess.run([sys.executable, "-c", "import os; print(sorted(os.sched_getaffinity(0)))"],
+                           capture_output=True, text=True, check=True)
+    return sorted(os.sched_getaffinity(0)), json.loads(child.stdout)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two usable cores")
+def test_each_local_worker_and_what_it_starts_keep_to_a_core_of_their_own():
+    """Two local workers on two cores: each job's thread, and every process it starts, on one core, not the
+    other worker's; three workers on two cores are left to the scheduler."""
+    cores = sorted(os.sched_getaffinity(0))
+    for workers, spread in ((2, False), (3, True)):
+        with jobs.dask_client(workers) as client:
+            addresses = sorted(client.scheduler_info()["workers"])
+            seen = client.gather([client.submit(_affinities, pure=False, workers=[a]) for a in addresses])
+        if spread:
+            assert all(mine == child == cores for mine, child in seen), seen
+        else:
+            assert all(mine == child and len(mine) == 1 for mine, child in seen), seen
+            assert sorted(mine[0] for mine, _ in seen) == cores[:2], seen
+
+
+def test_no_grading_process_compiles_the_iri_grammar():
+    """tsidedu.instructor keeps jsonschema from importing rfc3987_syntax (its grammar costs ~1.4 s of every
+    process that grades); a lecture notebook still validates, and an invalid one still fails."""
+    code = ("import sys, tsidedu.instructor.execute, nbformat\n"
+            f"nb = nbformat.read({str(REPO / 'solutions' / '01_dc_motor' / '01_dc_motor.ipynb')!r}, as_version=4)\n"
+            "nbformat.validate(nb)\n"
+            "nb.cells[0]['cell_type'] = 'nonsense'\n"
+            "try:\n    nbformat.validate(nb)\nexcept nbformat.ValidationError:\n    print('invalid')\n"
+            "print(sys.modules.get('rfc3987_syntax', 'absent'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["invalid", "None"], out
+
+
 def test_the_cluster_instructions_configure_dask_as_a_local_run():
     """docs/instructor.md's exports for a cluster's scheduler and workers are QUIET_DASK, read as Dask reads them."""
     import dask.config

@@ -88,10 +88,13 @@ def run_jobs(jobs, on_result=None, workers=None, scheduler=None, job_timeout=JOB
 @contextlib.contextmanager
 def dask_client(workers, scheduler=None):
     """A :class:`distributed.Client` of the cluster at ``scheduler``, or of a local cluster of ``workers``
-    processes (one thread each, on 127.0.0.1, no dashboard), configured for grading: a job runs again
-    once when its worker dies, one job per worker at a time, :data:`QUIET_DASK`."""
+    processes (one thread each, on 127.0.0.1, no dashboard; each on a core of its own,
+    :class:`~tsidedu.instructor.affinity.OwnCore`, when there are as many cores), configured for
+    grading: a job runs again once when its worker dies, one job per worker at a time, :data:`QUIET_DASK`."""
     import dask
     from distributed import Client, LocalCluster
+
+    from .affinity import OwnCore
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
                           "distributed.scheduler.worker-saturation": 1.0,   # one job per worker at a time
@@ -103,6 +106,9 @@ def dask_client(workers, scheduler=None):
             return
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None, memory_limit=0) as cluster, Client(cluster) as client:
+            cores = os.sched_getaffinity(0)
+            if workers <= len(cores):
+                client.register_plugin(OwnCore(cores))
             yield client
 
 
