@@ -296,20 +296,20 @@ def _print_pairs(rows, workers):
     print(f"\n{'lecture':<26}{'wall s/submission: serial':>26}{'parallel':>10}{'speedup':>9}"
           f"{'CPU s/submission: serial':>26}{'parallel':>10}{'ratio':>7}{'run of 26':>11}{'of 500':>8}")
     for lecture, r in rows.items():
-        s, p = r["serial"], r["parallel"]
-        print(f"{lecture:<26}{s['wall']:>26.2f}{p['wall']:>10.2f}{s['wall'] / p['wall']:>8.2f}x"
-              f"{s['cpu']:>26.1f}{p['cpu']:>10.1f}{p['cpu'] / s['cpu']:>7.3f}"
-              + "".join(f"{_run(s, n, 1) / _run(p, n, workers):>{width}.2f}x" for n, width in ((26, 10), (500, 7))))
+        _print_pair(lecture, r["serial"], r["parallel"], workers)
     total = {mode: {key: sum(r[mode][key] for r in rows.values()) for key in ("wall", "cpu", "small")}
              for mode in ("serial", "parallel")}
-    s, p = total["serial"], total["parallel"]
-    print(f"{'all (one of each lecture)':<26}{s['wall']:>26.2f}{p['wall']:>10.2f}{s['wall'] / p['wall']:>8.2f}x"
-          f"{s['cpu']:>26.1f}{p['cpu']:>10.1f}{p['cpu'] / s['cpu']:>7.3f}"
-          + "".join(f"{_run(s, n, 1) / _run(p, n, workers):>{width}.2f}x"
-                    for n, width in ((26, 10), (500, 7))))
+    _print_pair("all (one of each lecture)", total["serial"], total["parallel"], workers)
     main = sum(r["parallel"]["main"] for r in rows.values()) / len(rows)
     print(f"the grading process's main thread: {main:.3f} s CPU per additional submission on {workers} workers; "
           f"load average now {os.getloadavg()[0]:.1f}")
+
+
+def _print_pair(label, s, p, workers):
+    """One row of :func:`_print_pairs`: serial figures ``s`` beside those on ``workers`` workers, ``p``."""
+    print(f"{label:<26}{s['wall']:>26.2f}{p['wall']:>10.2f}{s['wall'] / p['wall']:>8.2f}x"
+          f"{s['cpu']:>26.1f}{p['cpu']:>10.1f}{p['cpu'] / s['cpu']:>7.3f}"
+          + "".join(f"{_run(s, n, 1) / _run(p, n, workers):>{width}.2f}x" for n, width in ((26, 10), (500, 7))))
 
 
 def _run(m, n, size):
