@@ -217,3 +217,28 @@ def test_a_link_left_by_a_dead_kernel_is_not_followed_and_nothing_of_the_job_is_
         except OSError:
             continue
     assert left == []
+
+
+@pytest.mark.parametrize("command, code", [(["true"], 0), (["sh", "-c", "sleep 0.2; exit 3"], 3)])
+def test_a_child_is_waited_for_by_its_exit_not_by_sleeping_between_looks(monkeypatch, command, code):
+    """The job's hand-overs to its children (the verdict process, a killed kernel) do not sleep between
+    looks at them, as :meth:`subprocess.Popen.wait` with a timeout does."""
+    import subprocess
+
+    proc = subprocess.Popen(command)
+    monkeypatch.setattr(time, "sleep", lambda seconds: pytest.fail(f"slept {seconds} s"))
+    assert sandbox.wait_exit(proc, 30) == code
+    assert sandbox.wait_exit(proc, 30) == code                     # and again, once reaped
+
+
+def test_waiting_for_a_child_ends_at_its_timeout():
+    import subprocess
+
+    proc = subprocess.Popen(["sleep", "30"])
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):
+            sandbox.wait_exit(proc, 0.2)
+        assert proc.poll() is None
+    finally:
+        proc.kill()
+        proc.wait()

@@ -114,7 +114,7 @@ def execute_confined(job, jobdir, workdir, config, result):
         proc = subprocess.Popen(verdict_command(jobdir, ids), env=_environment(), stdin=subprocess.DEVNULL,
                                 stdout=log, stderr=log, start_new_session=True, cwd="/")
         try:
-            code = proc.wait(timeout=wall)
+            code = sandbox.wait_exit(proc, wall)
         except subprocess.TimeoutExpired:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)

@@ -55,7 +55,7 @@ import zmq
 from jupyter_client.manager import AsyncKernelManager
 from traitlets import Bool, Dict, Integer, Unicode
 
-__all__ = ["SandboxedKernelManager", "GRADER_USER", "SandboxUnavailable", "check", "grader_user",
+__all__ = ["SandboxedKernelManager", "GRADER_USER", "SandboxUnavailable", "check", "grader_user", "wait_exit",
            "INSTALL_HELP", "bounded_messages", "kernel_environment", "give", "sandbox_command"]
 
 GRADER_USER = "tsidedu-grader"
@@ -221,6 +221,29 @@ def in_group(cmd, group):
     if group is None:
         return list(cmd)
     return ["/bin/sh", "-c", 'echo $$ > "$0/cgroup.procs" && exec "$@"', group, *cmd]
+
+
+def wait_exit(proc, timeout):
+    """``proc``'s exit code once it has exited, woken by its exit (a pidfd), not by polling;
+    :class:`subprocess.TimeoutExpired` after ``timeout`` seconds.
+
+    :meth:`subprocess.Popen.wait` with a timeout sleeps up to 50 ms between looks (CPython 3.11),
+    which a job's core spends idle at every hand-over to a child that has already exited.
+    """
+    import select
+
+    if proc.poll() is not None:                   # reaped: its pid may be another process's by now
+        return proc.returncode
+    try:
+        fd = os.pidfd_open(proc.pid)              # a zombie's too: readable at once
+    except ProcessLookupError:                    # reaped meanwhile by another thread's poll()
+        return proc.wait()
+    try:
+        if not select.select([fd], [], [], timeout)[0]:
+            raise subprocess.TimeoutExpired(proc.args, timeout)
+    finally:
+        os.close(fd)
+    return proc.wait()
 
 
 def remove_group(group):

@@ -218,7 +218,7 @@ class KernelSupervisor:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(kernel.proc.pid, signal.SIGKILL)
             with contextlib.suppress(subprocess.TimeoutExpired):
-                kernel.proc.wait(timeout=10)
+                sandbox.wait_exit(kernel.proc, 10)
         if kernel.group is not None:
             sandbox.remove_group(kernel.group)
             kernel.group = None
