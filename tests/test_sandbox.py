@@ -242,3 +242,77 @@ def test_waiting_for_a_child_ends_at_its_timeout():
     finally:
         proc.kill()
         proc.wait()
+
+
+#: in a sandbox: where matplotlib took its font list from (its own log), and whether the list can be changed
+FONT_PROBE = """
+import logging, os
+logging.basicConfig(level=logging.DEBUG, format="%(message)s")
+import matplotlib.font_manager as fm
+name = f"/tmp/matplotlib/fontlist-v{fm.FontManager.__version__}.json"
+print("writable:", os.access(name, os.W_OK), "fonts:", len(fm.fontManager.ttflist) > 0)
+"""
+
+
+def test_a_sandbox_reads_the_font_list_built_once_and_cannot_change_it(tmp_path):
+    """The font list :func:`~tsidedu.instructor.fonts.font_list` built is what matplotlib loads in the sandbox
+    (it scans no fonts), read-only there, while its folder stays matplotlib's own (writable)."""
+    import os
+    import subprocess
+    import sys
+
+    from tsidedu.instructor import fonts
+
+    try:
+        sandbox.check()
+    except sandbox.SandboxUnavailable as exc:
+        pytest.skip(f"no sandbox here: {exc}")
+    tmp_path.chmod(0o755)
+    listed = fonts.font_list(tmp_path)
+    assert listed is not None and listed.name.startswith("fontlist-v")
+    ids = sandbox.kernel_ids() if os.geteuid() == 0 else None
+    env = {"PATH": os.environ["PATH"], "HOME": "/tmp", "MPLCONFIGDIR": sandbox.MATPLOTLIB_DIR, "MPLBACKEND": "Agg"}
+    limits = dict(memory=4 * 2**30, processes=64, file_size=2**26, cpu_seconds=60)
+    runs = {}
+    for given in (listed, None):
+        cmd = sandbox.sandbox_command([sys.executable, "-c", FONT_PROBE], cwd=tmp_path, binds=[], package=None,
+                                      ids=ids, limits=limits, tmp_size=2**26, font_list=given)
+        runs[given] = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+        assert runs[given].returncode == 0, runs[given].stderr[-2000:]
+    seeded, fresh = runs[listed], runs[None]
+    assert f"Using fontManager instance from /tmp/matplotlib/{listed.name}" in seeded.stderr
+    assert "generated new fontManager" not in seeded.stderr
+    assert "writable: False fonts: True" in seeded.stdout
+    assert "generated new fontManager" in fresh.stderr and "writable: True fonts: True" in fresh.stdout
+
+
+@pytest.mark.slow
+def test_a_grading_job_gives_its_kernels_the_font_list():
+    """Through a real job (the verdict process, the supervisor): the kernel loads the job's font list."""
+    import os
+
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    from tsidedu.instructor import bundle, withhold
+    from tsidedu.instructor.execute import Job, execute_submission
+
+    if os.geteuid() != 0:
+        pytest.skip("the verdict process and its supervisor run for root only")
+    try:
+        sandbox.check()
+    except sandbox.SandboxUnavailable as exc:
+        pytest.skip(f"no sandbox here: {exc}")
+    nb = new_notebook(cells=[new_code_cell(FONT_PROBE.replace('format="%(message)s"', 'format="%(message)s", '
+                                                              'stream=__import__("sys").stdout'))])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    lecture = "02_second_order"
+    job = Job(lecture, "s", nbformat.writes(nb).encode(),
+              bundle=bundle.build(lecture, withhold.SOLUTIONS, {"Execute": {"timeout": 120}}),
+              preprocessors=("tsidedu.instructor.preprocessors.RobustExecute",))
+    result = execute_submission(job)
+    assert result.why == "", result.why
+    outputs = nbformat.reads(result.notebook.decode(), as_version=4).cells[0].outputs
+    text = "".join(out.get("text", "") for out in outputs)
+    assert "Using fontManager instance from /tmp/matplotlib/fontlist-v" in text, text[-2000:]
+    assert "writable: False fonts: True" in text, text[-2000:]

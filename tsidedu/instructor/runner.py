@@ -44,6 +44,7 @@ from pathlib import Path
 import nbformat
 
 from . import sandbox
+from .fonts import font_list
 from .supervisor import KernelSupervisor
 
 __all__ = ["VERDICT_USER", "execute_confined", "verdict_command", "main", "run_chain", "why_not", "WALL_MARGIN"]
@@ -66,13 +67,14 @@ def verdict_ids():
     return sandbox.grader_user(VERDICT_USER, role="talks to grading kernels as")
 
 
-def verdict_command(jobdir, ids):
-    """The bwrap/prlimit/setpriv command line of the verdict process of ``jobdir`` (module docstring)."""
+def verdict_command(jobdir, ids, font_list=None):
+    """The bwrap/prlimit/setpriv command line of the verdict process of ``jobdir`` (module docstring);
+    ``font_list``: matplotlib's (:mod:`~tsidedu.instructor.fonts`), or None."""
     import tsidedu
 
     cmd = [sys.executable, "-c", BOOT, str(jobdir)]
     return sandbox.sandbox_command(cmd, Path(jobdir) / "verdict", [jobdir], None, ids, LIMITS, TMP_SIZE,
-                                   read_only=[Path(tsidedu.__file__).resolve().parent])
+                                   read_only=[Path(tsidedu.__file__).resolve().parent], font_list=font_list)
 
 
 def _environment():
@@ -83,7 +85,7 @@ def _environment():
     path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
     return {**keep, "PATH": path, "HOME": sandbox.SANDBOX_HOME, "USER": VERDICT_USER, "LOGNAME": VERDICT_USER,
             "PYTHONPATH": str(Path(tsidedu.__file__).resolve().parent.parent), "PYTHONDONTWRITEBYTECODE": "1",
-            "MPLBACKEND": "Agg", "MPLCONFIGDIR": f"{sandbox.SANDBOX_HOME}/matplotlib",
+            "MPLBACKEND": "Agg", "MPLCONFIGDIR": sandbox.MATPLOTLIB_DIR,
             "IPYTHONDIR": f"{sandbox.SANDBOX_HOME}/ipython", "JUPYTER_PLATFORM_DIRS": "1",
             "NBGRADER_EXECUTION": "autograde", **sandbox.ONE_THREAD}
 
@@ -102,7 +104,8 @@ def execute_confined(job, jobdir, workdir, config, result):
     own.mkdir(mode=0o700)
     (own / "submission.ipynb").write_bytes(job.notebook)
     settings = sandbox.SandboxedKernelManager(config=config)
-    supervisor = KernelSupervisor(jobdir, workdir, ids, settings, _extra_arguments(config))
+    fonts = font_list(jobdir)
+    supervisor = KernelSupervisor(jobdir, workdir, ids, settings, _extra_arguments(config), fonts)
     spec = {"assignment": job.assignment, "preprocessors": list(job.preprocessors), "workdir": str(workdir),
             "config": _plain(config), "supervisor": supervisor.path, "max_notebook_bytes": job.max_notebook_bytes}
     (own / "job.json").write_text(json.dumps(spec))
@@ -111,7 +114,7 @@ def execute_confined(job, jobdir, workdir, config, result):
     log = os.open(jobdir / "verdict.log", os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     wall = float(config.RobustExecute.get("submission_timeout", 1500.0)) + WALL_MARGIN
     try:
-        proc = subprocess.Popen(verdict_command(jobdir, ids), env=_environment(), stdin=subprocess.DEVNULL,
+        proc = subprocess.Popen(verdict_command(jobdir, ids, fonts), env=_environment(), stdin=subprocess.DEVNULL,
                                 stdout=log, stderr=log, start_new_session=True, cwd="/")
         try:
             code = sandbox.wait_exit(proc, wall)

@@ -12,7 +12,8 @@ preprocessor starts through it (nbclient's ``kernel_manager_class``; :class:`Rob
 
 - **Files.** Read-only: ``/usr`` (and the ``/bin``, ``/lib``, ``/lib64``, ``/etc`` system
   folders), the Python installation and the virtual environment, and the package the kernel
-  imports -- a read-only copy (``package``, put first on ``PYTHONPATH``), never the repository.
+  imports -- a read-only copy (``package``, put first on ``PYTHONPATH``), never the repository --
+  and matplotlib's font list, built once by the grader (:mod:`~tsidedu.instructor.fonts`).
   Writable: the notebook's working folder (``cwd``) and a private ``/tmp`` (a tmpfs of
   ``tmp_size`` bytes). Nothing else exists in the sandbox: not the repository, ``solutions/``,
   the gradebook, ``submitted/``, other students' folders, ``/root`` or ``/home``.
@@ -66,6 +67,7 @@ INSTALL_HELP = ("install bubblewrap (Debian/Ubuntu: `apt-get install bubblewrap`
                 f"`useradd --system --user-group --no-create-home --shell /usr/sbin/nologin {GRADER_USER}`); "
                 "for a trusted class only: `tsidedu grade --unsafe-no-sandbox`")
 SANDBOX_HOME = "/tmp"          # HOME, IPython and matplotlib folders live in the private /tmp
+MATPLOTLIB_DIR = f"{SANDBOX_HOME}/matplotlib"     # MPLCONFIGDIR in the sandbox
 PACKAGE_MOUNT = "/opt/tsidedu"  # the read-only package copy, first on PYTHONPATH
 #: one BLAS/OpenMP thread per kernel: a grading worker is one core (two kernels of 2-thread OpenBLAS
 #: on 2 cores spin against each other), and one thread sums in one order on every worker
@@ -125,13 +127,15 @@ def check(user=GRADER_USER):
                                  f"{INSTALL_HELP}")
 
 
-def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size, read_only=()):
+def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size, read_only=(), font_list=None):
     """The bwrap/prlimit/setpriv command line that runs ``cmd`` sandboxed (see the module docstring).
 
     ``package``: the ``tsidedu`` folder the kernel imports (bound read-only), or None;
     ``binds``: extra folders bound writable at the same path (the ipc socket folder);
     ``read_only``: folders bound read-only at the same path;
-    ``ids``: ``(uid, gid)`` to switch to, or None (not root: bwrap's user namespace).
+    ``ids``: ``(uid, gid)`` to switch to, or None (not root: bwrap's user namespace);
+    ``font_list``: matplotlib's font list (:func:`tsidedu.instructor.fonts.font_list`), bound
+    read-only into the sandbox's matplotlib folder (which stays writable), or None.
     """
     # every namespace; as root not the user namespace, in which the grading user would not exist
     spaces = ["--unshare-all"] if ids is None else ["--unshare-ipc", "--unshare-pid", "--unshare-net",
@@ -144,6 +148,9 @@ def sandbox_command(cmd, cwd, binds, package, ids, limits, tmp_size, read_only=(
             args += ["--ro-bind", path, path]
     # the private /tmp first: a Python or venv that lives under /tmp is bound on top of it, not hidden by it
     args += ["--perms", "01777", "--size", str(tmp_size), "--tmpfs", "/tmp"]
+    if font_list is not None:
+        args += ["--perms", "01777", "--dir", MATPLOTLIB_DIR,
+                 "--ro-bind", str(font_list), f"{MATPLOTLIB_DIR}/{Path(font_list).name}"]
     prefixes = sorted(p for p in {sys.base_prefix, sys.prefix, *_python_roots()}
                       if not any(p.startswith(s + "/") for s in SYSTEM))
     args += _parents(prefixes)
@@ -414,7 +421,7 @@ def kernel_environment(env, sandbox, package, user, extra):
     path = os.pathsep.join([os.path.dirname(sys.executable), "/usr/local/bin", "/usr/bin", "/bin"])
     return {**keep, "PATH": path, "HOME": SANDBOX_HOME, "USER": user, "LOGNAME": user,
             "PYTHONPATH": PACKAGE_MOUNT, "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg",
-            "MPLCONFIGDIR": f"{SANDBOX_HOME}/matplotlib", "IPYTHONDIR": f"{SANDBOX_HOME}/ipython", **ONE_THREAD,
+            "MPLCONFIGDIR": MATPLOTLIB_DIR, "IPYTHONDIR": f"{SANDBOX_HOME}/ipython", **ONE_THREAD,
             **extra}
 
 

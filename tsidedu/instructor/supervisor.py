@@ -70,12 +70,14 @@ class KernelSupervisor:
     its group owns the kernel folders), ``settings``: a
     :class:`~tsidedu.instructor.sandbox.SandboxedKernelManager` configured for the job (its
     limits, package, user, CPU share), ``extra_arguments``: the kernel's own options
-    (``c.Execute.extra_arguments``).
+    (``c.Execute.extra_arguments``), ``font_list``: matplotlib's font list for the kernels
+    (:mod:`~tsidedu.instructor.fonts`), or None.
     """
 
-    def __init__(self, jobdir, workdir, client_ids, settings, extra_arguments=()):
+    def __init__(self, jobdir, workdir, client_ids, settings, extra_arguments=(), font_list=None):
         self.jobdir, self.workdir = os.path.realpath(jobdir), os.path.realpath(workdir)
         self.client_ids, self.settings, self.extra_arguments = client_ids, settings, list(extra_arguments)
+        self.font_list = font_list
         self.kernels_dir = os.path.join(self.jobdir, "kernels")
         os.mkdir(self.kernels_dir, 0o755)
         self.path = os.path.join(self.jobdir, "supervisor.sock")
@@ -184,7 +186,7 @@ class KernelSupervisor:
         cmd = [sys.executable, "-m", "ipykernel_launcher", "-f", connection, *self.extra_arguments]
         cmd = sandbox.sandbox_command(cmd, self.workdir, [kernel.folder], settings.package or
                                       sandbox.installed_package(), kernel.ids, settings.limits(),
-                                      settings.tmp_size)
+                                      settings.tmp_size, font_list=self.font_list)
         env = sandbox.kernel_environment({**os.environ, "NBGRADER_EXECUTION": "autograde"}, True, settings.package,
                                          settings.user, {REFERENCE_SOCKET: os.path.join(kernel.folder, REFERENCE_NAME)})
         kernel.proc = subprocess.Popen(sandbox.in_group(cmd, kernel.group), env=env, cwd=self.workdir,
