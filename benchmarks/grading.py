@@ -1,7 +1,7 @@
 """Grading at class size: throughput, where the grading process's time goes, and a projection for a cluster.
 
     .venv/bin/python benchmarks/grading.py [--students 25] [--lectures NN_name ...] [--workers 2]
-    .venv/bin/python benchmarks/grading.py --paired [--serial-students 2] [--lectures NN_name ...]
+    .venv/bin/python benchmarks/grading.py --paired [--serial-students 2] [--rounds 1] [--lectures NN_name ...]
     .venv/bin/python benchmarks/grading.py --synthetic 100 1000
     .venv/bin/python benchmarks/grading.py --guard 100 1000 4000
 
@@ -24,7 +24,10 @@ so a steady drift of the machine's speed shows in both alike). The differences g
 CPU per additional submission of each; their ratio is the speedup of a large class (start-up paid
 once), and the small runs add the start-up for the speedup of a whole run of 26 and of 500
 submissions. The machine this was written on drifts in speed over tens of minutes, which the
-default mode's serial runs, an hour after its parallel run, cannot tell from a speedup.
+default mode's serial runs, an hour after its parallel run, cannot tell from a speedup, and by
+10-20 % from one minute to the next: ``--rounds R`` grades all lectures R times over (each
+lecture's order turned every round) and averages each lecture's figures over the rounds; the
+speedup of each round over all its lectures shows how far one round can be off.
 
 ``--synthetic N ...``: classes of N submissions of the lecture template whose jobs run no kernel
 (an empty execute chain: the worker only checks the metadata and renders the feedback page), so
@@ -255,31 +258,44 @@ def paired_benchmark(args):
     from tsidedu.instructor.course import load
 
     lectures = args.lectures or load(REPO / "course").assignments
-    k, w = args.serial_students, args.workers
+    k, w, rounds = args.serial_students, args.workers, args.rounds
     sizes = {"serial": (1, 1 + k), "parallel": (w, w * (1 + k))}
-    rows = {}
+    runs = {}
     with tempfile.TemporaryDirectory(prefix="tsidedu-bench-") as tmp:
         root = Path(tmp)
         package = frozen_package(root)
         classes = {n: generated_class(root / f"class-{n}", lectures, n) for n in {*sizes["serial"], *sizes["parallel"]}}
-        print(f"lecture by lecture: serial runs of {' and '.join(map(str, sizes['serial']))} submissions beside "
-              f"runs of {' and '.join(map(str, sizes['parallel']))} on {w} workers, {os.cpu_count()} cores, "
-              f"load average {os.getloadavg()[0]:.1f} at the start")
-        for i, lecture in enumerate(lectures):
-            order = [("serial", 0), ("parallel", 0), ("serial", 1), ("parallel", 1)]
-            runs = {}
-            for mode, j in (order if i % 2 == 0 else [order[1], order[0], order[3], order[2]]):
-                n = sizes[mode][j]
-                course = _copy(classes[n], root / f"{lecture}-{mode}-{n}")
-                workers = 1 if mode == "serial" else w
-                run = runs[mode, j] = run_child(course, package, workers=workers, lectures=[lecture])
-                if run["graded"] != n:
-                    raise RuntimeError(f"{lecture}: {run['graded']} of {n} graded ({mode})")
-                print(f"  {lecture}, {n} {mode}: {run['wall']:.1f} s, CPU {_all_cpu(run):.1f} s", flush=True)
-                shutil.rmtree(course.parent)
-            rows[lecture] = {mode: _marginal(runs[mode, 0], runs[mode, 1], ns[1] - ns[0]) for mode, ns in sizes.items()}
+        print(f"lecture by lecture, {rounds} round(s): serial runs of {' and '.join(map(str, sizes['serial']))} "
+              f"submissions beside runs of {' and '.join(map(str, sizes['parallel']))} on {w} workers, "
+              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start")
+        for r in range(rounds):
+            for i, lecture in enumerate(lectures):
+                order = [("serial", 0), ("parallel", 0), ("serial", 1), ("parallel", 1)]
+                for mode, j in (order if (i + r) % 2 == 0 else [order[1], order[0], order[3], order[2]]):
+                    n = sizes[mode][j]
+                    course = _copy(classes[n], root / f"{lecture}-{mode}-{n}")
+                    run = runs[lecture, mode, j, r] = run_child(course, package, workers=1 if mode == "serial" else w,
+                                                                lectures=[lecture])
+                    if run["graded"] != n:
+                        raise RuntimeError(f"{lecture}: {run['graded']} of {n} graded ({mode})")
+                    print(f"  round {r + 1}, {lecture}, {n} {mode}: {run['wall']:.1f} s, CPU {_all_cpu(run):.1f} s",
+                          flush=True)
+                    shutil.rmtree(course.parent)
+    marginal = {(lecture, mode, r): _marginal(runs[lecture, mode, 0, r], runs[lecture, mode, 1, r], ns[1] - ns[0])
+                for lecture in lectures for mode, ns in sizes.items() for r in range(rounds)}
+    rows = {lecture: {mode: _mean([marginal[lecture, mode, r] for r in range(rounds)]) for mode in sizes}
+            for lecture in lectures}
     _print_pairs(rows, w)
+    if rounds > 1:
+        each = [sum(marginal[lecture, "serial", r]["wall"] for lecture in lectures)
+                / sum(marginal[lecture, "parallel", r]["wall"] for lecture in lectures) for r in range(rounds)]
+        print(f"the speedup of each round over all its lectures: {', '.join(f'{x:.2f}x' for x in each)}")
     return rows
+
+
+def _mean(figures):
+    """The mean of each figure over rounds (the marginal figures of :func:`_marginal`)."""
+    return {key: sum(f[key] for f in figures) / len(figures) for key in figures[0]}
 
 
 def _marginal(small, large, extra):
@@ -416,6 +432,9 @@ def main(argv=None):
     parser.add_argument("--workers", type=int, default=2, help="local workers of the parallel run (default: 2)")
     parser.add_argument("--paired", action="store_true",
                         help="instead: the speedup lecture by lecture, serial runs beside each parallel one")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="--paired: grade every lecture's four runs this many times over, the order turned "
+                             "each round (default: 1)")
     parser.add_argument("--synthetic", type=int, nargs="+", metavar="N",
                         help="instead: classes of N kernel-less submissions (e.g. 100 1000)")
     parser.add_argument("--guard", type=int, nargs="+", metavar="N",
