@@ -44,7 +44,9 @@ def reply_to(kc, msg_id, timeout):
 def test_interrupt_breaks_an_endless_loop_and_keeps_the_notebook_state(kernel):
     km, kc = kernel
     assert reply_to(kc, kc.execute("answer = 42"), 30)["status"] == "ok"
-    loop = kc.execute("while True:\n    pass")
+    # stop_on_error=False: the KeyboardInterrupt does not make ipykernel abort the requests that follow
+    # (it aborts those that reach its shell thread before it finishes the error: a race under load)
+    loop = kc.execute("while True:\n    pass", stop_on_error=False)
     time.sleep(1.0)
     run_sync(km.interrupt_kernel)()           # a signal would reach bwrap, not the kernel: the control channel
     content = reply_to(kc, loop, 10)
